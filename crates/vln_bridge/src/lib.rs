@@ -1,0 +1,1 @@
+//! Driver bridge core: discrete actions executed as velocity commands closed on odometry.

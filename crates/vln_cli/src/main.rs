@@ -1,0 +1,3 @@
+//! The `vln` command.
+
+fn main() {}

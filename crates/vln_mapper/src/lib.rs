@@ -1,0 +1,1 @@
+//! Online visual-language map: sparse feature grid, projection, fusion, save and load.

@@ -1,0 +1,1 @@
+//! Simulated LoCoBot: world files, D435 renderer, Kobuki kinematics.

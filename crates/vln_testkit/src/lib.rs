@@ -1,0 +1,1 @@
+//! Test harness: private roscore per test, child node processes, fixtures.
