@@ -7,11 +7,13 @@ pub mod camera;
 pub mod clock;
 pub mod grid;
 pub mod pose;
+pub mod window;
 
 pub use camera::{CameraMount, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
-pub use pose::{Pose2, PolarGoal};
+pub use pose::{PolarGoal, Pose2};
+pub use window::{GridWindow, LabelGrid, LabelScore, Occupancy, OccupancyGrid};
 
 /// Errors from the geometry core.
 #[derive(Debug, thiserror::Error, PartialEq)]

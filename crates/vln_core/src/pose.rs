@@ -51,7 +51,8 @@ impl Pose2 {
 
     /// A point given in this pose's frame, expressed in the robot's base frame.
     pub fn point_in_base(self, point_in_frame: [f64; 2]) -> [f64; 2] {
-        let p = self.to_isometry().inverse_transform_point(&Point2::new(point_in_frame[0], point_in_frame[1]));
+        let p =
+            self.to_isometry().inverse_transform_point(&Point2::new(point_in_frame[0], point_in_frame[1]));
         [p.x, p.y]
     }
 
