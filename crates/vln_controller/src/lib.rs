@@ -1,1 +1,50 @@
-//! Local controller core: map-based planner and DD-PPO point-goal policy wrapper.
+//! The local controller's pure core: it turns a point goal into one of habitat's four discrete
+//! actions per step. The built-in [`MapController`] re-plans a shortest path (8-connected A*) on
+//! the mapper's occupancy grid at every step, with obstacles inflated by the robot's radius and
+//! unobserved cells at a cost, and never drives forward into an obstacle within the forward sweep;
+//! [`PolicyController`] asks a learned [`PointGoalPolicy`] (DD-PPO, plugged in by an adapter)
+//! instead. Both stop with a [`Reason`]: goal reached, goal in an obstacle, unreachable, step limit.
+//! Nothing here knows about ROS; the `vln_controller` node feeds [`Observation`]s to a
+//! [`LocalController`].
+
+pub mod action;
+pub mod config;
+pub mod controller;
+pub mod costmap;
+pub mod planner;
+pub mod policy;
+
+pub use action::{ActionSteps, DiscreteAction};
+pub use config::{ControllerConfig, PlannerConfig};
+pub use controller::{Decision, LocalController, MapController, Observation, Reason};
+pub use costmap::{forward_sweep_hit, CellClass, Costmap};
+pub use planner::{plan, Path, PlanFailure};
+pub use policy::{DepthView, PointGoalPolicy, PolicyController, PolicyInput};
+
+/// Errors of the controller core.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    /// A config value out of range.
+    #[error("invalid controller config: {0}")]
+    InvalidConfig(String),
+    /// An input (pose, goal, grid, depth) that cannot be used.
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    /// An input the controller needs was not given.
+    #[error("missing input: {0}")]
+    MissingInput(&'static str),
+    /// An action index outside habitat's 0..=3.
+    #[error("invalid action index {0} (expected 0 stop, 1 forward, 2 left, 3 right)")]
+    InvalidActionIndex(i64),
+    /// The robot, the goal and the map span more cells than the planner is allowed to search.
+    #[error("planning area of {cells} cells exceeds the limit of {max}")]
+    PlanAreaTooLarge {
+        /// Cells the area would hold.
+        cells: usize,
+        /// The configured limit.
+        max: usize,
+    },
+    /// The point-goal policy failed.
+    #[error("point-goal policy failed: {0}")]
+    Policy(Box<dyn std::error::Error + Send + Sync>),
+}

@@ -1,0 +1,122 @@
+//! The bridge's typed configuration; every default is written once, in the `Default` impl.
+
+use serde::{Deserialize, Serialize};
+use vln_controller::ActionSteps;
+
+use crate::BridgeError;
+
+/// Speeds, ramps, tolerances and watchdogs of the action executor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BridgeConfig {
+    /// Step sizes of the discrete actions (shared with the controller and the simulator).
+    pub steps: ActionSteps,
+    /// Largest forward/backward speed ever commanded, m/s.
+    pub max_linear_mps: f64,
+    /// Largest turn rate ever commanded, rad/s.
+    pub max_angular_rps: f64,
+    /// Linear acceleration and deceleration of the speed ramp, m/s^2.
+    pub linear_accel_mps2: f64,
+    /// Angular acceleration and deceleration of the turn-rate ramp, rad/s^2.
+    pub angular_accel_rps2: f64,
+    /// Smallest non-zero forward speed, m/s (a slower command would not move the Kobuki).
+    pub min_linear_mps: f64,
+    /// Smallest non-zero turn rate, rad/s.
+    pub min_angular_rps: f64,
+    /// A forward step is done when the remaining distance is within this, metres.
+    pub distance_tolerance_m: f64,
+    /// A turn is done when the remaining angle is within this, degrees.
+    pub angle_tolerance_deg: f64,
+    /// Turn rate per radian of heading drift while driving forward, 1/s.
+    pub heading_hold_gain: f64,
+    /// An action that has not finished after this long fails, seconds.
+    pub action_timeout_s: f64,
+    /// An action fails when the newest odometry is older than this, seconds.
+    pub odom_timeout_s: f64,
+    /// Longest interval the speed ramp integrates over between two ticks, seconds (a late tick
+    /// must not allow a jump in speed).
+    pub max_tick_s: f64,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        Self {
+            steps: ActionSteps::default(),
+            max_linear_mps: 0.2,
+            max_angular_rps: 1.0,
+            linear_accel_mps2: 0.5,
+            angular_accel_rps2: 2.0,
+            min_linear_mps: 0.02,
+            min_angular_rps: 0.1,
+            distance_tolerance_m: 0.01,
+            angle_tolerance_deg: 0.5,
+            heading_hold_gain: 2.0,
+            action_timeout_s: 10.0,
+            odom_timeout_s: 0.5,
+            max_tick_s: 0.1,
+        }
+    }
+}
+
+impl BridgeConfig {
+    /// Checks every field; the executor refuses a config that fails this.
+    pub fn validate(&self) -> Result<(), BridgeError> {
+        self.steps.validate().map_err(|e| BridgeError::InvalidConfig(e.to_string()))?;
+        let positive = [
+            ("max_linear_mps", self.max_linear_mps),
+            ("max_angular_rps", self.max_angular_rps),
+            ("linear_accel_mps2", self.linear_accel_mps2),
+            ("angular_accel_rps2", self.angular_accel_rps2),
+            ("distance_tolerance_m", self.distance_tolerance_m),
+            ("angle_tolerance_deg", self.angle_tolerance_deg),
+            ("action_timeout_s", self.action_timeout_s),
+            ("odom_timeout_s", self.odom_timeout_s),
+            ("max_tick_s", self.max_tick_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(BridgeError::InvalidConfig(format!(
+                    "{name} must be positive and finite, got {value}"
+                )));
+            }
+        }
+        let bounded = [
+            ("min_linear_mps", self.min_linear_mps, self.max_linear_mps),
+            ("min_angular_rps", self.min_angular_rps, self.max_angular_rps),
+        ];
+        for (name, value, max) in bounded {
+            if !(value.is_finite() && value >= 0.0 && value <= max) {
+                return Err(BridgeError::InvalidConfig(format!("{name} must be in [0, {max}], got {value}")));
+            }
+        }
+        if !(self.heading_hold_gain.is_finite() && self.heading_hold_gain >= 0.0) {
+            return Err(BridgeError::InvalidConfig(format!(
+                "heading_hold_gain must be >= 0, got {}",
+                self.heading_hold_gain
+            )));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_yaml_is_strict() {
+        BridgeConfig::default().validate().unwrap();
+        let cfg: BridgeConfig =
+            serde_yaml::from_str("max_linear_mps: 0.3\nsteps:\n  turn_deg: 10\n").unwrap();
+        assert_eq!(cfg.max_linear_mps, 0.3);
+        assert_eq!(cfg.steps.turn_deg, 10.0);
+        assert_eq!(cfg.odom_timeout_s, BridgeConfig::default().odom_timeout_s);
+        assert!(serde_yaml::from_str::<BridgeConfig>("max_speed: 1").is_err());
+        let bad = BridgeConfig { min_linear_mps: 0.5, ..BridgeConfig::default() };
+        assert!(matches!(bad.validate(), Err(BridgeError::InvalidConfig(_))));
+        let bad = BridgeConfig { odom_timeout_s: 0.0, ..BridgeConfig::default() };
+        assert!(bad.validate().is_err());
+        let bad = BridgeConfig { max_angular_rps: f64::INFINITY, ..BridgeConfig::default() };
+        assert!(bad.validate().is_err());
+    }
+}

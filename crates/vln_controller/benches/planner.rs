@@ -1,0 +1,96 @@
+//! Map-planner decision time on a 20 m x 20 m map (400 x 400 cells of 5 cm) with furniture-sized
+//! obstacles; the target is under 20 ms per decision on one core.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use vln_controller::{ControllerConfig, MapController};
+use vln_core::{Cell, MapFrame, Occupancy, OccupancyGrid, Pose2};
+
+/// A 20 m square map: observed floor in the middle 16 m, unknown around it, a border wall, a
+/// regular scatter of 0.4-0.8 m boxes and a long wall with one door.
+fn map() -> OccupancyGrid {
+    let frame = MapFrame { resolution_m: 0.05, width_cells: 400, height_cells: 400 };
+    let mut grid = OccupancyGrid::filled(frame, Cell { col: 0, row: 0 }, 400, 400, Occupancy::Unknown);
+    for row in 40..360 {
+        for col in 40..360 {
+            if let Some(c) = grid.get_mut(Cell { col, row }) {
+                *c = Occupancy::Free;
+            }
+        }
+    }
+    let mut set = |c0: i32, r0: i32, w: i32, h: i32| {
+        for row in r0..r0 + h {
+            for col in c0..c0 + w {
+                if let Some(c) = grid.get_mut(Cell { col, row }) {
+                    *c = Occupancy::Obstacle;
+                }
+            }
+        }
+    };
+    set(38, 38, 324, 2);
+    set(38, 360, 324, 2);
+    set(38, 38, 2, 324);
+    set(360, 38, 2, 324);
+    // Boxes on a jittered lattice (deterministic).
+    for i in 0..10 {
+        for j in 0..10 {
+            if (i * 7 + j * 3) % 4 == 0 {
+                continue;
+            }
+            let c = 50 + i * 31 + (j * 13) % 9;
+            let r = 50 + j * 31 + (i * 11) % 9;
+            set(c, r, 8 + (i + j) % 9, 8 + (i * j) % 9);
+        }
+    }
+    // A wall at col 300 with a door near the bottom.
+    set(300, 40, 3, 280);
+    grid
+}
+
+fn bench(c: &mut Criterion) {
+    let grid = map();
+    let config = ControllerConfig::default();
+    let start = Pose2::new(0.0, 0.0, 0.0);
+    // Odom (0, 0) is cell (200, 200); the goal is 6.5 m ahead beyond the wall, 4 m to the left.
+    let far_goal = [6.5, 4.0];
+    let mut controller = MapController::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+    let first = controller.decide(start, far_goal, &grid).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!first.reason.is_terminal(), "benchmark goal must be reachable: {first:?}");
+    c.bench_function("planner_decision_400x400_far_goal", |b| {
+        b.iter(|| {
+            let mut ctl = MapController::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+            black_box(ctl.decide(black_box(start), black_box(far_goal), &grid))
+        })
+    });
+    let near_goal = [2.0, -1.0];
+    c.bench_function("planner_decision_400x400_near_goal", |b| {
+        b.iter(|| {
+            let mut ctl = MapController::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+            black_box(ctl.decide(black_box(start), black_box(near_goal), &grid))
+        })
+    });
+    // Worst case: the goal is walled in, so A* explores every reachable cell before giving up.
+    let mut closed = grid.clone();
+    for row in 250..=290 {
+        for col in 250..=290 {
+            if row == 250 || row == 290 || col == 250 || col == 290 {
+                if let Some(c) = closed.get_mut(Cell { col, row }) {
+                    *c = Occupancy::Obstacle;
+                }
+            }
+        }
+    }
+    let trapped = closed.frame.cell_centre_in_odom(Cell { col: 270, row: 270 });
+    let verdict = controller.decide(start, trapped, &closed).unwrap_or_else(|e| panic!("{e}"));
+    assert!(verdict.reason.is_terminal(), "worst case must be unreachable: {verdict:?}");
+    c.bench_function("planner_decision_400x400_unreachable", |b| {
+        b.iter(|| {
+            let mut ctl = MapController::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
+            black_box(ctl.decide(black_box(start), black_box(trapped), &closed))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,284 @@
+//! The decision step: one discrete action per call, with the reason for it. The map controller
+//! re-plans on every call; both controllers share the [`LocalController`] seam so the node can hold
+//! either behind one box.
+
+use serde::{Deserialize, Serialize};
+use vln_core::{OccupancyGrid, Pose2};
+
+use crate::costmap::forward_sweep_hit;
+use crate::planner::{plan, Path, PlanFailure};
+use crate::policy::DepthView;
+use crate::{ControllerConfig, ControllerError, DiscreteAction};
+
+/// Why the controller chose its action. Terminal reasons come with `Stop`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum Reason {
+    /// Within the goal radius of the goal.
+    GoalReached {
+        /// Remaining distance to the goal, metres.
+        distance_m: f64,
+    },
+    /// The goal lies in an obstacle; the robot reached the nearest free cell instead.
+    NearestFreeReached {
+        /// Remaining distance to the requested goal, metres.
+        distance_m: f64,
+    },
+    /// The goal and every cell near it are obstacles (or too close to one).
+    GoalInObstacle,
+    /// No path connects the robot to the goal.
+    Unreachable,
+    /// The step limit for this goal ran out (the paper's timeout).
+    StepLimit {
+        /// Steps taken for this goal.
+        steps: u32,
+    },
+    /// Turning towards the path's look-ahead point.
+    TurnToPath {
+        /// Bearing of the look-ahead point, radians, positive to the left.
+        heading_error_rad: f64,
+    },
+    /// Driving along the path.
+    FollowPath {
+        /// Remaining path length, metres.
+        path_length_m: f64,
+    },
+    /// The path points ahead but an obstacle is within the forward sweep: turn instead.
+    ForwardBlocked {
+        /// Bearing of the look-ahead point, radians.
+        heading_error_rad: f64,
+    },
+    /// The point-goal policy chose this action.
+    Policy,
+    /// The point-goal policy chose to stop.
+    PolicyStop,
+    /// The policy chose `move_forward` but an obstacle is within the forward sweep: turn instead.
+    PolicyForwardVetoed,
+}
+
+impl Reason {
+    /// Whether this reason ends the controller's work on the current goal.
+    pub fn is_terminal(&self) -> bool {
+        matches!(
+            self,
+            Reason::GoalReached { .. }
+                | Reason::NearestFreeReached { .. }
+                | Reason::GoalInObstacle
+                | Reason::Unreachable
+                | Reason::StepLimit { .. }
+                | Reason::PolicyStop
+        )
+    }
+
+    /// Whether the goal (or the nearest free cell to it) was reached.
+    pub fn is_success(&self) -> bool {
+        matches!(self, Reason::GoalReached { .. } | Reason::NearestFreeReached { .. } | Reason::PolicyStop)
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Reason::GoalReached { distance_m } => write!(f, "goal reached ({distance_m:.2} m away)"),
+            Reason::NearestFreeReached { distance_m } => {
+                write!(
+                    f,
+                    "goal is inside an obstacle; reached the nearest free cell ({distance_m:.2} m away)"
+                )
+            }
+            Reason::GoalInObstacle => f.write_str("goal is inside an obstacle with no free cell near it"),
+            Reason::Unreachable => f.write_str("goal is unreachable on the current map"),
+            Reason::StepLimit { steps } => write!(f, "step limit reached after {steps} steps"),
+            Reason::TurnToPath { heading_error_rad } => {
+                write!(f, "turning to the path ({:.1} deg)", heading_error_rad.to_degrees())
+            }
+            Reason::FollowPath { path_length_m } => {
+                write!(f, "following the path ({path_length_m:.2} m left)")
+            }
+            Reason::ForwardBlocked { heading_error_rad } => {
+                write!(f, "obstacle ahead, turning ({:.1} deg to the path)", heading_error_rad.to_degrees())
+            }
+            Reason::Policy => f.write_str("policy action"),
+            Reason::PolicyStop => f.write_str("policy chose to stop"),
+            Reason::PolicyForwardVetoed => f.write_str("policy's forward vetoed: obstacle ahead"),
+        }
+    }
+}
+
+/// One decision: the action to execute and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    /// The action for the bridge.
+    pub action: DiscreteAction,
+    /// Why; terminal reasons come with [`DiscreteAction::Stop`].
+    pub reason: Reason,
+}
+
+impl Decision {
+    fn stop(reason: Reason) -> Self {
+        Self { action: DiscreteAction::Stop, reason }
+    }
+}
+
+/// Everything a controller may look at for one decision (the node fills what it has).
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// The robot's pose in the odometry frame.
+    pub pose: Pose2,
+    /// The goal in the odometry frame (convert the localizer's polar goal once, with the pose it
+    /// was computed for: `pose.point_from_base(goal.point_in_base())`).
+    pub goal_in_odom: [f64; 2],
+    /// The mapper's latest occupancy layer (required by the map controller).
+    pub occupancy: Option<&'a OccupancyGrid>,
+    /// The latest depth frame (required by the policy controller).
+    pub depth: Option<DepthView<'a>>,
+}
+
+/// The seam between the controller node and a decision core.
+pub trait LocalController {
+    /// Starts a new goal: the step count goes back to zero (and a recurrent state is cleared).
+    fn reset(&mut self);
+    /// One decision for the current observation. On `Err` the node should send `Stop`.
+    fn decide(&mut self, observation: &Observation<'_>) -> Result<Decision, ControllerError>;
+    /// Moving actions issued since the last reset.
+    fn steps_taken(&self) -> u32;
+}
+
+pub(crate) fn check_finite(pose: Pose2, goal_in_odom: [f64; 2]) -> Result<(), ControllerError> {
+    if !(pose.x_m.is_finite() && pose.y_m.is_finite() && pose.yaw_rad.is_finite()) {
+        return Err(ControllerError::InvalidInput(format!("non-finite pose {pose:?}")));
+    }
+    if !(goal_in_odom[0].is_finite() && goal_in_odom[1].is_finite()) {
+        return Err(ControllerError::InvalidInput(format!("non-finite goal {goal_in_odom:?}")));
+    }
+    Ok(())
+}
+
+/// The built-in controller: re-plans a path on the occupancy grid at every step and follows it.
+#[derive(Debug, Clone)]
+pub struct MapController {
+    config: ControllerConfig,
+    steps: u32,
+    last_path: Option<Path>,
+}
+
+impl MapController {
+    /// A controller with a validated config.
+    pub fn new(config: ControllerConfig) -> Result<Self, ControllerError> {
+        config.validate()?;
+        Ok(Self { config, steps: 0, last_path: None })
+    }
+
+    /// The config in force.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// The path of the last decision that planned one (for visualisation).
+    pub fn last_path(&self) -> Option<&Path> {
+        self.last_path.as_ref()
+    }
+
+    /// Decides the next action for the robot at `pose` heading to `goal_in_odom` on `occupancy`.
+    pub fn decide(
+        &mut self,
+        pose: Pose2,
+        goal_in_odom: [f64; 2],
+        occupancy: &OccupancyGrid,
+    ) -> Result<Decision, ControllerError> {
+        check_finite(pose, goal_in_odom)?;
+        let decision = self.decide_inner(pose, goal_in_odom, occupancy)?;
+        if decision.action != DiscreteAction::Stop {
+            self.steps += 1;
+        }
+        tracing::trace!(
+            step = self.steps,
+            action = %decision.action,
+            reason = %decision.reason,
+            x_m = pose.x_m,
+            y_m = pose.y_m,
+            "map controller decision"
+        );
+        Ok(decision)
+    }
+
+    fn decide_inner(
+        &mut self,
+        pose: Pose2,
+        goal_in_odom: [f64; 2],
+        occupancy: &OccupancyGrid,
+    ) -> Result<Decision, ControllerError> {
+        let cfg = &self.config;
+        let position = [pose.x_m, pose.y_m];
+        let distance_m = (goal_in_odom[0] - position[0]).hypot(goal_in_odom[1] - position[1]);
+        if distance_m <= cfg.goal_radius_m {
+            return Ok(Decision::stop(Reason::GoalReached { distance_m }));
+        }
+        if self.steps >= cfg.max_steps {
+            return Ok(Decision::stop(Reason::StepLimit { steps: self.steps }));
+        }
+        let path = match plan(occupancy, position, goal_in_odom, &cfg.planner)? {
+            Ok(path) => path,
+            Err(PlanFailure::GoalBlocked) => {
+                self.last_path = None;
+                return Ok(Decision::stop(Reason::GoalInObstacle));
+            }
+            Err(PlanFailure::Unreachable) => {
+                self.last_path = None;
+                return Ok(Decision::stop(Reason::Unreachable));
+            }
+        };
+        let to_planned = (path.goal_in_odom[0] - position[0]).hypot(path.goal_in_odom[1] - position[1]);
+        if path.goal_shift_m > 0.0 && to_planned <= cfg.goal_radius_m {
+            self.last_path = Some(path);
+            return Ok(Decision::stop(Reason::NearestFreeReached { distance_m }));
+        }
+        let heading_error_rad = pose.polar_to(path.steer_in_odom).phi_rad;
+        let tolerance_rad = cfg.planner.heading_tolerance_deg.to_radians();
+        let turn =
+            if heading_error_rad >= 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
+        let decision = if heading_error_rad.abs() > tolerance_rad {
+            Decision { action: turn, reason: Reason::TurnToPath { heading_error_rad } }
+        } else if forward_sweep_hit(occupancy, pose, cfg.forward_check_m(), cfg.planner.robot_radius_m)
+            .is_some()
+        {
+            Decision { action: turn, reason: Reason::ForwardBlocked { heading_error_rad } }
+        } else {
+            Decision {
+                action: DiscreteAction::MoveForward,
+                reason: Reason::FollowPath { path_length_m: path.length_m },
+            }
+        };
+        self.last_path = Some(path);
+        Ok(decision)
+    }
+}
+
+impl LocalController for MapController {
+    fn reset(&mut self) {
+        self.steps = 0;
+        self.last_path = None;
+    }
+
+    fn decide(&mut self, observation: &Observation<'_>) -> Result<Decision, ControllerError> {
+        let occupancy = observation.occupancy.ok_or(ControllerError::MissingInput("occupancy grid"))?;
+        MapController::decide(self, observation.pose, observation.goal_in_odom, occupancy)
+    }
+
+    fn steps_taken(&self) -> u32 {
+        self.steps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reasons_say_whether_they_end_the_goal() {
+        assert!(Reason::Unreachable.is_terminal() && !Reason::Unreachable.is_success());
+        assert!(Reason::GoalReached { distance_m: 0.1 }.is_success());
+        assert!(!Reason::FollowPath { path_length_m: 1.0 }.is_terminal());
+        assert!(Reason::StepLimit { steps: 3 }.to_string().contains("3 steps"));
+    }
+}

@@ -1,0 +1,408 @@
+//! Shortest paths on the costmap: 8-connected A* (no corner cutting), unknown cells at a cost,
+//! inflated cells closed except where the robot already stands, goals inside obstacles moved to
+//! the nearest free cell.
+
+use vln_core::{Cell, OccupancyGrid};
+
+use crate::costmap::{CellClass, Costmap};
+use crate::{ControllerError, PlannerConfig};
+
+/// Cost of one orthogonal step over free floor; diagonal steps cost 141 (integer costs keep A*'s
+/// ordering exact).
+const STEP_COST: u64 = 100;
+const DIAGONAL_COST: u64 = 141;
+
+/// A planned path, from the robot's cell to the goal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Path {
+    /// Way points in the odometry frame: cell centres from the robot's cell, ending at the goal
+    /// point itself (or the centre of the free cell that replaced a blocked goal).
+    pub points_in_odom: Vec<[f64; 2]>,
+    /// Length of the polyline, metres.
+    pub length_m: f64,
+    /// How many of the path's cells were never observed.
+    pub unknown_cells: usize,
+    /// The goal actually planned to.
+    pub goal_in_odom: [f64; 2],
+    /// How far the planned goal is from the requested one, metres (0 unless it was blocked).
+    pub goal_shift_m: f64,
+    /// The point to steer at: the farthest path point within the look-ahead distance that the
+    /// robot sees in a straight line.
+    pub steer_in_odom: [f64; 2],
+}
+
+/// Why no path was found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlanFailure {
+    /// The goal and every cell within the snap radius of it are obstacles or too close to one.
+    GoalBlocked,
+    /// No path connects the robot to the goal.
+    Unreachable,
+}
+
+/// The result of one planning call.
+pub type PlanOutcome = Result<Path, PlanFailure>;
+
+/// Plans over `occupancy` from `start_in_odom` to `goal_in_odom`.
+pub fn plan(
+    occupancy: &OccupancyGrid,
+    start_in_odom: [f64; 2],
+    goal_in_odom: [f64; 2],
+    config: &PlannerConfig,
+) -> Result<PlanOutcome, ControllerError> {
+    let map = Costmap::build(occupancy, &[start_in_odom, goal_in_odom], config)?;
+    Ok(plan_on(&map, start_in_odom, goal_in_odom, config))
+}
+
+/// Per-cell traversal rules for one planning call.
+struct Traversal<'a> {
+    map: &'a Costmap,
+    config: &'a PlannerConfig,
+    start_cell: Cell,
+    escape_radius_m: f64,
+}
+
+impl Traversal<'_> {
+    /// The cost multiplier (x100) of entering a cell, or `None` when the robot's centre may not.
+    fn cost(&self, index: usize) -> Option<u64> {
+        let cfg = self.config;
+        let base = match self.map.class_at(index) {
+            CellClass::Free => 1.0,
+            CellClass::Unknown if cfg.allow_unknown => cfg.unknown_cost,
+            CellClass::Unknown | CellClass::Obstacle => return None,
+            CellClass::Inflated => {
+                // The robot may already stand in the inflation band (it drifted, or the map moved);
+                // let it leave through the cells its footprint already covers.
+                let c = self.map.cell_at(index);
+                let res = self.map.frame().resolution_m;
+                let dc = f64::from(c.col - self.start_cell.col) * res;
+                let dr = f64::from(c.row - self.start_cell.row) * res;
+                if dc.hypot(dr) > self.escape_radius_m {
+                    return None;
+                }
+                1.0 + cfg.clearance_cost
+            }
+        };
+        let inflation_m = self.escape_radius_m;
+        let near = match self.map.clearance_m(index) {
+            Some(d) if cfg.clearance_radius_m > inflation_m && d < cfg.clearance_radius_m => {
+                cfg.clearance_cost
+                    * ((cfg.clearance_radius_m - d) / (cfg.clearance_radius_m - inflation_m)).min(1.0)
+            }
+            _ => 0.0,
+        };
+        Some(((base + near) * 100.0).round() as u64)
+    }
+
+    /// Whether the straight segment between two points crosses only enterable cells.
+    fn visible(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let frame = self.map.frame();
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let n = (len / (frame.resolution_m / 2.0)).ceil().max(1.0) as usize;
+        (0..=n).all(|i| {
+            let t = i as f64 / n as f64;
+            let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+            self.map.index_of(frame.cell_of(p)).and_then(|k| self.cost(k)).is_some()
+        })
+    }
+}
+
+/// Plans over an already built costmap (which must contain both points).
+pub fn plan_on(
+    map: &Costmap,
+    start_in_odom: [f64; 2],
+    goal_in_odom: [f64; 2],
+    config: &PlannerConfig,
+) -> PlanOutcome {
+    let frame = map.frame();
+    let (Some(start), Some(requested_goal)) =
+        (map.index_of(frame.cell_of(start_in_odom)), map.index_of(frame.cell_of(goal_in_odom)))
+    else {
+        return Err(PlanFailure::Unreachable);
+    };
+    let rules = Traversal {
+        map,
+        config,
+        start_cell: map.cell_at(start),
+        escape_radius_m: config.robot_radius_m + config.inflation_margin_m,
+    };
+    let goal = if rules.cost(requested_goal).is_some() {
+        requested_goal
+    } else {
+        match nearest_enterable(map, requested_goal, start, config.goal_snap_radius_m, &|i| {
+            rules.cost(i).is_some()
+        }) {
+            Some(g) => g,
+            None => return Err(PlanFailure::GoalBlocked),
+        }
+    };
+    let goal_cell = map.cell_at(goal);
+    let width = map.width() as i64;
+    let height = map.height() as i64;
+    let successors = |&index: &usize| {
+        let c = (index as i64) % width;
+        let r = (index as i64) / width;
+        let mut out: Vec<(usize, u64)> = Vec::with_capacity(8);
+        let open = |dc: i64, dr: i64| -> Option<(usize, u64)> {
+            let (nc, nr) = (c + dc, r + dr);
+            if nc < 0 || nr < 0 || nc >= width || nr >= height {
+                return None;
+            }
+            let k = (nr * width + nc) as usize;
+            rules.cost(k).map(|m| (k, m))
+        };
+        for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            if let Some((k, m)) = open(dc, dr) {
+                out.push((k, m * STEP_COST / 100));
+            }
+        }
+        for (dc, dr) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+            // No corner cutting: both orthogonal neighbours must be open too.
+            if open(dc, 0).is_none() || open(0, dr).is_none() {
+                continue;
+            }
+            if let Some((k, m)) = open(dc, dr) {
+                out.push((k, m * DIAGONAL_COST / 100));
+            }
+        }
+        out
+    };
+    let heuristic = |&index: &usize| {
+        let c = map.cell_at(index);
+        let dx = u64::from((c.col - goal_cell.col).unsigned_abs());
+        let dy = u64::from((c.row - goal_cell.row).unsigned_abs());
+        let (lo, hi) = (dx.min(dy), dx.max(dy));
+        DIAGONAL_COST * lo + STEP_COST * (hi - lo)
+    };
+    let Some((cells, _cost)) =
+        pathfinding::directed::astar::astar(&start, successors, heuristic, |&i| i == goal)
+    else {
+        return Err(PlanFailure::Unreachable);
+    };
+    let unknown_cells = cells.iter().filter(|&&i| map.class_at(i) == CellClass::Unknown).count();
+    let mut points: Vec<[f64; 2]> = cells.iter().map(|&i| map.centre_in_odom(i)).collect();
+    let shifted = goal != requested_goal;
+    let planned_goal = if shifted { map.centre_in_odom(goal) } else { goal_in_odom };
+    // The robot's own cell is replaced by its exact position, the goal's cell by the goal.
+    if let Some(first) = points.first_mut() {
+        *first = start_in_odom;
+    }
+    if points.len() == 1 {
+        points.push(planned_goal);
+    } else if let Some(last) = points.last_mut() {
+        *last = planned_goal;
+    }
+    let length_m = points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let goal_shift_m = (planned_goal[0] - goal_in_odom[0]).hypot(planned_goal[1] - goal_in_odom[1]);
+    let steer_in_odom = steer_point(&points, start_in_odom, config.lookahead_m, &|a, b| rules.visible(a, b));
+    Ok(Path {
+        points_in_odom: points,
+        length_m,
+        unknown_cells,
+        goal_in_odom: planned_goal,
+        goal_shift_m,
+        steer_in_odom,
+    })
+}
+
+/// The farthest path point within `lookahead_m` of `position` that is in straight sight of it
+/// (so steering at it does not cut a corner the path goes round); the next path point at least.
+fn steer_point(
+    points: &[[f64; 2]],
+    position: [f64; 2],
+    lookahead_m: f64,
+    visible: &dyn Fn([f64; 2], [f64; 2]) -> bool,
+) -> [f64; 2] {
+    let mut best = points.get(1).or(points.first()).copied().unwrap_or(position);
+    for p in points.iter().skip(2) {
+        if (p[0] - position[0]).hypot(p[1] - position[1]) > lookahead_m || !visible(position, *p) {
+            break;
+        }
+        best = *p;
+    }
+    best
+}
+
+/// The enterable cell nearest (by centre distance) to `index` within `radius_m`; among those within
+/// a cell of the nearest, the one closest to the robot's cell `start`.
+fn nearest_enterable(
+    map: &Costmap,
+    index: usize,
+    start: usize,
+    radius_m: f64,
+    enterable: &dyn Fn(usize) -> bool,
+) -> Option<usize> {
+    let res = map.frame().resolution_m;
+    let centre = map.cell_at(index);
+    let from = map.cell_at(start);
+    let reach = (radius_m / res).ceil() as i32;
+    let mut found: Vec<(f64, usize)> = Vec::new();
+    for dr in -reach..=reach {
+        for dc in -reach..=reach {
+            let d = f64::from(dr).hypot(f64::from(dc)) * res;
+            if d > radius_m + 1e-9 {
+                continue;
+            }
+            let cell = Cell { col: centre.col + dc, row: centre.row + dr };
+            if let Some(k) = map.index_of(cell).filter(|&k| enterable(k)) {
+                found.push((d, k));
+            }
+        }
+    }
+    let nearest = found.iter().map(|(d, _)| *d).fold(f64::INFINITY, f64::min);
+    found.into_iter().filter(|(d, _)| *d <= nearest + res + 1e-9).map(|(_, k)| k).min_by(|&a, &b| {
+        let da = f64::from(map.cell_at(a).col - from.col).hypot(f64::from(map.cell_at(a).row - from.row));
+        let db = f64::from(map.cell_at(b).col - from.col).hypot(f64::from(map.cell_at(b).row - from.row));
+        da.total_cmp(&db)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vln_core::{MapFrame, Occupancy};
+
+    fn room(width_m: f64, height_m: f64) -> OccupancyGrid {
+        let frame = MapFrame::new(0.05, width_m, height_m).unwrap();
+        OccupancyGrid::filled(
+            frame,
+            Cell { col: 0, row: 0 },
+            frame.width_cells,
+            frame.height_cells,
+            Occupancy::Free,
+        )
+    }
+
+    fn fill(grid: &mut OccupancyGrid, lo: [f64; 2], hi: [f64; 2], value: Occupancy) {
+        let frame = grid.frame;
+        let mut x = lo[0];
+        while x <= hi[0] {
+            let mut y = lo[1];
+            while y <= hi[1] {
+                if let Some(c) = grid.get_mut(frame.cell_of([x, y])) {
+                    *c = value;
+                }
+                y += 0.025;
+            }
+            x += 0.025;
+        }
+    }
+
+    #[test]
+    fn steer_point_is_the_farthest_visible_point_within_the_lookahead() {
+        let pts = [[0.0, 0.0], [0.1, 0.0], [0.2, 0.0], [0.3, 0.1], [0.4, 0.2], [0.9, 0.2]];
+        let all = |_: [f64; 2], _: [f64; 2]| true;
+        assert_eq!(steer_point(&pts, [0.0, 0.0], 0.5, &all), [0.4, 0.2]);
+        // A corner hides everything past (0.2, 0): steer at the corner.
+        let hidden = |_: [f64; 2], b: [f64; 2]| b[1] == 0.0;
+        assert_eq!(steer_point(&pts, [0.0, 0.0], 0.5, &hidden), [0.2, 0.0]);
+        // At least the next point, even when it is beyond the look-ahead.
+        assert_eq!(steer_point(&[[0.0, 0.0], [2.0, 0.0]], [0.0, 0.0], 0.5, &all), [2.0, 0.0]);
+    }
+
+    #[test]
+    fn clearance_cost_keeps_paths_off_obstacles_where_there_is_room() {
+        // A pillar just right of the straight line: with the clearance cost the path bends further
+        // away from it than the bare inflation requires.
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [0.9, -0.45], [1.1, -0.25], Occupancy::Obstacle);
+        let bare = PlannerConfig { clearance_cost: 0.0, ..PlannerConfig::default() };
+        let kept = PlannerConfig::default();
+        let min_clearance = |cfg: &PlannerConfig| {
+            let path = plan(&g, [0.0, 0.0], [2.0, 0.0], cfg).unwrap().unwrap();
+            path.points_in_odom.iter().map(|p| (p[0] - 1.0).hypot(p[1] + 0.35)).fold(f64::INFINITY, f64::min)
+        };
+        let (b, k) = (min_clearance(&bare), min_clearance(&kept));
+        assert!(b > 0.24 && k > b + 0.1, "bare {b}, with clearance cost {k}");
+    }
+
+    #[test]
+    fn straight_path_on_an_empty_floor() {
+        let g = room(6.0, 6.0);
+        let path = plan(&g, [0.0, 0.0], [2.0, 0.0], &PlannerConfig::default()).unwrap().unwrap();
+        assert!((path.length_m - 2.0).abs() < 0.05, "{}", path.length_m);
+        assert_eq!(path.points_in_odom.last(), Some(&[2.0, 0.0]));
+        assert_eq!(path.unknown_cells, 0);
+    }
+
+    #[test]
+    fn path_goes_around_a_wall_and_keeps_clear_of_it() {
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [1.0, -1.0], [1.1, 1.0], Occupancy::Obstacle);
+        let cfg = PlannerConfig::default();
+        let path = plan(&g, [0.0, 0.0], [2.0, 0.0], &cfg).unwrap().unwrap();
+        assert!(path.length_m > 2.5, "must detour, got {}", path.length_m);
+        let frame = g.frame;
+        for p in &path.points_in_odom[1..] {
+            for (cell, occ) in g.iter() {
+                if *occ == Occupancy::Obstacle {
+                    let c = frame.cell_centre_in_odom(cell);
+                    assert!(
+                        (c[0] - p[0]).hypot(c[1] - p[1]) > cfg.robot_radius_m,
+                        "{p:?} too close to {c:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_cost_trades_length_for_observed_floor() {
+        // A band of unknown cells straight across the direct route, with an observed detour around
+        // it: cheap unknown goes straight through, expensive unknown takes the detour, forbidden
+        // unknown must detour.
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [0.8, -0.6], [1.2, 0.6], Occupancy::Unknown);
+        let cheap = PlannerConfig { unknown_cost: 1.0, ..PlannerConfig::default() };
+        let dear = PlannerConfig { unknown_cost: 20.0, ..PlannerConfig::default() };
+        let banned = PlannerConfig { allow_unknown: false, ..PlannerConfig::default() };
+        let through = plan(&g, [0.0, 0.0], [2.0, 0.0], &cheap).unwrap().unwrap();
+        let around = plan(&g, [0.0, 0.0], [2.0, 0.0], &dear).unwrap().unwrap();
+        let forced = plan(&g, [0.0, 0.0], [2.0, 0.0], &banned).unwrap().unwrap();
+        assert!(through.unknown_cells > 0 && (through.length_m - 2.0).abs() < 0.1);
+        assert_eq!(around.unknown_cells, 0);
+        assert!(around.length_m > through.length_m + 0.2);
+        assert_eq!(forced.unknown_cells, 0);
+        // With unknown cells banned, a goal inside the unknown band snaps to observed floor.
+        let snapped = plan(&g, [0.0, 0.0], [1.0, 0.0], &banned).unwrap().unwrap();
+        assert!(snapped.goal_shift_m > 0.1);
+    }
+
+    #[test]
+    fn blocked_goal_snaps_to_the_nearest_free_cell_or_is_reported() {
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [1.5, -0.3], [2.1, 0.3], Occupancy::Obstacle);
+        let cfg = PlannerConfig::default();
+        let path = plan(&g, [0.0, 0.0], [1.8, 0.0], &cfg).unwrap().unwrap();
+        // Nearest enterable cell to (1.8, 0): just outside the box's inflation, which reaches
+        // 0.24 m beyond its sides (the nearest sides are 0.3 m away from the goal).
+        let [gx, gy] = path.goal_in_odom;
+        let outside = gx < 1.5 - 0.2 || gx > 2.1 + 0.2 || gy.abs() > 0.3 + 0.2;
+        assert!(outside, "{gx} {gy}");
+        assert!(path.goal_shift_m > 0.5 && path.goal_shift_m < 0.6, "{}", path.goal_shift_m);
+        let frame = g.frame;
+        assert_eq!(g.get(frame.cell_of(path.goal_in_odom)), Some(&Occupancy::Free));
+        let strict = PlannerConfig { goal_snap_radius_m: 0.2, ..PlannerConfig::default() };
+        assert_eq!(plan(&g, [0.0, 0.0], [1.8, 0.0], &strict).unwrap(), Err(PlanFailure::GoalBlocked));
+    }
+
+    #[test]
+    fn enclosed_goal_is_unreachable() {
+        let mut g = room(6.0, 6.0);
+        // A closed ring of obstacles around (2, 0).
+        fill(&mut g, [1.2, -0.8], [2.8, -0.7], Occupancy::Obstacle);
+        fill(&mut g, [1.2, 0.7], [2.8, 0.8], Occupancy::Obstacle);
+        fill(&mut g, [1.2, -0.8], [1.3, 0.8], Occupancy::Obstacle);
+        fill(&mut g, [2.7, -0.8], [2.8, 0.8], Occupancy::Obstacle);
+        let cfg = PlannerConfig::default();
+        assert_eq!(plan(&g, [0.0, 0.0], [2.0, 0.0], &cfg).unwrap(), Err(PlanFailure::Unreachable));
+    }
+
+    #[test]
+    fn robot_standing_in_the_inflation_band_can_leave_it() {
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [-0.5, 0.15], [2.0, 0.25], Occupancy::Obstacle); // wall 0.15 m to the left
+        let path = plan(&g, [0.0, 0.0], [0.0, -1.0], &PlannerConfig::default()).unwrap().unwrap();
+        assert!((path.length_m - 1.0).abs() < 0.1, "{}", path.length_m);
+    }
+}
