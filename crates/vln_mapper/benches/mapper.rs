@@ -1,0 +1,111 @@
+//! Speed of the mapper core on one core: the geometry update and the feature fusion of one
+//! 640x480 depth frame at several encoder resolutions and channel counts, and a 20-label query on a
+//! fully observed 20 m x 20 m map. Compare with `benches/vlmaps_numpy.py` (same scene and sizes).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{Point3, Vector3};
+use vln_core::{CameraMount, Cell, Intrinsics, Pose2, Stamp};
+use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
+
+/// Optical depth of a flat floor and a wall 2.5 m ahead (the NumPy baseline renders the same).
+fn render(k: &Intrinsics, mount: &CameraMount) -> Vec<f32> {
+    let base_from_camera = mount.base_from_camera();
+    let origin = base_from_camera * Point3::origin();
+    let mut depth = Vec::with_capacity(k.width as usize * k.height as usize);
+    for v in 0..k.height {
+        for u in 0..k.width {
+            let r = k.ray(f64::from(u), f64::from(v));
+            let d = base_from_camera * Vector3::new(r[0], r[1], r[2]);
+            let floor = if d.z < 0.0 { -origin.z / d.z } else { f64::INFINITY };
+            let wall = if d.x > 0.0 { (2.5 - origin.x) / d.x } else { f64::INFINITY };
+            depth.push(floor.min(wall) as f32);
+        }
+    }
+    depth
+}
+
+/// A deterministic, per-pixel L2-normalised CHW feature image.
+fn features(c: usize, w: usize, h: usize) -> Vec<f32> {
+    let mut data: Vec<f32> = (0..c * w * h).map(|i| ((i as f32) * 0.618_034).fract() - 0.5).collect();
+    for p in 0..w * h {
+        let norm = (0..c).map(|ch| data[ch * w * h + p].powi(2)).sum::<f32>().sqrt();
+        for ch in 0..c {
+            data[ch * w * h + p] /= norm;
+        }
+    }
+    data
+}
+
+fn bench_frames(crit: &mut Criterion) {
+    let k = Intrinsics::D435_640X480;
+    let mount = CameraMount::default();
+    let depth = render(&k, &mount);
+    let frame =
+        DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, Pose2::default());
+
+    let mut group = crit.benchmark_group("depth_640x480");
+    group.sample_size(20);
+    let mut map = VlMap::new(MapperConfig::default()).expect("default config");
+    group.bench_function("integrate_depth", |b| b.iter(|| map.integrate_depth(&frame).expect("frame")));
+    group.finish();
+
+    let mut group = crit.benchmark_group("fuse_640x480");
+    group.sample_size(10);
+    for c in [64usize, 512] {
+        for (w, h) in [(160usize, 120usize), (320, 240)] {
+            let data = features(c, w, h);
+            let feats = FeatureImage { channels: c, height: h, width: w, data: &data };
+            let mut map =
+                VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
+            let id = format!("C{c}_{w}x{h}");
+            group.bench_function(BenchmarkId::new("fuse_features", &id), |b| {
+                b.iter(|| map.fuse_features(&frame, &feats).expect("fuse"))
+            });
+            group.bench_function(BenchmarkId::new("depth_and_features", &id), |b| {
+                b.iter(|| {
+                    map.integrate_depth(&frame).expect("frame");
+                    map.fuse_features(&frame, &feats).expect("fuse")
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+fn bench_query(crit: &mut Criterion) {
+    let mut group = crit.benchmark_group("query_20m_x_20m");
+    group.sample_size(10);
+    for c in [64usize, 512] {
+        let mut map = VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
+        let mut feat = vec![0.0f32; c];
+        for row in 0..400 {
+            for col in 0..400 {
+                for (i, f) in feat.iter_mut().enumerate() {
+                    *f = (((row * 400 + col) * 31 + i * 7) as f32 * 0.618_034).fract() - 0.5;
+                }
+                map.set_feature(Cell { col, row }, &feat, 1).expect("feature");
+            }
+        }
+        let mem = map.memory();
+        println!(
+            "memory C={c}: {} feature cells, {:.1} bytes per cell ({:.3} x C*2), {mem:?}",
+            mem.feature_cells,
+            mem.bytes_per_feature_cell(),
+            mem.bytes_per_feature_cell() / (c * 2) as f64
+        );
+        let labels = 20;
+        let text = features(c, labels, 1);
+        // features() is CHW with one row: transpose to labels x C.
+        let text: Vec<f32> = (0..labels)
+            .flat_map(|l| (0..c).map(move |ch| (l, ch)))
+            .map(|(l, ch)| text[ch * labels + l])
+            .collect();
+        group.bench_function(BenchmarkId::new("labels20", format!("C{c}")), |b| {
+            b.iter(|| map.query(&text, labels).expect("query"))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_frames, bench_query);
+criterion_main!(benches);

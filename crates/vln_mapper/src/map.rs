@@ -1,0 +1,396 @@
+//! Sparse storage of the observed cells: a hash index cell -> record, the records in insertion
+//! order, and the features of the cells that have any in a block arena of f16 (fixed-size blocks,
+//! so memory grows with the observed area and never doubles on a grow).
+
+use std::collections::HashMap;
+
+use half::f16;
+use half::slice::HalfFloatSliceExt;
+use serde::{Deserialize, Serialize};
+use vln_core::{Cell, MapFrame, Occupancy, OccupancyGrid};
+
+use crate::{MapError, MapperConfig};
+
+/// Feature slots per arena block: 1 MiB blocks at C = 512.
+pub(crate) const BLOCK_CELLS: usize = 1024;
+/// `CellRecord::feature_slot` of a cell without features.
+pub(crate) const NO_FEATURE: u32 = u32::MAX;
+
+/// What the map knows of one observed cell.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CellRecord {
+    /// The cell.
+    pub cell: Cell,
+    /// Index of its running-mean feature in the arena, or `u32::MAX` when it has none yet.
+    pub feature_slot: u32,
+    /// Feature samples (depth pixels) averaged into the feature.
+    pub feature_count: u32,
+    /// Points seen between the floor margin and the robot's height.
+    pub obstacle_points: u32,
+    /// Points seen at floor height.
+    pub floor_points: u32,
+    /// Frames in which a ray to the floor passed over the cell.
+    pub free_passes: u32,
+    /// Lowest point seen, metres above the floor (`+inf` when only rays passed over it).
+    pub min_z_m: f32,
+    /// Highest point seen, metres above the floor (`-inf` when only rays passed over it).
+    pub max_z_m: f32,
+}
+
+impl CellRecord {
+    pub(crate) fn new(cell: Cell) -> Self {
+        Self {
+            cell,
+            feature_slot: NO_FEATURE,
+            feature_count: 0,
+            obstacle_points: 0,
+            floor_points: 0,
+            free_passes: 0,
+            min_z_m: f32::INFINITY,
+            max_z_m: f32::NEG_INFINITY,
+        }
+    }
+
+    /// The cell's state: obstacle once it has `min_obstacle_points` obstacle points (obstacle
+    /// evidence wins), free when floor was seen in it or a ray passed over it to the floor.
+    pub fn occupancy(&self, min_obstacle_points: u32) -> Occupancy {
+        if self.obstacle_points >= min_obstacle_points {
+            Occupancy::Obstacle
+        } else if self.floor_points > 0 || self.free_passes > 0 {
+            Occupancy::Free
+        } else {
+            Occupancy::Unknown
+        }
+    }
+}
+
+/// Fixed-size blocks of `BLOCK_CELLS` features of `dim` f16 values each.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct FeatureArena {
+    pub(crate) dim: usize,
+    pub(crate) blocks: Vec<Vec<f16>>,
+    pub(crate) len: usize,
+    /// Record index of each slot's cell.
+    pub(crate) owner: Vec<u32>,
+}
+
+impl FeatureArena {
+    fn new(dim: usize) -> Self {
+        Self { dim, blocks: Vec::new(), len: 0, owner: Vec::new() }
+    }
+
+    fn push(&mut self, record: u32) -> u32 {
+        let slot = self.len;
+        if slot / BLOCK_CELLS >= self.blocks.len() {
+            // Exactly one block: no doubling of capacity.
+            let mut block = Vec::new();
+            block.reserve_exact(BLOCK_CELLS * self.dim);
+            self.blocks.push(block);
+        }
+        if let Some(block) = self.blocks.last_mut() {
+            block.resize(block.len() + self.dim, f16::ZERO);
+        }
+        self.owner.push(record);
+        self.len += 1;
+        slot as u32
+    }
+
+    pub(crate) fn row(&self, slot: u32) -> &[f16] {
+        let s = slot as usize;
+        let start = (s % BLOCK_CELLS) * self.dim;
+        &self.blocks[s / BLOCK_CELLS][start..start + self.dim]
+    }
+
+    pub(crate) fn row_mut(&mut self, slot: u32) -> &mut [f16] {
+        let s = slot as usize;
+        let start = (s % BLOCK_CELLS) * self.dim;
+        &mut self.blocks[s / BLOCK_CELLS][start..start + self.dim]
+    }
+
+    fn bytes(&self) -> usize {
+        self.blocks.iter().map(|b| b.capacity() * std::mem::size_of::<f16>()).sum::<usize>()
+            + self.blocks.capacity() * std::mem::size_of::<Vec<f16>>()
+            + self.owner.capacity() * std::mem::size_of::<u32>()
+    }
+}
+
+/// Where the map's memory goes, computed from the allocated capacities of its structures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MemoryReport {
+    /// Observed cells (any evidence).
+    pub observed_cells: usize,
+    /// Cells holding a feature.
+    pub feature_cells: usize,
+    /// Bytes of the feature arena (blocks + slot owners).
+    pub feature_bytes: usize,
+    /// Bytes of the cell records.
+    pub record_bytes: usize,
+    /// Bytes of the hash index (buckets and control bytes, as hashbrown lays them out).
+    pub index_bytes: usize,
+    /// All of the above.
+    pub total_bytes: usize,
+}
+
+impl MemoryReport {
+    /// Total bytes per cell holding a feature (the figure to compare with C x 2 bytes).
+    pub fn bytes_per_feature_cell(&self) -> f64 {
+        self.total_bytes as f64 / self.feature_cells.max(1) as f64
+    }
+}
+
+/// The visual-language map.
+#[derive(Debug, Clone)]
+pub struct VlMap {
+    pub(crate) config: MapperConfig,
+    pub(crate) frame: MapFrame,
+    pub(crate) index: HashMap<Cell, u32>,
+    pub(crate) records: Vec<CellRecord>,
+    pub(crate) arena: FeatureArena,
+    /// Inclusive bounds of the observed cells.
+    pub(crate) bounds: Option<(Cell, Cell)>,
+    /// Per-frame working memory, reused across frames; not part of the map's contents.
+    pub(crate) scratch: crate::project::Scratch,
+}
+
+impl PartialEq for VlMap {
+    /// Same config, frame, cells (in the same order) and feature bits; the index follows from those.
+    fn eq(&self, other: &Self) -> bool {
+        self.config == other.config
+            && self.frame == other.frame
+            && self.records == other.records
+            && self.bounds == other.bounds
+            && self.arena.len == other.arena.len
+            && self.arena.owner == other.arena.owner
+            && (0..self.arena.len as u32).all(|s| {
+                self.arena.row(s).iter().map(|v| v.to_bits()).eq(other
+                    .arena
+                    .row(s)
+                    .iter()
+                    .map(|v| v.to_bits()))
+            })
+    }
+}
+
+impl VlMap {
+    /// An empty map.
+    pub fn new(config: MapperConfig) -> Result<Self, MapError> {
+        config.validate()?;
+        let frame = config.map_frame()?;
+        let dim = config.feature_dim;
+        Ok(Self {
+            config,
+            frame,
+            index: HashMap::new(),
+            records: Vec::new(),
+            arena: FeatureArena::new(dim),
+            bounds: None,
+            scratch: Default::default(),
+        })
+    }
+
+    /// The settings the map was made with.
+    pub fn config(&self) -> &MapperConfig {
+        &self.config
+    }
+
+    /// How cells relate to the odometry frame.
+    pub fn frame(&self) -> MapFrame {
+        self.frame
+    }
+
+    /// Feature channels C.
+    pub fn feature_dim(&self) -> usize {
+        self.arena.dim
+    }
+
+    /// Observed cells.
+    pub fn observed_cells(&self) -> usize {
+        self.records.len()
+    }
+
+    /// Cells holding a feature.
+    pub fn feature_cells(&self) -> usize {
+        self.arena.len
+    }
+
+    /// Inclusive (top-left, bottom-right) bounds of the observed cells, `None` for an empty map.
+    pub fn bounds(&self) -> Option<(Cell, Cell)> {
+        self.bounds
+    }
+
+    /// What the map holds for a cell, `None` when it was never observed.
+    pub fn record(&self, cell: Cell) -> Option<&CellRecord> {
+        self.index.get(&cell).and_then(|&i| self.records.get(i as usize))
+    }
+
+    /// All observed cells in the order they were first observed.
+    pub fn records(&self) -> &[CellRecord] {
+        &self.records
+    }
+
+    /// The running-mean feature of a cell (f32 copy), `None` when it has none.
+    pub fn feature(&self, cell: Cell) -> Option<Vec<f32>> {
+        let rec = self.record(cell)?;
+        if rec.feature_slot == NO_FEATURE {
+            return None;
+        }
+        let mut out = vec![0.0f32; self.arena.dim];
+        self.arena.row(rec.feature_slot).convert_to_f32_slice(&mut out);
+        Some(out)
+    }
+
+    /// The occupancy state of a cell (`Unknown` when never observed).
+    pub fn occupancy(&self, cell: Cell) -> Occupancy {
+        self.record(cell).map_or(Occupancy::Unknown, |r| r.occupancy(self.config.min_obstacle_points))
+    }
+
+    /// The record index of `cell`, inserting an empty record when it is new.
+    pub(crate) fn record_index_or_insert(&mut self, cell: Cell) -> u32 {
+        if let Some(&i) = self.index.get(&cell) {
+            return i;
+        }
+        let i = self.records.len() as u32;
+        self.records.push(CellRecord::new(cell));
+        self.index.insert(cell, i);
+        self.bounds = Some(match self.bounds {
+            None => (cell, cell),
+            Some((lo, hi)) => (
+                Cell { col: lo.col.min(cell.col), row: lo.row.min(cell.row) },
+                Cell { col: hi.col.max(cell.col), row: hi.row.max(cell.row) },
+            ),
+        });
+        i
+    }
+
+    /// The feature slot of record `i`, allocating one when it has none.
+    pub(crate) fn feature_slot_or_insert(&mut self, i: u32) -> u32 {
+        let slot = self.records[i as usize].feature_slot;
+        if slot != NO_FEATURE {
+            return slot;
+        }
+        let slot = self.arena.push(i);
+        self.records[i as usize].feature_slot = slot;
+        slot
+    }
+
+    /// Averages `k` samples whose f32 sum is `sum` into record `i`'s feature: exactly the rule
+    /// "first sample stored, then the mean over n + 1" applied sample by sample, because
+    /// mean_{n+k} = mean_n + (sum - k mean_n) / (n + k). `scratch` is a C-long buffer.
+    pub(crate) fn add_feature_sum(&mut self, i: u32, sum: &[f32], k: u32, scratch: &mut [f32]) {
+        if k == 0 {
+            return;
+        }
+        let slot = self.feature_slot_or_insert(i);
+        let rec = &mut self.records[i as usize];
+        let n = rec.feature_count;
+        let total = n.saturating_add(k);
+        rec.feature_count = total;
+        let row = self.arena.row_mut(slot);
+        if n == 0 {
+            let inv = 1.0 / k as f32;
+            for (s, &v) in scratch.iter_mut().zip(sum) {
+                *s = v * inv;
+            }
+        } else {
+            row.convert_to_f32_slice(scratch);
+            let kf = k as f32;
+            let inv = 1.0 / total as f32;
+            for (m, &v) in scratch.iter_mut().zip(sum) {
+                *m += (v - kf * *m) * inv;
+            }
+        }
+        row.convert_from_f32_slice(scratch);
+    }
+
+    /// The memory the map holds, from the capacities of its allocations.
+    pub fn memory(&self) -> MemoryReport {
+        let feature_bytes = self.arena.bytes();
+        let record_bytes = self.records.capacity() * std::mem::size_of::<CellRecord>();
+        // hashbrown: buckets = next power of two >= capacity * 8 / 7; one entry plus one control
+        // byte per bucket, plus a group of control bytes.
+        let cap = self.index.capacity();
+        let buckets = if cap == 0 { 0 } else { (cap * 8 / 7).next_power_of_two() };
+        let index_bytes = buckets * (std::mem::size_of::<(Cell, u32)>() + 1) + if cap == 0 { 0 } else { 16 };
+        MemoryReport {
+            observed_cells: self.records.len(),
+            feature_cells: self.arena.len,
+            feature_bytes,
+            record_bytes,
+            index_bytes,
+            total_bytes: feature_bytes + record_bytes + index_bytes,
+        }
+    }
+
+    /// The occupancy layer over the observed bounds (an empty 0 x 0 window for an empty map).
+    pub fn occupancy_grid(&self) -> OccupancyGrid {
+        let Some((lo, hi)) = self.bounds else {
+            return OccupancyGrid::filled(self.frame, Cell { col: 0, row: 0 }, 0, 0, Occupancy::Unknown);
+        };
+        let width = (hi.col - lo.col + 1) as u32;
+        let height = (hi.row - lo.row + 1) as u32;
+        let mut grid = OccupancyGrid::filled(self.frame, lo, width, height, Occupancy::Unknown);
+        let min_pts = self.config.min_obstacle_points;
+        for rec in &self.records {
+            if let Some(v) = grid.get_mut(rec.cell) {
+                *v = rec.occupancy(min_pts);
+            }
+        }
+        grid
+    }
+
+    /// Inserts a feature for a cell directly, as if `count` samples of value `feature` had been
+    /// fused; for building maps by hand (tests, benches, tools).
+    pub fn set_feature(&mut self, cell: Cell, feature: &[f32], count: u32) -> Result<(), MapError> {
+        if feature.len() != self.arena.dim {
+            return Err(MapError::FeatureMismatch(format!(
+                "feature has {} values, the map holds {}",
+                feature.len(),
+                self.arena.dim
+            )));
+        }
+        if count == 0 || feature.iter().any(|v| !v.is_finite()) {
+            return Err(MapError::FeatureMismatch("need a finite feature and count >= 1".into()));
+        }
+        let i = self.record_index_or_insert(cell);
+        let slot = self.feature_slot_or_insert(i);
+        self.records[i as usize].feature_count = count;
+        self.arena.row_mut(slot).convert_from_f32_slice(feature);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_per_feature_cell_is_within_budget_at_c512() {
+        let config = MapperConfig::default();
+        let c = config.feature_dim;
+        let mut map = VlMap::new(config).unwrap();
+        let feat = vec![0.1f32; c];
+        // A 20 m x 20 m map: 400 x 400 cells.
+        for row in 0..400 {
+            for col in 0..400 {
+                map.set_feature(Cell { col, row }, &feat, 1).unwrap();
+            }
+        }
+        let m = map.memory();
+        assert_eq!(m.feature_cells, 160_000);
+        let per_cell = m.bytes_per_feature_cell();
+        assert!(per_cell <= 1.25 * (c * 2) as f64, "{per_cell} bytes per cell, report {m:?}");
+        assert!(per_cell >= (c * 2) as f64);
+    }
+
+    #[test]
+    fn memory_grows_with_observed_cells_not_bounds() {
+        let mut map = VlMap::new(MapperConfig::default()).unwrap();
+        let feat = vec![0.0f32; 512];
+        map.set_feature(Cell { col: -5000, row: -5000 }, &feat, 1).unwrap();
+        map.set_feature(Cell { col: 5000, row: 5000 }, &feat, 1).unwrap();
+        // Two cells 500 m apart: one arena block, not 10^8 cells.
+        assert!(map.memory().total_bytes < 2 * BLOCK_CELLS * 512 * 2);
+        assert_eq!(map.bounds(), Some((Cell { col: -5000, row: -5000 }, Cell { col: 5000, row: 5000 })));
+        assert_eq!(map.observed_cells(), 2);
+    }
+}

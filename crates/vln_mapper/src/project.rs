@@ -1,0 +1,518 @@
+//! Projection of depth frames into the map: geometry and occupancy at frame rate
+//! (`VlMap::integrate_depth`), and feature fusion whenever the encoder has finished a frame
+//! (`VlMap::fuse_features`, with the depth and pose of the frame the encoder saw).
+//!
+//! Both work in three steps so that a failing frame changes nothing: project every pixel into
+//! per-frame scratch (validating as they go), accumulate into a dense window around the frame's
+//! points, then merge the touched window cells into the sparse map.
+
+use nalgebra::{Rotation3, Vector3};
+use serde::Serialize;
+use tracing::trace;
+use vln_core::Cell;
+
+use crate::frame::{DepthFrame, DepthImage, FeatureImage};
+use crate::map::VlMap;
+use crate::MapError;
+
+/// Most cells one frame's window may span (a 3.5 m frame spans ~30,000).
+const MAX_WINDOW_CELLS: u64 = 1 << 24;
+/// Encoder pixels transposed from CHW at a time (a `TILE x C` f32 tile stays in L1/L2).
+const TILE: usize = 32;
+
+/// What became of a depth frame's pixels in the geometry update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct GeometryStats {
+    /// Pixels in the frame.
+    pub pixels: usize,
+    /// Pixels with zero, NaN, infinite or negative depth.
+    pub invalid_pixels: usize,
+    /// Pixels nearer than `min_depth_m` or farther than `max_depth_m`.
+    pub out_of_range: usize,
+    /// Points above the ceiling, dropped.
+    pub above_ceiling: usize,
+    /// Floor points.
+    pub floor_points: usize,
+    /// Obstacle points (floor margin .. robot height).
+    pub obstacle_points: usize,
+    /// Points above the robot but below the ceiling (heights recorded, no occupancy).
+    pub high_points: usize,
+    /// Cells of the map this frame touched (points or rays).
+    pub cells_touched: usize,
+    /// Cells observed for the first time.
+    pub new_cells: usize,
+}
+
+/// What a feature fusion did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FeatureStats {
+    /// Depth pixels whose encoder feature was averaged into a cell.
+    pub samples: usize,
+    /// Cells whose feature changed.
+    pub cells_updated: usize,
+    /// Cells that got their first feature.
+    pub new_feature_cells: usize,
+}
+
+const INVALID: u8 = 0;
+const OUT_OF_RANGE: u8 = 1;
+const ABOVE_CEILING: u8 = 2;
+const FLOOR: u8 = 3;
+const OBSTACLE: u8 = 4;
+const HIGH: u8 = 5;
+
+/// One projected pixel.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PointRec {
+    col: i32,
+    row: i32,
+    z_m: f32,
+    class: u8,
+}
+
+/// Per-frame working memory, kept in the map so frames do not allocate.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Scratch {
+    points: Vec<PointRec>,
+    floor: Vec<u32>,
+    obstacle: Vec<u32>,
+    min_z: Vec<f32>,
+    max_z: Vec<f32>,
+    flags: Vec<u8>,
+    touched_of: Vec<u32>,
+    touched_cells: Vec<Cell>,
+    touched_counts: Vec<u32>,
+    pairs: Vec<(u32, u32, u32)>,
+    acc: Vec<f32>,
+    tile: Vec<f32>,
+    mean: Vec<f32>,
+    group: Vec<(u32, u32)>,
+}
+
+/// A dense rectangle of cells around a frame's points.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    lo: Cell,
+    width: usize,
+    height: usize,
+}
+
+impl Window {
+    fn index(&self, col: i32, row: i32) -> usize {
+        (row - self.lo.row) as usize * self.width + (col - self.lo.col) as usize
+    }
+    fn cell(&self, i: usize) -> Cell {
+        Cell { col: self.lo.col + (i % self.width) as i32, row: self.lo.row + (i / self.width) as i32 }
+    }
+    fn len(&self) -> usize {
+        self.width * self.height
+    }
+}
+
+/// Result of projecting a frame: where the camera is and the bounding box of the kept points.
+struct Projection {
+    camera_cell: Cell,
+    bbox: Option<(Cell, Cell)>,
+    stats: GeometryStats,
+}
+
+impl VlMap {
+    /// Projects every pixel of `frame` into `self.scratch.points`; no change to the map.
+    fn project(&mut self, frame: &DepthFrame<'_>) -> Result<Projection, MapError> {
+        frame.validate()?;
+        let cfg = &self.config;
+        let k = frame.intrinsics;
+        let pose = frame.odom_from_base;
+        // odom_from_camera = yaw rotation of the base, then the mount.
+        let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), pose.yaw_rad);
+        let rot = yaw * frame.base_from_camera.rotation.to_rotation_matrix();
+        let t = yaw * frame.base_from_camera.translation.vector + Vector3::new(pose.x_m, pose.y_m, 0.0);
+        // Point = t + z * (a + u b + v c): the pinhole ray, rotated once per frame, not per pixel.
+        let a = rot * Vector3::new(-k.cx / k.fx, -k.cy / k.fy, 1.0);
+        let b = rot * Vector3::new(1.0 / k.fx, 0.0, 0.0);
+        let c = rot * Vector3::new(0.0, 1.0 / k.fy, 0.0);
+        let res = self.frame.resolution_m;
+        let inv_res = 1.0 / res;
+        let [ox, oy] = self.frame.map_from_odom([0.0, 0.0]);
+        let camera_cell = self.frame.cell_of([t.x, t.y]);
+        let (w, h) = (k.width as usize, k.height as usize);
+        let (min_d, max_d) = (cfg.min_depth_m, cfg.max_depth_m);
+        let (floor_m, robot_m, ceil_m) = (cfg.floor_margin_m, cfg.robot_height_m, cfg.ceiling_m);
+        let scale = cfg.depth_u16_scale_m;
+
+        let points = &mut self.scratch.points;
+        points.clear();
+        points.resize(w * h, PointRec::default());
+        let mut stats = GeometryStats { pixels: w * h, ..GeometryStats::default() };
+        let (mut lo_c, mut lo_r, mut hi_c, mut hi_r) = (i32::MAX, i32::MAX, i32::MIN, i32::MIN);
+        for v in 0..h {
+            let vf = v as f64;
+            let row_dir = a + c * vf;
+            for u in 0..w {
+                let idx = v * w + u;
+                let z = match frame.depth {
+                    DepthImage::U16(d) => {
+                        let raw = d[idx];
+                        if raw == 0 {
+                            f64::NAN
+                        } else {
+                            f64::from(raw) * scale
+                        }
+                    }
+                    DepthImage::F32M(d) => f64::from(d[idx]),
+                };
+                let rec = &mut points[idx];
+                if !(z.is_finite() && z > 0.0) {
+                    rec.class = INVALID;
+                    stats.invalid_pixels += 1;
+                    continue;
+                }
+                if z < min_d || z > max_d {
+                    rec.class = OUT_OF_RANGE;
+                    stats.out_of_range += 1;
+                    continue;
+                }
+                let dir = row_dir + b * u as f64;
+                let pz = t.z + z * dir.z;
+                if pz > ceil_m {
+                    rec.class = ABOVE_CEILING;
+                    stats.above_ceiling += 1;
+                    continue;
+                }
+                let px = t.x + z * dir.x;
+                let py = t.y + z * dir.y;
+                let col = ((ox + px) * inv_res).floor() as i32;
+                let row = ((oy - py) * inv_res).floor() as i32;
+                rec.col = col;
+                rec.row = row;
+                rec.z_m = pz as f32;
+                rec.class = if pz <= floor_m {
+                    stats.floor_points += 1;
+                    FLOOR
+                } else if pz <= robot_m {
+                    stats.obstacle_points += 1;
+                    OBSTACLE
+                } else {
+                    stats.high_points += 1;
+                    HIGH
+                };
+                lo_c = lo_c.min(col);
+                lo_r = lo_r.min(row);
+                hi_c = hi_c.max(col);
+                hi_r = hi_r.max(row);
+            }
+        }
+        let total = stats.pixels;
+        if stats.invalid_pixels as f64 > cfg.max_invalid_depth_fraction * total as f64 {
+            return Err(MapError::InvalidDepth {
+                invalid: stats.invalid_pixels,
+                total,
+                allowed: cfg.max_invalid_depth_fraction,
+            });
+        }
+        let bbox = (lo_c <= hi_c).then_some((Cell { col: lo_c, row: lo_r }, Cell { col: hi_c, row: hi_r }));
+        Ok(Projection { camera_cell, bbox, stats })
+    }
+
+    /// Updates geometry and occupancy from one depth frame: floor points make their cells free,
+    /// points between the floor margin and the robot's height are obstacle evidence, rays that
+    /// reach the floor free the cells they pass over, points above the ceiling are dropped.
+    /// On error the map is unchanged.
+    pub fn integrate_depth(&mut self, frame: &DepthFrame<'_>) -> Result<GeometryStats, MapError> {
+        let proj = self.project(frame)?;
+        let mut stats = proj.stats;
+        let Some((lo, hi)) = proj.bbox else {
+            return Ok(stats);
+        };
+        let cam = proj.camera_cell;
+        let lo = Cell { col: lo.col.min(cam.col), row: lo.row.min(cam.row) };
+        let hi = Cell { col: hi.col.max(cam.col), row: hi.row.max(cam.row) };
+        let win = window(lo, hi)?;
+
+        let s = &mut self.scratch;
+        let n = win.len();
+        reset(&mut s.floor, n, 0);
+        reset(&mut s.obstacle, n, 0);
+        reset(&mut s.min_z, n, f32::INFINITY);
+        reset(&mut s.max_z, n, f32::NEG_INFINITY);
+        reset(&mut s.flags, n, 0);
+        for p in &s.points {
+            if p.class < FLOOR {
+                continue;
+            }
+            let i = win.index(p.col, p.row);
+            match p.class {
+                FLOOR => s.floor[i] += 1,
+                OBSTACLE => s.obstacle[i] += 1,
+                _ => {}
+            }
+            s.min_z[i] = s.min_z[i].min(p.z_m);
+            s.max_z[i] = s.max_z[i].max(p.z_m);
+        }
+        // Rays to the floor: trace once per distinct floor cell, from the camera's cell.
+        let (c0, r0) = (cam.col - win.lo.col, cam.row - win.lo.row);
+        for i in 0..n {
+            if s.floor[i] == 0 {
+                continue;
+            }
+            let end = win.cell(i);
+            trace_line(c0, r0, end.col - win.lo.col, end.row - win.lo.row, |c, r| {
+                s.flags[r as usize * win.width + c as usize] = 1;
+            });
+        }
+        // Merge into the map.
+        let before = self.records.len();
+        for i in 0..n {
+            let s = &self.scratch;
+            let seen = s.min_z[i] <= s.max_z[i];
+            if !seen && s.flags[i] == 0 {
+                continue;
+            }
+            let (floor, obstacle, flag, min_z, max_z) =
+                (s.floor[i], s.obstacle[i], s.flags[i], s.min_z[i], s.max_z[i]);
+            let r = self.record_index_or_insert(win.cell(i)) as usize;
+            let rec = &mut self.records[r];
+            rec.floor_points = rec.floor_points.saturating_add(floor);
+            rec.obstacle_points = rec.obstacle_points.saturating_add(obstacle);
+            rec.free_passes = rec.free_passes.saturating_add(u32::from(flag));
+            rec.min_z_m = rec.min_z_m.min(min_z);
+            rec.max_z_m = rec.max_z_m.max(max_z);
+            stats.cells_touched += 1;
+        }
+        stats.new_cells = self.records.len() - before;
+        trace!(
+            stamp_ns = frame.stamp.nanos,
+            floor = stats.floor_points,
+            obstacle = stats.obstacle_points,
+            invalid = stats.invalid_pixels,
+            cells = stats.cells_touched,
+            new_cells = stats.new_cells,
+            "depth integrated"
+        );
+        Ok(stats)
+    }
+
+    /// Fuses an encoder feature image into the cells its frame's depth pixels project to: each
+    /// depth pixel takes the feature of the encoder pixel covering it, and each cell's running mean
+    /// takes every such sample. `frame` is the depth frame (and pose) the encoder saw. Points that
+    /// are invalid, out of range or above the ceiling carry no feature. On error the map is unchanged.
+    pub fn fuse_features(
+        &mut self,
+        frame: &DepthFrame<'_>,
+        features: &FeatureImage<'_>,
+    ) -> Result<FeatureStats, MapError> {
+        features.validate(self.arena.dim)?;
+        let (dw, dh) = (frame.intrinsics.width as usize, frame.intrinsics.height as usize);
+        let (fw, fh) = (features.width, features.height);
+        // Same field of view: the aspect ratios must agree (to 5 %).
+        let aspect_depth = dw as f64 / dh.max(1) as f64;
+        let aspect_feat = fw as f64 / fh as f64;
+        if (aspect_depth / aspect_feat - 1.0).abs() > 0.05 {
+            return Err(MapError::FeatureMismatch(format!(
+                "feature image {fw}x{fh} does not have the aspect of the depth image {dw}x{dh}"
+            )));
+        }
+        let proj = self.project(frame)?;
+        let Some((lo, hi)) = proj.bbox else {
+            return Ok(FeatureStats::default());
+        };
+        let win = window(lo, hi)?;
+        let dim = self.arena.dim;
+        let s = &mut self.scratch;
+        reset(&mut s.touched_of, win.len(), u32::MAX);
+        s.touched_cells.clear();
+        s.touched_counts.clear();
+        s.pairs.clear();
+
+        // Depth pixel u lies in encoder column floor((u + 0.5) w / W): the encoder pixel covering
+        // the depth pixel's centre. Both maps are monotone, so each encoder pixel covers a range.
+        let col_start = coverage_starts(dw, fw);
+        let row_start = coverage_starts(dh, fh);
+        let mut samples = 0usize;
+        for ey in 0..fh {
+            for ex in 0..fw {
+                s.group.clear();
+                for v in row_start[ey]..row_start[ey + 1] {
+                    for u in col_start[ex]..col_start[ex + 1] {
+                        let p = s.points[v * dw + u];
+                        if p.class < FLOOR {
+                            continue;
+                        }
+                        let wi = win.index(p.col, p.row);
+                        let mut t = s.touched_of[wi];
+                        if t == u32::MAX {
+                            t = s.touched_cells.len() as u32;
+                            s.touched_of[wi] = t;
+                            s.touched_cells.push(Cell { col: p.col, row: p.row });
+                            s.touched_counts.push(0);
+                        }
+                        match s.group.iter_mut().find(|g| g.0 == t) {
+                            Some(g) => g.1 += 1,
+                            None => s.group.push((t, 1)),
+                        }
+                    }
+                }
+                let e = (ey * fw + ex) as u32;
+                for &(t, n) in &s.group {
+                    s.pairs.push((e, t, n));
+                    s.touched_counts[t as usize] += n;
+                    samples += n as usize;
+                }
+            }
+        }
+
+        // Sum the samples per cell in f32: transpose CHW tiles of TILE encoder pixels to
+        // pixel-major, then add each pixel's C-vector, times its sample count, to its cell.
+        let n_pixels = fw * fh;
+        let touched = s.touched_cells.len();
+        reset(&mut s.acc, touched * dim, 0.0);
+        reset(&mut s.tile, TILE * dim, 0.0);
+        let data = features.data;
+        let mut p = 0;
+        while p < s.pairs.len() {
+            let e0 = s.pairs[p].0 as usize / TILE * TILE;
+            let e1 = (e0 + TILE).min(n_pixels);
+            let span = e1 - e0;
+            for ch in 0..dim {
+                let src = &data[ch * n_pixels + e0..ch * n_pixels + e1];
+                for (j, &x) in src.iter().enumerate() {
+                    s.tile[j * dim + ch] = x;
+                }
+            }
+            while p < s.pairs.len() && (s.pairs[p].0 as usize) < e1 {
+                let (e, t, n) = s.pairs[p];
+                let j = e as usize - e0;
+                debug_assert!(j < span);
+                let src = &s.tile[j * dim..(j + 1) * dim];
+                let dst = &mut s.acc[t as usize * dim..(t as usize + 1) * dim];
+                if n == 1 {
+                    for (d, &x) in dst.iter_mut().zip(src) {
+                        *d += x;
+                    }
+                } else {
+                    let nf = n as f32;
+                    for (d, &x) in dst.iter_mut().zip(src) {
+                        *d += nf * x;
+                    }
+                }
+                p += 1;
+            }
+        }
+
+        // Merge: one running-mean update per cell.
+        let before = self.arena.len;
+        let mut acc = std::mem::take(&mut self.scratch.acc);
+        let mut mean = std::mem::take(&mut self.scratch.mean);
+        reset(&mut mean, dim, 0.0);
+        let cells = std::mem::take(&mut self.scratch.touched_cells);
+        let counts = std::mem::take(&mut self.scratch.touched_counts);
+        for (t, (&cell, &n)) in cells.iter().zip(&counts).enumerate() {
+            let r = self.record_index_or_insert(cell);
+            self.add_feature_sum(r, &acc[t * dim..(t + 1) * dim], n, &mut mean);
+        }
+        let stats =
+            FeatureStats { samples, cells_updated: cells.len(), new_feature_cells: self.arena.len - before };
+        acc.clear();
+        self.scratch.acc = acc;
+        self.scratch.mean = mean;
+        self.scratch.touched_cells = cells;
+        self.scratch.touched_counts = counts;
+        trace!(stamp_ns = frame.stamp.nanos, samples, cells = stats.cells_updated, "features fused");
+        Ok(stats)
+    }
+}
+
+/// `starts[i]..starts[i + 1]` are the source pixels (of `src` in all) whose centre lies in
+/// destination pixel `i` (of `dst`); `starts` has `dst + 1` entries.
+fn coverage_starts(src: usize, dst: usize) -> Vec<usize> {
+    let mut starts = vec![src; dst + 1];
+    let mut next = 0usize;
+    for s in 0..src {
+        let d = (((s as f64 + 0.5) * dst as f64 / src as f64).floor() as usize).min(dst - 1);
+        while next <= d {
+            starts[next] = s;
+            next += 1;
+        }
+    }
+    // Destination pixels no source centre falls in get an empty range.
+    for item in starts.iter_mut().skip(next) {
+        *item = src;
+    }
+    starts
+}
+
+fn window(lo: Cell, hi: Cell) -> Result<Window, MapError> {
+    let width = i64::from(hi.col) - i64::from(lo.col) + 1;
+    let height = i64::from(hi.row) - i64::from(lo.row) + 1;
+    let cells = (width as u64).saturating_mul(height as u64);
+    if cells > MAX_WINDOW_CELLS {
+        return Err(MapError::FrameTooLarge { cells, limit: MAX_WINDOW_CELLS });
+    }
+    Ok(Window { lo, width: width as usize, height: height as usize })
+}
+
+fn reset<T: Copy>(v: &mut Vec<T>, n: usize, value: T) {
+    v.clear();
+    v.resize(n, value);
+}
+
+/// Visits the cells of the digital straight line from (c0, r0) to (c1, r1), both included
+/// (Bresenham's all-octant form).
+fn trace_line(c0: i32, r0: i32, c1: i32, r1: i32, mut visit: impl FnMut(i32, i32)) {
+    let dc = (c1 - c0).abs();
+    let dr = -(r1 - r0).abs();
+    let sc = if c0 < c1 { 1 } else { -1 };
+    let sr = if r0 < r1 { 1 } else { -1 };
+    let (mut c, mut r, mut err) = (c0, r0, dc + dr);
+    loop {
+        visit(c, r);
+        if c == c1 && r == r1 {
+            break;
+        }
+        let e2 = 2 * err;
+        if e2 >= dr {
+            err += dr;
+            c += sc;
+        }
+        if e2 <= dc {
+            err += dc;
+            r += sr;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn coverage_partitions_the_source() {
+        for (src, dst) in [(640, 320), (640, 160), (480, 120), (640, 520), (10, 10), (3, 7)] {
+            let starts = coverage_starts(src, dst);
+            assert_eq!(starts.len(), dst + 1);
+            assert_eq!(starts[dst], src);
+            for i in 0..dst {
+                assert!(starts[i] <= starts[i + 1]);
+                for s in starts[i]..starts[i + 1] {
+                    let d = ((s as f64 + 0.5) * dst as f64 / src as f64).floor() as usize;
+                    assert_eq!(d.min(dst - 1), i, "src {s} of {src} -> dst {i} of {dst}");
+                }
+            }
+        }
+        assert_eq!(coverage_starts(640, 320)[1], 2);
+    }
+
+    #[test]
+    fn line_visits_both_ends_and_is_connected() {
+        for (c1, r1) in [(5, 2), (-3, 7), (0, -4), (6, 6), (0, 0)] {
+            let mut cells = Vec::new();
+            trace_line(0, 0, c1, r1, |c, r| cells.push((c, r)));
+            assert_eq!(cells.first(), Some(&(0, 0)));
+            assert_eq!(cells.last(), Some(&(c1, r1)));
+            assert_eq!(cells.len() as i32, (c1.abs()).max(r1.abs()) + 1);
+            for w in cells.windows(2) {
+                assert!((w[0].0 - w[1].0).abs() <= 1 && (w[0].1 - w[1].1).abs() <= 1);
+            }
+        }
+    }
+}

@@ -1,0 +1,206 @@
+//! Save / load, label queries on hand-made maps, and bad inputs that must leave the map unchanged.
+
+mod common;
+
+use proptest::prelude::*;
+use rand::Rng;
+use vln_core::{CameraMount, Cell, Intrinsics, LabelScore, Pose2, Stamp};
+use vln_mapper::{
+    check_color_matches_depth, label_colour, DepthFrame, DepthImage, FeatureImage, MapError, MapperConfig,
+    PoseBuffer, VlMap, UNOBSERVED_COLOUR,
+};
+
+const DIM: usize = 8;
+
+fn built_map() -> VlMap {
+    let k = Intrinsics::D435_640X480.scaled_to(80, 60);
+    let mount = CameraMount::default();
+    let depth = common::render_floor_and_wall(&k, &mount, Some(2.0));
+    let mut map = VlMap::new(MapperConfig { feature_dim: DIM, ..MapperConfig::default() }).unwrap();
+    let mut rng = common::rng(3);
+    for pose in [Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.2, 0.4, 0.5), Pose2::new(-1.0, 0.0, 3.0)] {
+        let frame = DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, pose);
+        map.integrate_depth(&frame).unwrap();
+        let data: Vec<f32> = (0..DIM * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data })
+            .unwrap();
+    }
+    map
+}
+
+#[test]
+fn save_then_load_gives_an_identical_map() {
+    let map = built_map();
+    assert!(map.feature_cells() > 100);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("map.vlmap");
+    map.save(&path).unwrap();
+    let loaded = VlMap::load(&path).unwrap();
+    assert_eq!(loaded, map);
+    assert_eq!(loaded.occupancy_grid(), map.occupancy_grid());
+    for rec in map.records() {
+        assert_eq!(loaded.record(rec.cell), Some(rec));
+        assert_eq!(loaded.feature(rec.cell), map.feature(rec.cell));
+    }
+    let text: Vec<f32> = (0..3 * DIM).map(|i| (i as f32 * 0.37).sin()).collect();
+    assert_eq!(loaded.query(&text, 3).unwrap(), map.query(&text, 3).unwrap());
+    // A loaded map keeps growing like the original.
+    let mut a = map.clone();
+    let mut b = loaded;
+    let feat = vec![0.25f32; DIM];
+    a.set_feature(Cell { col: -40, row: 900 }, &feat, 2).unwrap();
+    b.set_feature(Cell { col: -40, row: 900 }, &feat, 2).unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn damaged_files_are_refused() {
+    let map = built_map();
+    let mut bytes = Vec::new();
+    map.write_to(&mut bytes).unwrap();
+    // Truncated.
+    let cut = &bytes[..bytes.len() - 7];
+    assert!(matches!(VlMap::read_from(&mut &cut[..]), Err(MapError::Io(_))));
+    // Trailing garbage.
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(matches!(VlMap::read_from(&mut &longer[..]), Err(MapError::BadFormat(_))));
+    // Wrong magic.
+    let mut bad = bytes.clone();
+    bad[0] = b'X';
+    assert!(matches!(VlMap::read_from(&mut &bad[..]), Err(MapError::BadFormat(_))));
+    assert_eq!(VlMap::read_from(&mut &bytes[..]).unwrap(), map);
+}
+
+#[test]
+fn query_picks_the_best_label_on_a_hand_made_map() {
+    let mut map = VlMap::new(MapperConfig { feature_dim: 4, ..MapperConfig::default() }).unwrap();
+    // Three labels along the first three axes; cells lean towards one of them.
+    let text = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+    let cells = [
+        (Cell { col: 10, row: 5 }, [0.9, 0.1, 0.0, 0.4], 0u16, 0.9f32),
+        (Cell { col: 12, row: 5 }, [0.2, 0.3, 0.1, 0.9], 1, 0.3),
+        (Cell { col: 10, row: 8 }, [-0.5, -0.6, -0.2, 0.0], 2, -0.2),
+    ];
+    for (cell, f, _, _) in &cells {
+        map.set_feature(*cell, f, 1).unwrap();
+    }
+    let grid = map.query(&text, 3).unwrap();
+    assert_eq!((grid.origin, grid.width, grid.height), (Cell { col: 10, row: 5 }, 3, 4));
+    for (cell, _, label, score) in &cells {
+        let got = grid.get(*cell).unwrap().unwrap();
+        assert_eq!(got.label, *label, "{cell:?}");
+        assert!((got.score - score).abs() < 1e-3, "{got:?}");
+    }
+    // Inside the bounds but never observed: no answer.
+    assert_eq!(grid.get(Cell { col: 11, row: 6 }), Some(&None));
+    assert_eq!(grid.data.iter().filter(|v| v.is_some()).count(), 3);
+    let image = vln_mapper::semantic_image(&grid);
+    assert_eq!(image.get(Cell { col: 12, row: 5 }), Some(&label_colour(1)));
+    assert_eq!(image.get(Cell { col: 11, row: 6 }), Some(&UNOBSERVED_COLOUR));
+    // Wrong sizes are refused.
+    assert!(matches!(map.query(&text[..11], 3), Err(MapError::QueryMismatch(_))));
+    assert!(matches!(map.query(&[], 0), Err(MapError::QueryMismatch(_))));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+    /// The matrix-product query agrees with a brute-force f64 argmax on random maps
+    /// (over more than one arena block and one query block).
+    #[test]
+    fn query_matches_brute_force(seed in 0u64..1000, labels in 1usize..24, cells in 1usize..2100) {
+        let dim = 16;
+        let mut rng = common::rng(seed);
+        let mut map = VlMap::new(MapperConfig { feature_dim: dim, ..MapperConfig::default() }).unwrap();
+        for i in 0..cells {
+            let f: Vec<f32> = (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            map.set_feature(Cell { col: (i % 50) as i32 - 20, row: (i / 50) as i32 }, &f, 1).unwrap();
+        }
+        let text: Vec<f32> = (0..labels * dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let grid = map.query(&text, labels).unwrap();
+        for rec in map.records() {
+            let f = map.feature(rec.cell).unwrap();
+            let scores: Vec<f64> = (0..labels)
+                .map(|l| (0..dim).map(|c| f64::from(f[c]) * f64::from(text[l * dim + c])).sum())
+                .collect();
+            let got: LabelScore = grid.get(rec.cell).unwrap().unwrap();
+            let best = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            // The chosen label is the best up to f32 rounding, and its score is right.
+            prop_assert!(scores[got.label as usize] >= best - 1e-4);
+            prop_assert!((f64::from(got.score) - scores[got.label as usize]).abs() < 1e-4);
+        }
+    }
+}
+
+#[test]
+fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
+    let mut map = built_map();
+    let reference = map.clone();
+    let k = Intrinsics::D435_640X480.scaled_to(80, 60);
+    let mount = CameraMount::default();
+    let good = common::render_floor_and_wall(&k, &mount, Some(2.0));
+    let feats_data = vec![0.1f32; DIM * 20 * 15];
+    let feats = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data };
+    let fr = |depth: &'static [f32], k: Intrinsics, pose: Pose2| {
+        DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(depth), k, &mount, pose)
+    };
+    let leak = |v: Vec<f32>| -> &'static [f32] { Box::leak(v.into_boxed_slice()) };
+    let good: &'static [f32] = leak(good);
+
+    // Depth buffer of the wrong size.
+    let short = leak(good[..good.len() - 1].to_vec());
+    let e = map.integrate_depth(&fr(short, k, Pose2::default())).unwrap_err();
+    assert!(matches!(e, MapError::DepthSizeMismatch(_)), "{e}");
+    // Intrinsics that describe no camera.
+    let mut bad_k = k;
+    bad_k.fy = f64::NAN;
+    let e = map.integrate_depth(&fr(good, bad_k, Pose2::default())).unwrap_err();
+    assert!(matches!(e, MapError::InvalidIntrinsics(_)), "{e}");
+    // All-NaN and all-zero depth.
+    let nan = leak(vec![f32::NAN; good.len()]);
+    let e = map.integrate_depth(&fr(nan, k, Pose2::default())).unwrap_err();
+    assert!(matches!(e, MapError::InvalidDepth { .. }), "{e}");
+    let zeros = vec![0u16; good.len()];
+    let zf = DepthFrame::with_mount(Stamp::default(), DepthImage::U16(&zeros), k, &mount, Pose2::default());
+    assert!(matches!(map.integrate_depth(&zf), Err(MapError::InvalidDepth { .. })));
+    assert!(matches!(map.fuse_features(&zf, &feats), Err(MapError::InvalidDepth { .. })));
+    // A pose with NaN in it.
+    let nan_pose = Pose2 { x_m: 0.0, y_m: f64::NAN, yaw_rad: 0.0 };
+    let e = map.integrate_depth(&fr(good, k, nan_pose)).unwrap_err();
+    assert!(matches!(e, MapError::InvalidPose { .. }), "{e}");
+    // Features: wrong channel count, wrong buffer, wrong aspect.
+    let f7 = FeatureImage { channels: DIM - 1, height: 15, width: 20, data: &feats_data[..(DIM - 1) * 300] };
+    let e = map.fuse_features(&fr(good, k, Pose2::default()), &f7).unwrap_err();
+    assert!(matches!(e, MapError::FeatureMismatch(_)), "{e}");
+    let short_f = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data[1..] };
+    assert!(matches!(
+        map.fuse_features(&fr(good, k, Pose2::default()), &short_f),
+        Err(MapError::FeatureMismatch(_))
+    ));
+    let square = FeatureImage { channels: DIM, height: 15, width: 15, data: &feats_data[..DIM * 225] };
+    assert!(matches!(
+        map.fuse_features(&fr(good, k, Pose2::default()), &square),
+        Err(MapError::FeatureMismatch(_))
+    ));
+    // Colour and depth of different sizes.
+    let e = check_color_matches_depth(640, 480, 80, 60).unwrap_err();
+    assert!(matches!(e, MapError::ImageDepthSizeMismatch { .. }));
+    assert!(check_color_matches_depth(80, 60, 80, 60).is_ok());
+    // No pose for the frame's stamp.
+    let poses = PoseBuffer::new(map.config().pose_buffer.clone());
+    assert!(matches!(poses.pose_at(Stamp::from_secs_f64(1.0)), Err(MapError::NoPoseForStamp { .. })));
+
+    assert_eq!(map, reference, "a failed frame changed the map");
+    // A partly invalid frame is fine: holes are dropped, the rest is used.
+    let mut holes = good.to_vec();
+    for (i, d) in holes.iter_mut().enumerate() {
+        if i % 3 == 0 {
+            *d = f32::NAN;
+        } else if i % 3 == 1 {
+            *d = 0.0;
+        }
+    }
+    let holes = leak(holes);
+    let stats = map.integrate_depth(&fr(holes, k, Pose2::default())).unwrap();
+    assert_eq!(stats.invalid_pixels, 2 * good.len() / 3);
+}
