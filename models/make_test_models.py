@@ -1,0 +1,473 @@
+#!/usr/bin/env python3
+"""Write the small ONNX test models of vln-ros and their reference outputs.
+
+The models have exactly the inputs and outputs of the model contract (DESIGN.md, models/README.md), so
+the Rust loading, checking and running code is tested on them as it would run on the real exported
+checkpoints. Everything is deterministic (fixed seeds): running this twice gives identical files.
+
+Usage: python3 models/make_test_models.py [--out models/generated] [--channels 32]
+
+Needs only the PyPI packages `onnx`, `numpy` and `onnxruntime` (the reference outputs are computed by
+Python onnxruntime on fixed inputs and written to reference.json).
+"""
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+OPSET = 17
+IR_VERSION = 8  # readable by every ONNX Runtime >= 1.14
+
+CONTEXT_LENGTH = 77
+SOT_ID = 49406
+EOT_ID = 49407
+PAD_ID = 0
+# The text encoder hashes token ids into this many table rows (a prime), which keeps the file small
+# for C = 512 while distinct words still get distinct, nearly orthogonal vectors.
+TEXT_TABLE_ROWS = 4099
+
+POLICY_DEPTH_HW = (32, 32)
+POLICY_LAYERS = 2
+POLICY_HIDDEN = 64
+NUM_ACTIONS = 4
+
+# Token ids of a few labels, from open_clip's tokenizer (the Rust tokenizer is checked against the
+# same ids in crates/vln_models/tests/data/clip_golden.json); used for the text encoder reference.
+REFERENCE_LABEL_IDS = {
+    "chair": [49406, 4269, 49407],
+    "green chair": [49406, 1901, 4269, 49407],
+    "box": [49406, 2063, 49407],
+    "counter": [49406, 7352, 49407],
+    "the red chair ahead": [49406, 518, 736, 4269, 3158, 49407],
+}
+
+
+def save(model, path):
+    model.ir_version = IR_VERSION
+    onnx.checker.check_model(model, full_check=True)
+    onnx.save(model, path)
+
+
+def l2_normalise_nodes(src, dst, axis, prefix):
+    """Nodes computing dst = src / max(||src||_2 over axis, eps)."""
+    return [
+        helper.make_node("ReduceL2", [src], [prefix + "_norm"], axes=[axis], keepdims=1),
+        helper.make_node("Max", [prefix + "_norm", prefix + "_eps"], [prefix + "_norm_safe"]),
+        helper.make_node("Div", [src, prefix + "_norm_safe"], [dst]),
+    ], [numpy_helper.from_array(np.array(1e-12, dtype=np.float32), prefix + "_eps")]
+
+
+def visual_encoder(channels, stride, seed, in_channels=3):
+    """image f32 [1,3,H,W] -> features f32 [1,C,H/stride,W/stride], L2-normalised per pixel.
+
+    A strided convolution (a patch embedding, as a ViT's first layer) then a per-pixel normalisation.
+    in_channels != 3 makes the wrong-contract model for the negative test.
+    """
+    rng = np.random.default_rng(seed)
+    weight = rng.normal(0.0, 1.0, size=(channels, in_channels, stride, stride)).astype(np.float32)
+    bias = rng.normal(0.0, 0.1, size=(channels,)).astype(np.float32)
+    norm_nodes, norm_inits = l2_normalise_nodes("conv", "features", 1, "l2")
+    nodes = [
+        helper.make_node("Conv", ["image", "W", "B"], ["conv"], kernel_shape=[stride, stride],
+                         strides=[stride, stride]),
+    ] + norm_nodes
+    graph = helper.make_graph(
+        nodes,
+        "visual_encoder",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, in_channels, "height", "width"])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT,
+                                       [1, channels, "feature_height", "feature_width"])],
+        [numpy_helper.from_array(weight, "W"), numpy_helper.from_array(bias, "B")] + norm_inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
+def text_encoder(channels, seed):
+    """token ids i64 [K,77] -> embeddings f32 [K,C], L2-normalised.
+
+    Each token id gets a fixed pseudo-random vector (row id mod TEXT_TABLE_ROWS of a table); padding,
+    start and end tokens are masked out; the vectors are summed and normalised. Phrases that share words
+    therefore have close embeddings ("green chair" ~ "chair"), unrelated words are nearly orthogonal.
+    """
+    rng = np.random.default_rng(seed)
+    table = rng.normal(0.0, 1.0, size=(TEXT_TABLE_ROWS, channels)).astype(np.float32)
+    norm_nodes, norm_inits = l2_normalise_nodes("summed", "embeddings", 1, "l2")
+    nodes = [
+        helper.make_node("Mod", ["token_ids", "rows"], ["row_ids"]),
+        helper.make_node("Gather", ["table", "row_ids"], ["vectors"], axis=0),  # [K,77,C]
+        helper.make_node("Equal", ["token_ids", "pad_id"], ["is_pad"]),
+        helper.make_node("Equal", ["token_ids", "sot_id"], ["is_sot"]),
+        helper.make_node("Equal", ["token_ids", "eot_id"], ["is_eot"]),
+        helper.make_node("Or", ["is_pad", "is_sot"], ["is_pad_or_sot"]),
+        helper.make_node("Or", ["is_pad_or_sot", "is_eot"], ["is_special"]),
+        helper.make_node("Not", ["is_special"], ["is_word"]),
+        helper.make_node("Cast", ["is_word"], ["word_mask"], to=TensorProto.FLOAT),  # [K,77]
+        helper.make_node("Unsqueeze", ["word_mask", "axis_last"], ["word_mask3"]),  # [K,77,1]
+        helper.make_node("Mul", ["vectors", "word_mask3"], ["masked"]),
+        helper.make_node("ReduceSum", ["masked", "axis_tokens"], ["summed"], keepdims=0),  # [K,C]
+    ] + norm_nodes
+    inits = [
+        numpy_helper.from_array(table, "table"),
+        numpy_helper.from_array(np.array(TEXT_TABLE_ROWS, dtype=np.int64), "rows"),
+        numpy_helper.from_array(np.array(PAD_ID, dtype=np.int64), "pad_id"),
+        numpy_helper.from_array(np.array(SOT_ID, dtype=np.int64), "sot_id"),
+        numpy_helper.from_array(np.array(EOT_ID, dtype=np.int64), "eot_id"),
+        numpy_helper.from_array(np.array([2], dtype=np.int64), "axis_last"),
+        numpy_helper.from_array(np.array([1], dtype=np.int64), "axis_tokens"),
+    ] + norm_inits
+    graph = helper.make_graph(
+        nodes,
+        "text_encoder",
+        [helper.make_tensor_value_info("token_ids", TensorProto.INT64, ["num_texts", CONTEXT_LENGTH])],
+        [helper.make_tensor_value_info("embeddings", TensorProto.FLOAT, ["num_texts", channels])],
+        inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
+def point_goal_policy(seed, goal_dims=3, num_actions=NUM_ACTIONS):
+    """A small recurrent policy with the DD-PPO contract.
+
+    Inputs: depth f32 [1,H,W,1] (metres clipped to 0..10, divided by 10), pointgoal f32 [1,3]
+    ([rho, cos(-phi), sin(-phi)]) or [1,2] ([rho, phi]), hidden_state f32 [1,L,D], prev_action i64
+    [1,1], mask f32 [1,1] (0 on an episode's first step). Outputs: logits f32 [1,4], hidden_state_out
+    f32 [1,L,D]. As in habitat-baselines, the hidden state and the previous action are multiplied by
+    the mask, and the previous action is embedded as (prev + 1) * mask.
+    """
+    rng = np.random.default_rng(seed)
+    height, width = POLICY_DEPTH_HW
+    state = POLICY_LAYERS * POLICY_HIDDEN
+    conv_w = rng.normal(0.0, 0.5, size=(8, 1, 4, 4)).astype(np.float32)
+    conv_b = rng.normal(0.0, 0.1, size=(8,)).astype(np.float32)
+    goal_w = rng.normal(0.0, 1.0, size=(goal_dims, 16)).astype(np.float32)
+    action_table = rng.normal(0.0, 1.0, size=(num_actions + 1, 8)).astype(np.float32)
+    x_w = rng.normal(0.0, 1.0 / np.sqrt(32), size=(32, state)).astype(np.float32)
+    h_w = rng.normal(0.0, 1.2 / np.sqrt(state), size=(state, state)).astype(np.float32)
+    h_b = rng.normal(0.0, 0.1, size=(state,)).astype(np.float32)
+    out_w = rng.normal(0.0, 1.0 / np.sqrt(state), size=(state, num_actions)).astype(np.float32)
+    out_b = rng.normal(0.0, 0.1, size=(num_actions,)).astype(np.float32)
+    nodes = [
+        # depth features
+        helper.make_node("Transpose", ["depth"], ["depth_nchw"], perm=[0, 3, 1, 2]),
+        helper.make_node("Conv", ["depth_nchw", "conv_w", "conv_b"], ["conv"], kernel_shape=[4, 4],
+                         strides=[4, 4]),
+        helper.make_node("Relu", ["conv"], ["conv_relu"]),
+        helper.make_node("GlobalAveragePool", ["conv_relu"], ["pooled"]),
+        helper.make_node("Flatten", ["pooled"], ["visual"], axis=1),  # [1,8]
+        # goal
+        helper.make_node("MatMul", ["pointgoal", "goal_w"], ["goal_features"]),  # [1,16]
+        # previous action, embedded as (prev + 1) * mask
+        helper.make_node("Cast", ["mask"], ["mask_i64"], to=TensorProto.INT64),
+        helper.make_node("Add", ["prev_action", "one_i64"], ["prev_plus_one"]),
+        helper.make_node("Mul", ["prev_plus_one", "mask_i64"], ["action_index"]),  # [1,1]
+        helper.make_node("Gather", ["action_table", "action_index"], ["action_embedded"], axis=0),
+        helper.make_node("Reshape", ["action_embedded", "shape_1_8"], ["action_features"]),  # [1,8]
+        # recurrent state, reset by the mask
+        helper.make_node("Reshape", ["mask", "shape_1_1_1"], ["mask3"]),
+        helper.make_node("Mul", ["hidden_state", "mask3"], ["hidden_masked"]),
+        helper.make_node("Reshape", ["hidden_masked", "shape_1_state"], ["hidden_flat"]),
+        helper.make_node("Concat", ["visual", "goal_features", "action_features"], ["x"], axis=1),
+        helper.make_node("MatMul", ["x", "x_w"], ["x_part"]),
+        helper.make_node("MatMul", ["hidden_flat", "h_w"], ["h_part"]),
+        helper.make_node("Add", ["x_part", "h_part"], ["pre_sum"]),
+        helper.make_node("Add", ["pre_sum", "h_b"], ["pre"]),
+        helper.make_node("Tanh", ["pre"], ["hidden_new_flat"]),
+        helper.make_node("Reshape", ["hidden_new_flat", "shape_state"], ["hidden_state_out"]),
+        helper.make_node("MatMul", ["hidden_new_flat", "out_w"], ["logits_pre"]),
+        helper.make_node("Add", ["logits_pre", "out_b"], ["logits"]),
+    ]
+    inits = [
+        numpy_helper.from_array(conv_w, "conv_w"),
+        numpy_helper.from_array(conv_b, "conv_b"),
+        numpy_helper.from_array(goal_w, "goal_w"),
+        numpy_helper.from_array(action_table, "action_table"),
+        numpy_helper.from_array(x_w, "x_w"),
+        numpy_helper.from_array(h_w, "h_w"),
+        numpy_helper.from_array(h_b, "h_b"),
+        numpy_helper.from_array(out_w, "out_w"),
+        numpy_helper.from_array(out_b, "out_b"),
+        numpy_helper.from_array(np.array(1, dtype=np.int64), "one_i64"),
+        numpy_helper.from_array(np.array([1, 8], dtype=np.int64), "shape_1_8"),
+        numpy_helper.from_array(np.array([1, 1, 1], dtype=np.int64), "shape_1_1_1"),
+        numpy_helper.from_array(np.array([1, state], dtype=np.int64), "shape_1_state"),
+        numpy_helper.from_array(np.array([1, POLICY_LAYERS, POLICY_HIDDEN], dtype=np.int64),
+                                "shape_state"),
+    ]
+    graph = helper.make_graph(
+        nodes,
+        "point_goal_policy",
+        [
+            helper.make_tensor_value_info("depth", TensorProto.FLOAT, [1, height, width, 1]),
+            helper.make_tensor_value_info("pointgoal", TensorProto.FLOAT, [1, goal_dims]),
+            helper.make_tensor_value_info("hidden_state", TensorProto.FLOAT,
+                                          [1, POLICY_LAYERS, POLICY_HIDDEN]),
+            helper.make_tensor_value_info("prev_action", TensorProto.INT64, [1, 1]),
+            helper.make_tensor_value_info("mask", TensorProto.FLOAT, [1, 1]),
+        ],
+        [
+            helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, num_actions]),
+            helper.make_tensor_value_info("hidden_state_out", TensorProto.FLOAT,
+                                          [1, POLICY_LAYERS, POLICY_HIDDEN]),
+        ],
+        inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
+class GraphBuilder:
+    """Small helper that names nodes and initialisers for the larger policy below."""
+
+    def __init__(self, rng):
+        self.rng = rng
+        self.nodes = []
+        self.inits = []
+        self.count = 0
+
+    def name(self, prefix):
+        self.count += 1
+        return f"{prefix}_{self.count}"
+
+    def const(self, array, prefix="c"):
+        name = self.name(prefix)
+        self.inits.append(numpy_helper.from_array(np.asarray(array), name))
+        return name
+
+    def node(self, op, inputs, **attrs):
+        out = self.name(op.lower())
+        self.nodes.append(helper.make_node(op, inputs, [out], **attrs))
+        return out
+
+    def conv(self, x, cin, cout, k, stride=1):
+        fan_in = cin * k * k
+        w = self.const(self.rng.normal(0, np.sqrt(2.0 / fan_in), size=(cout, cin, k, k)).astype(np.float32), "w")
+        return self.node("Conv", [x, w], kernel_shape=[k, k], strides=[stride, stride], pads=[k // 2] * 4)
+
+    def group_norm(self, x, channels, groups):
+        # GroupNorm as InstanceNormalization over [1, groups, -1], then a per-channel affine.
+        shape = self.node("Shape", [x])
+        grouped = self.node("Reshape", [x, self.const(np.array([1, groups, -1], dtype=np.int64))])
+        normed = self.node("InstanceNormalization", [grouped, self.const(np.ones(groups, np.float32)),
+                                                     self.const(np.zeros(groups, np.float32))], epsilon=1e-5)
+        back = self.node("Reshape", [normed, shape])
+        gamma = self.const(np.ones((1, channels, 1, 1), np.float32))
+        beta = self.const(np.zeros((1, channels, 1, 1), np.float32))
+        return self.node("Add", [self.node("Mul", [back, gamma]), beta])
+
+    def relu(self, x):
+        return self.node("Relu", [x])
+
+
+def resnet50_point_goal_policy(seed):
+    """A DD-PPO-sized policy (habitat-baselines' PointNavResNetNet shape, random weights), for timing.
+
+    depth [1,256,256,1] -> avg-pool 2 -> ResNet-50 with GroupNorm, 32 base planes -> compression conv
+    to 128 x 4 x 4 -> fc 2048 -> 512; goal [1,2] -> [rho, cos(-phi), sin(-phi)] -> 32; previous action
+    embedding 32; 2-layer LSTM 512 (state [1,4,512] = h0, h1, c0, c1); logits [1,4].
+    """
+    rng = np.random.default_rng(seed)
+    g = GraphBuilder(rng)
+    size, hidden = 256, 512
+    x = g.node("Transpose", ["depth"], perm=[0, 3, 1, 2])
+    x = g.node("AveragePool", [x], kernel_shape=[2, 2], strides=[2, 2])
+    base = 32
+    x = g.relu(g.group_norm(g.conv(x, 1, base, 7, 2), base, base // 2))
+    x = g.node("MaxPool", [x], kernel_shape=[3, 3], strides=[2, 2], pads=[1, 1, 1, 1])
+    cin = base
+    for planes, blocks, stride in ((base, 3, 1), (base * 2, 4, 2), (base * 4, 6, 2), (base * 8, 3, 2)):
+        for b in range(blocks):
+            s = stride if b == 0 else 1
+            out = planes * 4
+            y = g.relu(g.group_norm(g.conv(x, cin, planes, 1), planes, base // 2))
+            y = g.relu(g.group_norm(g.conv(y, planes, planes, 3, s), planes, base // 2))
+            y = g.group_norm(g.conv(y, planes, out, 1), out, base // 2)
+            shortcut = x if (cin == out and s == 1) else g.group_norm(g.conv(x, cin, out, 1, s), out, base // 2)
+            x = g.relu(g.node("Add", [y, shortcut]))
+            cin = out
+    x = g.relu(g.group_norm(g.conv(x, cin, 128, 3), 128, 1))  # [1,128,4,4]
+    x = g.node("Flatten", [x], axis=1)
+    fc_w = g.const(rng.normal(0, np.sqrt(2.0 / 2048), size=(2048, hidden)).astype(np.float32), "w")
+    visual = g.relu(g.node("MatMul", [x, fc_w]))
+    # goal: habitat's 2-D polar transform inside the graph
+    rho = g.node("Slice", ["pointgoal", g.const(np.array([0], np.int64)), g.const(np.array([1], np.int64)),
+                           g.const(np.array([1], np.int64))])
+    phi = g.node("Slice", ["pointgoal", g.const(np.array([1], np.int64)), g.const(np.array([2], np.int64)),
+                           g.const(np.array([1], np.int64))])
+    neg_phi = g.node("Neg", [phi])
+    goal3 = g.node("Concat", [rho, g.node("Cos", [neg_phi]), g.node("Sin", [neg_phi])], axis=1)
+    goal = g.node("MatMul", [goal3, g.const(rng.normal(0, 0.5, size=(3, 32)).astype(np.float32), "w")])
+    mask_i = g.node("Cast", ["mask"], to=TensorProto.INT64)
+    index = g.node("Mul", [g.node("Add", ["prev_action", g.const(np.array(1, np.int64))]), mask_i])
+    emb = g.node("Gather", [g.const(rng.normal(0, 1, size=(5, 32)).astype(np.float32), "w"), index], axis=0)
+    emb = g.node("Reshape", [emb, g.const(np.array([1, 32], np.int64))])
+    features = g.node("Concat", [visual, goal, emb], axis=1)  # [1,576]
+    state = g.node("Mul", ["hidden_state", g.node("Reshape", ["mask", g.const(np.array([1, 1, 1], np.int64))])])
+    state = g.node("Transpose", [state], perm=[1, 0, 2])  # [4,1,512]: h0, h1, c0, c1
+    parts = []
+    for layer in range(4):
+        parts.append(g.node("Slice", [state, g.const(np.array([layer], np.int64)),
+                                      g.const(np.array([layer + 1], np.int64)), g.const(np.array([0], np.int64))]))
+    seq = g.node("Unsqueeze", [features, g.const(np.array([0], np.int64))])  # [1,1,576]
+    new_h, new_c = [], []
+    width = 576
+    for layer in range(2):
+        scale = 1.0 / np.sqrt(hidden)
+        w = g.const(rng.uniform(-scale, scale, size=(1, 4 * hidden, width)).astype(np.float32), "w")
+        r = g.const(rng.uniform(-scale, scale, size=(1, 4 * hidden, hidden)).astype(np.float32), "w")
+        bias = g.const(rng.uniform(-scale, scale, size=(1, 8 * hidden)).astype(np.float32), "w")
+        y, h, c = g.name("lstm_y"), g.name("lstm_h"), g.name("lstm_c")
+        g.nodes.append(helper.make_node("LSTM", [seq, w, r, bias, "", parts[layer], parts[2 + layer]],
+                                        [y, h, c], hidden_size=hidden))
+        seq = g.node("Squeeze", [y, g.const(np.array([1], np.int64))])  # [1,1,512]
+        new_h.append(h)
+        new_c.append(c)
+        width = hidden
+    new_state = g.node("Concat", new_h + new_c, axis=0)  # [4,1,512]
+    g.nodes.append(helper.make_node("Transpose", [new_state], ["hidden_state_out"], perm=[1, 0, 2]))
+    out = g.node("Reshape", [seq, g.const(np.array([1, hidden], np.int64))])
+    out_w = g.const(rng.normal(0, 0.01, size=(hidden, NUM_ACTIONS)).astype(np.float32), "w")
+    g.nodes.append(helper.make_node("MatMul", [out, out_w], ["logits"]))
+    graph = helper.make_graph(
+        g.nodes,
+        "point_goal_policy_resnet50",
+        [
+            helper.make_tensor_value_info("depth", TensorProto.FLOAT, [1, size, size, 1]),
+            helper.make_tensor_value_info("pointgoal", TensorProto.FLOAT, [1, 2]),
+            helper.make_tensor_value_info("hidden_state", TensorProto.FLOAT, [1, 4, hidden]),
+            helper.make_tensor_value_info("prev_action", TensorProto.INT64, [1, 1]),
+            helper.make_tensor_value_info("mask", TensorProto.FLOAT, [1, 1]),
+        ],
+        [
+            helper.make_tensor_value_info("logits", TensorProto.FLOAT, [1, NUM_ACTIONS]),
+            helper.make_tensor_value_info("hidden_state_out", TensorProto.FLOAT, [1, 4, hidden]),
+        ],
+        g.inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
+def flat(array):
+    return [float(x) for x in np.asarray(array, dtype=np.float64).ravel()]
+
+
+def lseg_normalise(rgb_hwc_u8):
+    """uint8 HWC RGB -> f32 [1,3,H,W] as LSeg: x/255, then (x - 0.5) / 0.5."""
+    x = rgb_hwc_u8.astype(np.float32) / np.float32(255.0)
+    x = (x - np.float32(0.5)) / np.float32(0.5)
+    return np.transpose(x, (2, 0, 1))[None].astype(np.float32)
+
+
+def habitat_depth(depth_m):
+    """metres -> the policy input: clipped to 0..10, divided by 10, [1,H,W,1]."""
+    return (np.clip(depth_m, 0.0, 10.0) / np.float32(10.0)).astype(np.float32)[None, :, :, None]
+
+
+def goal_features(rho_m, phi_rad, goal_dims):
+    if goal_dims == 2:
+        return np.array([[rho_m, phi_rad]], dtype=np.float32)
+    return np.array([[rho_m, np.cos(-phi_rad), np.sin(-phi_rad)]], dtype=np.float32)
+
+
+def reference_outputs(out_dir, channels):
+    import onnxruntime as ort
+
+    def session(name):
+        return ort.InferenceSession(os.path.join(out_dir, name), providers=["CPUExecutionProvider"])
+
+    rng = np.random.default_rng(1234)
+    ref = {"onnxruntime_version": ort.__version__, "channels": channels}
+
+    # Visual encoder on a 24x40 RGB image (already at the encoder's input size: no resize).
+    image_hw = (24, 40)
+    rgb = rng.integers(0, 256, size=(image_hw[0], image_hw[1], 3), dtype=np.uint8)
+    features = session("visual_encoder.onnx").run(None, {"image": lseg_normalise(rgb)})[0]
+    ref["visual_encoder"] = {
+        "rgb_height": image_hw[0], "rgb_width": image_hw[1],
+        "rgb_hwc_u8": [int(v) for v in rgb.ravel()],
+        "features_shape": list(features.shape), "features": flat(features),
+    }
+
+    # Text encoder on labels whose ids are fixed above.
+    labels = list(REFERENCE_LABEL_IDS)
+    ids = np.zeros((len(labels), CONTEXT_LENGTH), dtype=np.int64)
+    for row, label in enumerate(labels):
+        ids[row, :len(REFERENCE_LABEL_IDS[label])] = REFERENCE_LABEL_IDS[label]
+    embeddings = session("text_encoder.onnx").run(None, {"token_ids": ids})[0]
+    ref["text_encoder"] = {
+        "labels": labels, "token_ids": [[int(v) for v in row] for row in ids],
+        "embeddings_shape": list(embeddings.shape), "embeddings": flat(embeddings),
+    }
+
+    # Policy: one episode of 5 steps, the wrapper's view (metres, rho/phi) and the raw inputs fed.
+    for name, goal_dims in (("point_goal_policy", 3), ("point_goal_policy_goal2", 2)):
+        sess = session(name + ".onnx")
+        hidden = np.zeros((1, POLICY_LAYERS, POLICY_HIDDEN), dtype=np.float32)
+        prev_action = 0
+        steps = []
+        for step in range(5):
+            depth_m = rng.uniform(0.0, 12.0, size=POLICY_DEPTH_HW).astype(np.float32)
+            rho_m = float(rng.uniform(0.5, 5.0))
+            phi_rad = float(rng.uniform(-np.pi, np.pi))
+            mask = 0.0 if step == 0 else 1.0
+            logits, hidden = sess.run(None, {
+                "depth": habitat_depth(depth_m),
+                "pointgoal": goal_features(rho_m, phi_rad, goal_dims),
+                "hidden_state": hidden,
+                "prev_action": np.array([[prev_action]], dtype=np.int64),
+                "mask": np.array([[mask]], dtype=np.float32),
+            })
+            action = int(np.argmax(logits[0]))
+            steps.append({
+                "depth_m": flat(depth_m), "rho_m": rho_m, "phi_rad": phi_rad,
+                "prev_action": prev_action, "mask": mask,
+                "logits": flat(logits), "argmax_action": action, "hidden_out": flat(hidden),
+            })
+            prev_action = action
+        ref[name] = {"depth_height": POLICY_DEPTH_HW[0], "depth_width": POLICY_DEPTH_HW[1],
+                     "goal_dims": goal_dims, "layers": POLICY_LAYERS, "hidden": POLICY_HIDDEN,
+                     "steps": steps}
+    return ref
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=os.path.join(here, "generated"), help="output folder")
+    parser.add_argument("--channels", type=int, default=32,
+                        help="feature / text-embedding dimension C of the default test encoders")
+    args = parser.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    c = args.channels
+    files = {
+        # The visual and text test encoders share C, so ground-truth and ONNX paths are interchangeable.
+        "visual_encoder.onnx": visual_encoder(c, stride=4, seed=1),
+        "text_encoder.onnx": text_encoder(c, seed=2),
+        # C = 512 (as LSeg / CLIP ViT-B/32) for benchmarks.
+        "visual_encoder_c512.onnx": visual_encoder(512, stride=8, seed=3),
+        "text_encoder_c512.onnx": text_encoder(512, seed=4),
+        "point_goal_policy.onnx": point_goal_policy(seed=5, goal_dims=3),
+        "point_goal_policy_goal2.onnx": point_goal_policy(seed=6, goal_dims=2),
+        # DD-PPO-sized (ResNet-50 + 2-layer LSTM 512), random weights: for timing only.
+        "point_goal_policy_resnet50.onnx": resnet50_point_goal_policy(seed=9),
+        # Negative tests: a 1-channel image input, and a policy with 3 action logits.
+        "wrong_visual_encoder.onnx": visual_encoder(c, stride=4, seed=7, in_channels=1),
+        "wrong_point_goal_policy.onnx": point_goal_policy(seed=8, num_actions=3),
+    }
+    for name, model in files.items():
+        save(model, os.path.join(args.out, name))
+    ref = reference_outputs(args.out, c)
+    with open(os.path.join(args.out, "reference.json"), "w") as f:
+        json.dump(ref, f)
+    print(f"wrote {len(files)} models and reference.json to {args.out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
