@@ -1,1 +1,326 @@
-//! Test harness: private roscore per test, child node processes, fixtures.
+//! Test harness for ROS integration tests: a private, real `roscore` (Debian's) per test on a free
+//! port, child node processes that always die with the test, and the environment (PATH,
+//! ROS_PACKAGE_PATH, PYTHONPATH for the vln_msgs Python bindings) that Debian's ROS tools need.
+//!
+//! Tests that create an in-process rosrust node need `ROS_MASTER_URI` in the process environment
+//! (rosrust reads it when a node is created). [`RosMaster::start`] therefore holds a process-wide
+//! lock for the master's lifetime and sets the variable under it: ROS tests within one test binary
+//! run one after the other, each with its own master, and test binaries (or nextest's per-test
+//! processes) never share one.
+
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use nix::sys::signal::{kill, killpg, Signal};
+use nix::unistd::Pid;
+
+static MASTER_LOCK: Mutex<()> = Mutex::new(());
+
+/// The repository's root (two levels above this crate).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
+}
+
+/// The environment Debian's ROS tools need, as (name, value) pairs, for a master at `uri`.
+pub fn ros_env(uri: &str, log_dir: &Path) -> Vec<(String, String)> {
+    let repo = repo_root();
+    let path = std::env::var("PATH").unwrap_or_default();
+    let py = std::env::var("PYTHONPATH").unwrap_or_default();
+    vec![
+        ("ROS_MASTER_URI".into(), uri.into()),
+        ("ROS_HOSTNAME".into(), "localhost".into()),
+        ("ROS_LOG_DIR".into(), log_dir.display().to_string()),
+        ("ROS_HOME".into(), log_dir.display().to_string()),
+        // Debian's python3 first: ROS scripts need its rospy, not pyenv's python.
+        ("PATH".into(), format!("/usr/bin:{}:{path}", repo.join("ros/vln/bin").display())),
+        (
+            "ROS_PACKAGE_PATH".into(),
+            format!("{}:{}:/usr/share", repo.join("ros").display(), repo.join("msg").display()),
+        ),
+        ("PYTHONPATH".into(), format!("{}:{py}", repo.join(".vendor/ros_py").display())),
+    ]
+}
+
+/// A free TCP port on the loopback interface (asked from the kernel).
+pub fn free_port() -> Result<u16> {
+    let listener = TcpListener::bind("127.0.0.1:0").context("binding a free port")?;
+    Ok(listener.local_addr()?.port())
+}
+
+/// A private roscore, killed (with rosmaster and rosout) when dropped, also on panic.
+pub struct RosMaster {
+    child: Child,
+    uri: String,
+    port: u16,
+    log_dir: tempfile::TempDir,
+    _lock: MutexGuard<'static, ()>,
+}
+
+impl RosMaster {
+    /// Starts `roscore` on a free port, waits until the master answers, and exports its URI in
+    /// this process's environment for in-process rosrust nodes.
+    pub fn start() -> Result<Self> {
+        let lock = MASTER_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let log_dir = tempfile::tempdir().context("creating a ROS log folder")?;
+        let mut last_err = anyhow::anyhow!("roscore did not start");
+        // A port found free can be taken by someone else before roscore binds it: try again.
+        for _attempt in 0..3 {
+            let port = free_port()?;
+            let uri = format!("http://localhost:{port}/");
+            match start_roscore(port, &uri, log_dir.path()) {
+                Ok(child) => {
+                    // rosrust reads these when a node is created in this process.
+                    std::env::set_var("ROS_MASTER_URI", &uri);
+                    std::env::set_var("ROS_HOSTNAME", "localhost");
+                    return Ok(RosMaster { child, uri, port, log_dir, _lock: lock });
+                }
+                Err(e) => last_err = e,
+            }
+        }
+        Err(last_err)
+    }
+
+    /// The master's URI, e.g. `http://localhost:40123/`.
+    pub fn uri(&self) -> &str {
+        &self.uri
+    }
+
+    /// The master's port.
+    pub fn port(&self) -> u16 {
+        self.port
+    }
+
+    /// The environment for child processes talking to this master.
+    pub fn env(&self) -> Vec<(String, String)> {
+        ros_env(&self.uri, self.log_dir.path())
+    }
+
+    /// A command with this master's environment.
+    pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut cmd = Command::new(program);
+        cmd.envs(self.env());
+        cmd
+    }
+
+    /// Runs a ROS command-line tool (e.g. `rostopic`) to completion, with a time limit.
+    pub fn run_tool(&self, program: &str, args: &[&str], timeout: Duration) -> Result<Output> {
+        let mut cmd = self.command(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        set_process_group(&mut cmd);
+        let child = cmd.spawn().with_context(|| format!("starting {program}"))?;
+        let mut node = NodeProcess::from_child(program, child);
+        node.wait_output(timeout)
+    }
+
+    /// Starts a long-running child (a node binary, `rostopic pub`, `rosbag play`...), killed on drop.
+    pub fn spawn(&self, program: impl AsRef<std::ffi::OsStr>, args: &[&str]) -> Result<NodeProcess> {
+        let name = program.as_ref().to_string_lossy().into_owned();
+        let mut cmd = self.command(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        set_process_group(&mut cmd);
+        let child = cmd.spawn().with_context(|| format!("starting {name}"))?;
+        Ok(NodeProcess::from_child(&name, child))
+    }
+
+    fn kill(&mut self) {
+        kill_group(&mut self.child);
+    }
+}
+
+/// Spawns roscore on `port` and waits until the master answers; kills it on failure.
+fn start_roscore(port: u16, uri: &str, log_dir: &Path) -> Result<Child> {
+    let mut cmd = Command::new("/usr/bin/roscore");
+    cmd.arg("-p").arg(port.to_string());
+    cmd.envs(ros_env(uri, log_dir));
+    cmd.stdout(Stdio::null()).stderr(Stdio::null()).stdin(Stdio::null());
+    set_process_group(&mut cmd);
+    let mut child =
+        cmd.spawn().context("starting roscore (is Debian's ros-core installed? run scripts/setup.sh)")?;
+    let timeout = Duration::from_secs(30);
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if let Some(status) = child.try_wait()? {
+            bail!("roscore on port {port} exited early with {status}");
+        }
+        if master_answers(port) {
+            return Ok(child);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    kill_group(&mut child);
+    bail!("roscore on port {port} did not answer within {timeout:?}")
+}
+
+impl Drop for RosMaster {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Asks the master for its PID over XML-RPC; true when it answers.
+pub fn master_answers(port: u16) -> bool {
+    let body = "<?xml version=\"1.0\"?><methodCall><methodName>getPid</methodName><params>\
+                <param><value><string>/vln_testkit</string></value></param></params></methodCall>";
+    let request = format!(
+        "POST / HTTP/1.0\r\nHost: localhost\r\nContent-Type: text/xml\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let Ok(mut stream) = TcpStream::connect(("127.0.0.1", port)) else { return false };
+    let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
+    if stream.write_all(request.as_bytes()).is_err() {
+        return false;
+    }
+    let mut reply = String::new();
+    let _ = stream.read_to_string(&mut reply);
+    reply.contains("<int>") || reply.contains("<i4>")
+}
+
+/// A child process (node, ROS tool) killed with its process group when dropped.
+pub struct NodeProcess {
+    name: String,
+    child: Option<Child>,
+}
+
+impl NodeProcess {
+    fn from_child(name: &str, child: Child) -> Self {
+        Self { name: name.to_string(), child: Some(child) }
+    }
+
+    /// The process id.
+    pub fn id(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
+    /// Whether the process is still running.
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.as_mut().map(Child::try_wait), Some(Ok(None)))
+    }
+
+    /// Waits for the process to end by itself within `timeout` and returns its output; on time-out
+    /// the process is killed and an error names it.
+    pub fn wait_output(&mut self, timeout: Duration) -> Result<Output> {
+        let start = Instant::now();
+        loop {
+            let Some(child) = self.child.as_mut() else { bail!("{} already collected", self.name) };
+            if child.try_wait()?.is_some() {
+                let child = self.child.take().context("child vanished")?;
+                return Ok(child.wait_with_output()?);
+            }
+            if start.elapsed() > timeout {
+                let mut child = self.child.take().context("child vanished")?;
+                kill_group(&mut child);
+                let out = child.wait_with_output()?;
+                bail!(
+                    "{} did not finish within {timeout:?}; stdout: {} stderr: {}",
+                    self.name,
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Sends SIGINT (as Ctrl-C would: nodes shut down cleanly) and waits up to `timeout` for the
+    /// output; kills the process group if it does not end.
+    pub fn interrupt(&mut self, timeout: Duration) -> Result<Output> {
+        if let Some(child) = self.child.as_ref() {
+            let _ = kill(Pid::from_raw(child.id() as i32), Signal::SIGINT);
+        }
+        self.wait_output(timeout)
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        if let Some(child) = self.child.as_mut() {
+            kill_group(child);
+        }
+    }
+}
+
+fn set_process_group(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // Own process group, so that roscore's children (rosmaster, rosout) die with it.
+    cmd.process_group(0);
+}
+
+fn kill_group(child: &mut Child) {
+    if matches!(child.try_wait(), Ok(Some(_))) {
+        return;
+    }
+    // Signals go through nix, not the `kill` program: procps-ng 4.0.2's `kill -SIG -PGID`
+    // misreads the group and signals every process the user owns.
+    let pgid = Pid::from_raw(child.id() as i32);
+    let _ = killpg(pgid, Signal::SIGTERM);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline {
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = killpg(pgid, Signal::SIGKILL);
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// Polls `check` every 50 ms until it returns `Some` or `timeout` passes.
+pub fn wait_for<T>(timeout: Duration, mut check: impl FnMut() -> Option<T>) -> Option<T> {
+    let start = Instant::now();
+    loop {
+        if let Some(v) = check() {
+            return Some(v);
+        }
+        if start.elapsed() > timeout {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn master_starts_answers_and_is_torn_down() {
+        let master = RosMaster::start().unwrap();
+        let port = master.port();
+        assert!(master_answers(port));
+        let out = master.run_tool("rosparam", &["get", "/run_id"], Duration::from_secs(20)).unwrap();
+        assert!(out.status.success(), "rosparam failed: {}", String::from_utf8_lossy(&out.stderr));
+        drop(master);
+        assert!(!master_answers(port), "the master still answers after drop");
+    }
+
+    #[test]
+    fn master_is_torn_down_when_the_test_panics() {
+        let port = std::panic::catch_unwind(|| {
+            let master = RosMaster::start().unwrap();
+            let port = master.port();
+            std::panic::panic_any(port);
+        })
+        .unwrap_err();
+        let port = *port.downcast::<u16>().unwrap();
+        assert!(!master_answers(port));
+    }
+
+    #[test]
+    fn two_masters_in_turn_have_their_own_ports() {
+        let a = RosMaster::start().unwrap();
+        let a_port = a.port();
+        drop(a);
+        let b = RosMaster::start().unwrap();
+        assert!(master_answers(b.port()));
+        assert!(!master_answers(a_port) || a_port == b.port());
+    }
+}
