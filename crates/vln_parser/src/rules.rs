@@ -1,0 +1,1002 @@
+//! The rule-based parser: deterministic, offline, no model. It splits the instruction into clauses
+//! (full stops, commas, "then", "and" before a verb, "until"), reads one verb of motion, turning or
+//! facing per clause, and maps its distance, angle, direction and spatial relation to macro-actions.
+//! A clause it cannot read gives an error naming that clause, never a guess.
+
+use crate::action::{MacroAction, Plan};
+use crate::ParseError;
+
+/// The offline parser. Holds only its limits, so it is cheap to build and `Sync`.
+#[derive(Debug, Clone)]
+pub struct RuleParser {
+    max_steps: usize,
+    max_input_chars: usize,
+}
+
+impl RuleParser {
+    /// A parser that refuses instructions longer than `max_input_chars` characters and plans
+    /// longer than `max_steps` steps.
+    pub fn new(max_steps: usize, max_input_chars: usize) -> RuleParser {
+        RuleParser { max_steps, max_input_chars }
+    }
+
+    /// Parses one instruction into a validated plan.
+    pub fn parse(&self, text: &str) -> Result<Plan, ParseError> {
+        check_input(text, self.max_input_chars)?;
+        let mut actions = Vec::new();
+        for (index, clause) in split_clauses(text).iter().enumerate() {
+            let words: Vec<&str> = clause.split_whitespace().collect();
+            let mut found = parse_clause(&words, 0).map_err(|reason| ParseError::UnparsedClause {
+                index,
+                clause: clause.clone(),
+                reason,
+            })?;
+            actions.append(&mut found);
+            if actions.len() > self.max_steps {
+                // Stop early: a huge instruction must not build a huge vector first.
+                return Err(ParseError::InvalidPlan(format!(
+                    "the instruction asks for more than {} steps",
+                    self.max_steps
+                )));
+            }
+        }
+        if actions.is_empty() {
+            return Err(ParseError::InvalidPlan("the instruction asks for no motion".to_owned()));
+        }
+        Plan::new(actions, self.max_steps)
+    }
+}
+
+/// Refuses empty and over-long input before any work is done on it.
+pub(crate) fn check_input(text: &str, max_chars: usize) -> Result<(), ParseError> {
+    // Count at most max_chars + 1 characters so that a huge input costs no more than the limit.
+    let len_chars = text.chars().take(max_chars.saturating_add(1)).count();
+    if len_chars > max_chars {
+        return Err(ParseError::InputTooLong { len_chars: text.chars().count(), max_chars });
+    }
+    if text.trim().is_empty() {
+        return Err(ParseError::EmptyInstruction);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Clause splitting
+
+/// Lower-cases, keeps only characters that carry meaning here, and splits into clauses, each a
+/// space-separated word string (commas inside a clause survive as "," words).
+fn split_clauses(text: &str) -> Vec<String> {
+    let chars: Vec<char> = text.chars().collect();
+    let mut sentences: Vec<String> = vec![String::new()];
+    for (i, &raw) in chars.iter().enumerate() {
+        let c = match raw {
+            '\u{2019}' | '\u{2018}' | '`' => '\'',
+            other => other,
+        };
+        let prev_digit = i > 0 && chars[i - 1].is_ascii_digit();
+        let next_digit = chars.get(i + 1).is_some_and(|n| n.is_ascii_digit());
+        let current = sentences.last_mut();
+        let Some(current) = current else { break };
+        match c {
+            '.' if prev_digit && next_digit => current.push('.'),
+            '.' | '!' | '?' | ';' | ':' | '\n' | '\r' => sentences.push(String::new()),
+            ',' => current.push_str(" , "),
+            '\u{b0}' => current.push_str(" degrees "),
+            c if c.is_alphabetic() => {
+                // "2m" -> "2 m": units glued to numbers.
+                if prev_digit {
+                    current.push(' ');
+                }
+                current.extend(c.to_lowercase());
+            }
+            c if c.is_ascii_digit() => {
+                if i > 0 && chars[i - 1].is_alphabetic() {
+                    current.push(' ');
+                }
+                current.push(c);
+            }
+            '\'' | '-' => current.push(c),
+            _ => current.push(' '),
+        }
+    }
+    let mut clauses = Vec::new();
+    for sentence in &sentences {
+        split_sentence(sentence, &mut clauses);
+    }
+    clauses
+}
+
+/// Splits one sentence at commas and connectives; a comma piece without a verb of its own stays
+/// with the clause before it (it is a list or a qualifier, not a new step).
+fn split_sentence(sentence: &str, clauses: &mut Vec<String>) {
+    let words: Vec<&str> = sentence.split_whitespace().collect();
+    let mut pieces: Vec<Vec<&str>> = vec![Vec::new()];
+    let mut i = 0;
+    while i < words.len() {
+        let w = words[i];
+        let next = words.get(i + 1).copied();
+        let boundary = match w {
+            "," => {
+                let rest = strip_leading_fillers(&words[i + 1..]);
+                let starts_new = rest.first().is_some_and(|f| is_verb(f)) || next == Some("then");
+                if starts_new {
+                    Some(1)
+                } else {
+                    None
+                }
+            }
+            "then" | "until" | "till" | "afterwards" => Some(1),
+            "after" if next == Some("that") => Some(2),
+            "and" => {
+                let rest = strip_leading_fillers(&words[i + 1..]);
+                if next == Some("then") || rest.first().is_some_and(|f| is_verb(f)) {
+                    Some(1)
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
+        match boundary {
+            Some(skip) => {
+                pieces.push(Vec::new());
+                i += skip;
+            }
+            None => {
+                if let Some(p) = pieces.last_mut() {
+                    p.push(w);
+                }
+                i += 1;
+            }
+        }
+    }
+    for piece in pieces {
+        let trimmed: Vec<&str> = trim_commas(&piece);
+        if strip_leading_fillers(&trimmed).is_empty() {
+            continue;
+        }
+        clauses.push(trimmed.join(" "));
+    }
+}
+
+fn trim_commas<'a>(words: &[&'a str]) -> Vec<&'a str> {
+    let mut out: &[&str] = words;
+    while out.first() == Some(&",") {
+        out = &out[1..];
+    }
+    while out.last() == Some(&",") {
+        out = &out[..out.len() - 1];
+    }
+    out.to_vec()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Vocabulary
+
+const LEAD_FILLERS: &[&str] = &[
+    "then",
+    "and",
+    "now",
+    "next",
+    "finally",
+    "lastly",
+    "first",
+    "firstly",
+    "secondly",
+    "please",
+    "so",
+    "once",
+    "you",
+    "should",
+    "will",
+    "must",
+    "need",
+    "to",
+    "can",
+    "may",
+    "just",
+    "slowly",
+    "carefully",
+    "immediately",
+    "quickly",
+    "gently",
+    "robot",
+    "also",
+    "again",
+    "i",
+    "want",
+    "would",
+    "like",
+    "",
+];
+
+const TURN_VERBS: &[&str] = &["turn", "rotate", "spin", "pivot", "swivel", "veer", "bear"];
+const FACE_VERBS: &[&str] = &["face", "look"];
+const STOP_VERBS: &[&str] = &["stop", "wait", "halt", "pause", "stay", "stand", "remain", "park"];
+/// Verbs whose direct object is where to go ("approach the table").
+const OBJECT_VERBS: &[&str] = &[
+    "approach", "reach", "pass", "passing", "cross", "enter", "follow", "take", "find", "locate", "climb",
+    "ascend", "descend", "reach", "visit", "head", "go", "goes", "walk", "move", "navigate", "proceed",
+    "travel", "drive", "continue", "get", "come", "run", "step", "advance", "arrive", "return", "keep",
+    "make", "hang", "exit", "leave", "see", "use", "roll", "position",
+];
+/// Leaving a room means going through its door: the only landmark such a clause gives.
+const EXIT_VERBS: &[&str] = &["exit", "leave"];
+
+fn is_verb(word: &str) -> bool {
+    TURN_VERBS.contains(&word)
+        || FACE_VERBS.contains(&word)
+        || STOP_VERBS.contains(&word)
+        || OBJECT_VERBS.contains(&word)
+}
+
+fn strip_leading_fillers<'a, 'b>(mut words: &'b [&'a str]) -> &'b [&'a str] {
+    while let Some(first) = words.first() {
+        let after_that = *first == "after" && words.get(1) == Some(&"that");
+        if after_that {
+            words = &words[2..];
+        } else if LEAD_FILLERS.contains(first) || *first == "," {
+            words = &words[1..];
+        } else {
+            break;
+        }
+    }
+    words
+}
+
+/// Words that end a landmark noun phrase.
+const NP_STOPPERS: &[&str] = &[
+    ",", "and", "or", "on", "in", "at", "to", "of", "with", "by", "near", "into", "from", "then", "until",
+    "that", "which", "where", "so", "but", "ahead", "there", "here", "towards", "toward", "past", "behind",
+    "beside", "before", "after", "while", "when", "as", "for", "under", "over", "through", "facing", "is",
+    "are", "you", "your", "next", "nearby", "straight", "forward", "forwards", "left", "right", "up", "down",
+    "along", "across", "around", "again", "if", "it", "just", "slowly", "till", "between", "against",
+    "inside", "outside", "onto", "front", "beyond", "away", "about", "instead", "without",
+];
+const DETERMINERS: &[&str] = &[
+    "the", "a", "an", "your", "this", "that", "these", "those", "some", "its", "my", "our", "his", "her",
+    "their", "first", "second", "third", "fourth", "fifth", "last", "nearest", "closest", "next", "same",
+];
+const PRONOUNS: &[&str] =
+    &["you", "it", "them", "there", "here", "yourself", "me", "us", "him", "her", "this"];
+/// Parts of a place that stand for the place ("the end of the hallway" -> "hallway").
+const PART_NOUNS: &[&str] =
+    &["middle", "center", "centre", "end", "edge", "far", "entrance", "top", "bottom"];
+
+// ---------------------------------------------------------------------------------------------
+// Numbers and units
+
+fn small_number(word: &str) -> Option<f64> {
+    let v = match word {
+        "zero" => 0,
+        "one" => 1,
+        "two" => 2,
+        "three" => 3,
+        "four" => 4,
+        "five" => 5,
+        "six" => 6,
+        "seven" => 7,
+        "eight" => 8,
+        "nine" => 9,
+        "ten" => 10,
+        "eleven" => 11,
+        "twelve" => 12,
+        "thirteen" => 13,
+        "fourteen" => 14,
+        "fifteen" => 15,
+        "sixteen" => 16,
+        "seventeen" => 17,
+        "eighteen" => 18,
+        "nineteen" => 19,
+        "twenty" => 20,
+        "thirty" => 30,
+        "forty" => 40,
+        "fifty" => 50,
+        "sixty" => 60,
+        "seventy" => 70,
+        "eighty" => 80,
+        "ninety" => 90,
+        _ => return None,
+    };
+    Some(f64::from(v))
+}
+
+/// A number word or a hyphenated pair ("forty-five").
+fn number_word(word: &str) -> Option<f64> {
+    if let Some(v) = small_number(word) {
+        return Some(v);
+    }
+    let (a, b) = word.split_once('-')?;
+    let tens = small_number(a)?;
+    let units = small_number(b)?;
+    (tens >= 20.0 && units < 10.0).then_some(tens + units)
+}
+
+fn digits(word: &str) -> Option<f64> {
+    if word.is_empty() || !word.chars().all(|c| c.is_ascii_digit() || c == '.') {
+        return None;
+    }
+    word.parse::<f64>().ok().filter(|v| v.is_finite())
+}
+
+/// Reads a number at the start of `words`: digits, number words up to the hundreds, "a"/"an"
+/// before a unit, "half a", "... and a half". Returns the value and the words used.
+fn parse_number(words: &[&str]) -> Option<(f64, usize)> {
+    let first = *words.first()?;
+    let mut used;
+    let mut value;
+    if first == "half" && matches!(words.get(1), Some(&"a") | Some(&"an")) {
+        return Some((0.5, 2));
+    }
+    if let Some(v) = digits(first) {
+        value = v;
+        used = 1;
+    } else if matches!(first, "a" | "an") {
+        match words.get(1) {
+            Some(&"half") => return Some((0.5, 2)),
+            Some(&"quarter") => return Some((0.25, 2)),
+            Some(&"couple") if words.get(2) == Some(&"of") => return Some((2.0, 3)),
+            Some(next) if unit_factor(next).is_some() => return Some((1.0, 1)),
+            Some(&"hundred") => {
+                value = 100.0;
+                used = 2;
+            }
+            _ => return None,
+        }
+    } else if let Some(v) = number_word(first) {
+        value = v;
+        used = 1;
+        // "one hundred (and) eighty five", "forty five"
+        loop {
+            let w = words.get(used).copied();
+            let w2 = words.get(used + 1).copied();
+            match (w, w2) {
+                (Some("hundred"), _) if value < 10.0 => {
+                    value *= 100.0;
+                    used += 1;
+                }
+                (Some("and"), Some(n)) if value >= 100.0 && number_word(n).is_some() => used += 1,
+                (Some(n), _)
+                    if number_word(n).is_some_and(|v| v < 10.0) && value >= 20.0 && value % 10.0 == 0.0 =>
+                {
+                    value += number_word(n).unwrap_or(0.0);
+                    used += 1;
+                }
+                (Some(n), _) if value >= 100.0 && value % 100.0 == 0.0 && number_word(n).is_some() => {
+                    value += number_word(n).unwrap_or(0.0);
+                    used += 1;
+                }
+                _ => break,
+            }
+        }
+    } else {
+        return None;
+    }
+    // "two and a half"
+    if words.get(used) == Some(&"and")
+        && words.get(used + 1) == Some(&"a")
+        && words.get(used + 2) == Some(&"half")
+    {
+        value += 0.5;
+        used += 3;
+    }
+    Some((value, used))
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Unit {
+    Metres(f64),
+    Degrees,
+    Steps,
+}
+
+fn unit_factor(word: &str) -> Option<Unit> {
+    Some(match word {
+        "m" | "meter" | "meters" | "metre" | "metres" => Unit::Metres(1.0),
+        "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Unit::Metres(0.01),
+        "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => Unit::Metres(0.001),
+        "ft" | "foot" | "feet" => Unit::Metres(0.3048),
+        "in" | "inch" | "inches" => Unit::Metres(0.0254),
+        "yd" | "yard" | "yards" => Unit::Metres(0.9144),
+        "deg" | "degree" | "degrees" => Unit::Degrees,
+        "step" | "steps" | "pace" | "paces" => Unit::Steps,
+        _ => return None,
+    })
+}
+
+/// A quantity: number then optional unit ("2 meters", "45 degrees", "90").
+fn parse_quantity(words: &[&str]) -> Option<(f64, Option<Unit>, usize)> {
+    let (value, used) = parse_number(words)?;
+    match words.get(used).and_then(|w| unit_factor(w)) {
+        Some(unit) => Some((value, Some(unit), used + 1)),
+        None => Some((value, None, used)),
+    }
+}
+
+/// Rounds away binary noise from unit conversion (3 feet = 0.9144 m, not 0.9144000000000001).
+fn round_m(value: f64) -> f64 {
+    (value * 1e4).round() / 1e4
+}
+
+// ---------------------------------------------------------------------------------------------
+// Clause parsing
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    Left,
+    Right,
+}
+
+fn turn(side: Side, angle_deg: f64) -> MacroAction {
+    match side {
+        Side::Left => MacroAction::TurnLeft { angle: angle_deg },
+        Side::Right => MacroAction::TurnRight { angle: angle_deg },
+    }
+}
+
+/// Most nested sub-clauses ("turn left to go to ... to ...") read before giving up.
+const MAX_DEPTH: usize = 8;
+
+/// Parses the words of one clause. `depth` bounds recursion on verbs in the middle of a clause.
+fn parse_clause(all_words: &[&str], depth: usize) -> Result<Vec<MacroAction>, String> {
+    if depth > MAX_DEPTH {
+        return Err("too many verbs in one clause".to_owned());
+    }
+    let words = strip_leading_fillers(all_words);
+    let Some((&verb, rest)) = words.split_first() else {
+        return Ok(Vec::new());
+    };
+    if is_done_clause(words) {
+        return Ok(Vec::new());
+    }
+    if TURN_VERBS.contains(&verb) {
+        return parse_turn(verb, rest, depth);
+    }
+    if FACE_VERBS.contains(&verb) {
+        let rest = skip_words(rest, &["at", "towards", "toward", "to", "in", "the", "direction", "of"]);
+        return match landmark(rest)? {
+            Some((name, used)) => {
+                let mut out = vec![MacroAction::Face { landmark: name }];
+                out.extend(parse_tail(&rest[used..], depth)?);
+                Ok(out)
+            }
+            None => Err(format!("'{verb}' needs a landmark to face")),
+        };
+    }
+    if is_verb(verb) {
+        return parse_motion(verb, rest, depth);
+    }
+    // "passing the couch" after a comma, or a bare direction ("left at the door").
+    if relation(words).is_some() {
+        return parse_motion("go", words, depth);
+    }
+    Err(format!("no verb of motion, turning or facing (starts with '{verb}')"))
+}
+
+/// "stop", "wait there", "you are done": the end of the route, no action.
+fn is_done_clause(words: &[&str]) -> bool {
+    const DONE_WORDS: &[&str] = &[
+        "stop",
+        "wait",
+        "halt",
+        "pause",
+        "stay",
+        "there",
+        "here",
+        "now",
+        "please",
+        "and",
+        "for",
+        "a",
+        "moment",
+        "second",
+        "few",
+        "seconds",
+        "at",
+        "that",
+        "this",
+        "point",
+        "spot",
+        "done",
+        "finished",
+        "are",
+        "you",
+        "have",
+        "arrived",
+        "is",
+        "it",
+        "the",
+        "end",
+        "destination",
+        "your",
+        "reached",
+        "'re",
+        "you're",
+        "that's",
+        "all",
+        "still",
+        "right",
+        "finish",
+    ];
+    let first_ok = matches!(
+        words.first(),
+        Some(&"stop")
+            | Some(&"wait")
+            | Some(&"halt")
+            | Some(&"pause")
+            | Some(&"stay")
+            | Some(&"done")
+            | Some(&"finish")
+            | Some(&"are")
+            | Some(&"you're")
+            | Some(&"have")
+            | Some(&"that's")
+            | Some(&"is")
+            | Some(&"it")
+            | Some(&"this")
+            | Some(&"that")
+    );
+    first_ok && words.iter().all(|w| DONE_WORDS.contains(w))
+}
+
+fn skip_words<'a, 'b>(mut words: &'b [&'a str], skip: &[&str]) -> &'b [&'a str] {
+    while words.first().is_some_and(|w| skip.contains(w)) {
+        words = &words[1..];
+    }
+    words
+}
+
+/// "turn left", "turn right by 45 degrees", "turn 90 degrees to the left", "turn around",
+/// "turn left at the sofa", "turn to face the door", "bear right".
+fn parse_turn(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroAction>, String> {
+    const TURN_SKIP: &[&str] = &[
+        "by",
+        "to",
+        "the",
+        "your",
+        "a",
+        "an",
+        "about",
+        "approximately",
+        "roughly",
+        "exactly",
+        "hard",
+        "sharp",
+        "sharply",
+        "towards",
+        "toward",
+        "direction",
+        "hand",
+        "side",
+        "turn",
+        "until",
+        "you're",
+        "facing",
+    ];
+    // "turn to face the door", "turn towards the window" (no side): a face action.
+    let after = skip_words(rest, &["to", "and"]);
+    if matches!(after.first(), Some(&"face") | Some(&"facing"))
+        || matches!(rest.first(), Some(&"towards") | Some(&"toward"))
+    {
+        let target = skip_words(rest, &["to", "and", "face", "facing", "towards", "toward"]);
+        if let Some((name, used)) = landmark(target)? {
+            let mut out = vec![MacroAction::Face { landmark: name }];
+            out.extend(parse_tail(&target[used..], depth)?);
+            return Ok(out);
+        }
+    }
+    let gentle = matches!(verb, "veer" | "bear");
+    let mut side: Option<Side> = None;
+    let mut angle_deg: Option<f64> = None;
+    let mut i = 0;
+    while i < rest.len() {
+        let w = rest[i];
+        match w {
+            "left" | "counterclockwise" | "anticlockwise" | "counter-clockwise" | "anti-clockwise" => {
+                side = Some(Side::Left);
+                i += 1;
+            }
+            "right" | "clockwise" => {
+                side = Some(Side::Right);
+                i += 1;
+            }
+            "around" | "back" | "round" => {
+                side = side.or(Some(Side::Left));
+                angle_deg = Some(180.0);
+                i += 1;
+            }
+            "slightly" | "slight" | "little" | "bit" | "partially" => {
+                angle_deg = angle_deg.or(Some(45.0));
+                i += 1;
+            }
+            "half" if rest.get(i + 1) == Some(&"turn") || rest.get(i + 1) == Some(&"a") => {
+                angle_deg = Some(180.0);
+                i += if rest.get(i + 1) == Some(&"a") { 3 } else { 2 };
+            }
+            "quarter" => {
+                angle_deg = Some(90.0);
+                i += 1;
+            }
+            "full" if rest.get(i + 1) == Some(&"turn") || rest.get(i + 1) == Some(&"circle") => {
+                angle_deg = Some(360.0);
+                i += 2;
+            }
+            w if TURN_SKIP.contains(&w) => i += 1,
+            _ => match parse_quantity(&rest[i..]) {
+                Some((value, None | Some(Unit::Degrees), used)) => {
+                    angle_deg = Some(value);
+                    i += used;
+                }
+                Some((_, Some(_), _)) => {
+                    return Err("a turn takes an angle in degrees, not a distance".to_owned())
+                }
+                None => break,
+            },
+        }
+    }
+    let Some(side) = side else {
+        return Err(format!("'{verb}' needs a direction (left, right or around)"));
+    };
+    let default_deg = if gentle { 45.0 } else { 90.0 };
+    let action = turn(side, angle_deg.unwrap_or(default_deg));
+    let tail = &rest[i..];
+    // "turn left at the sofa": reach the sofa first, then turn.
+    if matches!(tail.first(), Some(&"at") | Some(&"by") | Some(&"after") | Some(&"when")) {
+        let target = skip_words(&tail[1..], &["you", "reach", "get", "to", "see"]);
+        if let Some((name, used)) = landmark(target)? {
+            let mut out = vec![MacroAction::MoveTo { landmark: name }, action];
+            out.extend(parse_tail(&target[used..], depth)?);
+            return Ok(out);
+        }
+    }
+    let mut out = vec![action];
+    out.extend(parse_tail(tail, depth)?);
+    Ok(out)
+}
+
+/// After a complete action: a further verb starts a sub-clause; a further relation adds a
+/// destination ("into the hallway"); anything else is a qualifier and is ignored.
+fn parse_tail(tail: &[&str], depth: usize) -> Result<Vec<MacroAction>, String> {
+    let tail = skip_words(tail, &[",", "and", "to", "then"]);
+    match tail.first() {
+        Some(w) if is_verb(w) && !matches!(*w, "passing") => parse_clause(tail, depth + 1),
+        Some(_) => {
+            if let Some((kind, used)) = relation(tail) {
+                match relation_action(kind, &tail[used..])? {
+                    Some((action, used2)) => {
+                        let mut out = vec![action];
+                        out.extend(parse_tail(&tail[used + used2..], depth + 1)?);
+                        Ok(out)
+                    }
+                    None => Ok(Vec::new()),
+                }
+            } else {
+                Ok(Vec::new())
+            }
+        }
+        None => Ok(Vec::new()),
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Relation {
+    To,
+    Left,
+    Right,
+    Front,
+    Back,
+    Between,
+    Face,
+}
+
+/// A spatial relation at the start of `words`, longest phrasing first.
+fn relation(words: &[&str]) -> Option<(Relation, usize)> {
+    let at = |i: usize| words.get(i).copied().unwrap_or("");
+    // [to|on|towards] [the|your] left|right [hand] [side] of
+    let mut i = 0;
+    if matches!(at(i), "to" | "on" | "towards" | "toward" | "at" | "by") {
+        i += 1;
+    }
+    if matches!(at(i), "the" | "your") {
+        i += 1;
+    }
+    let side = match at(i) {
+        "left" => Some(Relation::Left),
+        "right" => Some(Relation::Right),
+        "front" => Some(Relation::Front),
+        "back" | "rear" => Some(Relation::Back),
+        "far" if at(i + 1) == "side" => Some(Relation::Back),
+        "other" if at(i + 1) == "side" => Some(Relation::Back),
+        _ => None,
+    };
+    if let Some(kind) = side {
+        let mut j = i + 1;
+        if at(j) == "hand" {
+            j += 1;
+        }
+        if at(j) == "side" {
+            j += 1;
+        }
+        if at(j) == "of" {
+            return Some((kind, j + 1));
+        }
+    }
+    let two = (at(0), at(1));
+    let found = match two {
+        ("in", "front") if at(2) == "of" => (Relation::Front, 3),
+        ("in", "between") => (Relation::Between, 2),
+        ("between", _) => (Relation::Between, 1),
+        ("behind", _) | ("beyond", _) => (Relation::Back, 1),
+        ("around", "the") if at(2) == "back" && at(3) == "of" => (Relation::Back, 4),
+        ("to", "face") | ("and", "face") => (Relation::Face, 2),
+        ("facing", _) => (Relation::Face, 1),
+        ("next", "to") | ("close", "to") | ("up", "to") | ("over", "to") | ("out", "of") | ("in", "to") => {
+            (Relation::To, 2)
+        }
+        ("all", "the") if at(2) == "way" => {
+            let inner = relation(&words[3..])?;
+            return Some((inner.0, inner.1 + 3));
+        }
+        (
+            "to" | "towards" | "toward" | "near" | "by" | "beside" | "at" | "into" | "onto" | "through"
+            | "past" | "passing" | "up" | "down" | "along" | "across" | "inside" | "in" | "until" | "till"
+            | "alongside" | "nearby" | "outside" | "around" | "thru" | "via" | "from" | "over",
+            _,
+        ) => (Relation::To, 1),
+        _ => return None,
+    };
+    Some(found)
+}
+
+/// The action for a relation whose landmark phrase starts `words`; `None` when the phrase is a
+/// pronoun ("in front of you").
+fn relation_action(kind: Relation, words: &[&str]) -> Result<Option<(MacroAction, usize)>, String> {
+    let Some((name, used)) = landmark(words)? else {
+        return Ok(None);
+    };
+    let action = match kind {
+        Relation::To => MacroAction::MoveTo { landmark: name },
+        Relation::Left => MacroAction::MoveToLeft { landmark: name },
+        Relation::Right => MacroAction::MoveToRight { landmark: name },
+        Relation::Front => MacroAction::MoveToFront { landmark: name },
+        Relation::Back => MacroAction::MoveToBack { landmark: name },
+        Relation::Face => MacroAction::Face { landmark: name },
+        Relation::Between => {
+            let rest = &words[used..];
+            let rest = skip_words(rest, &[","]);
+            if rest.first() != Some(&"and") {
+                return Err(format!("'between {name}' needs a second landmark ('between X and Y')"));
+            }
+            let Some((name2, used2)) = landmark(&rest[1..])? else {
+                return Err(format!("'between {name} and ...' has no second landmark"));
+            };
+            let consumed = words.len() - rest.len() + 1 + used2;
+            return Ok(Some((MacroAction::MoveInBetween { landmark: name, landmark2: name2 }, consumed)));
+        }
+    };
+    Ok(Some((action, used)))
+}
+
+/// A landmark noun phrase at the start of `words`: determiners and ordinals skipped, words up to
+/// the first stopper. `Ok(None)` for a pronoun or nothing; an error for a phrase too long to be
+/// one object's name.
+fn landmark(words: &[&str]) -> Result<Option<(String, usize)>, String> {
+    let mut i = 0;
+    while words.get(i).is_some_and(|w| DETERMINERS.contains(w)) {
+        i += 1;
+    }
+    // "the end of the hallway" -> "hallway"
+    if words.get(i).is_some_and(|w| PART_NOUNS.contains(w)) && words.get(i + 1) == Some(&"of") {
+        if let Some((name, used)) = landmark(&words[i + 2..])? {
+            return Ok(Some((name, i + 2 + used)));
+        }
+    }
+    if words.get(i).is_some_and(|w| PRONOUNS.contains(w)) {
+        return Ok(None);
+    }
+    let start = i;
+    while let Some(w) = words.get(i) {
+        if NP_STOPPERS.contains(w) || (i > start && is_verb(w) && !is_noun_like_verb(w)) {
+            break;
+        }
+        if i == start && parse_quantity(&words[i..]).is_some_and(|(_, unit, _)| unit.is_some()) {
+            // "walk 2 meters" is a distance, not a landmark ("two chairs" is one)
+            return Ok(None);
+        }
+        i += 1;
+    }
+    let phrase = &words[start..i];
+    if phrase.is_empty() {
+        return Ok(None);
+    }
+    if phrase.len() > crate::action::MAX_LANDMARK_WORDS {
+        return Err(format!("landmark phrase \"{}\" is too long for one object", phrase.join(" ")));
+    }
+    Ok(Some((phrase.join(" "), i)))
+}
+
+/// Verbs that are also common nouns of objects ("step" of the stairs, "run"...).
+fn is_noun_like_verb(word: &str) -> bool {
+    matches!(
+        word,
+        "step" | "run" | "stand" | "face" | "park" | "pass" | "use" | "position" | "return" | "take"
+    )
+}
+
+/// A clause led by a verb of motion or stopping.
+fn parse_motion(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroAction>, String> {
+    const FORWARD_WORDS: &[&str] = &[
+        "forward", "forwards", "straight", "ahead", "onward", "onwards", "on", "going", "walking", "moving",
+        "heading", "driving",
+    ];
+    const SKIP: &[&str] = &[
+        "slowly",
+        "carefully",
+        "just",
+        "directly",
+        "a",
+        "little",
+        "bit",
+        "further",
+        "farther",
+        "more",
+        "another",
+        "over",
+        "yourself",
+        "on",
+        "your",
+        "way",
+        "the",
+        "way",
+        "for",
+    ];
+    if matches!(verb, "make" | "take" | "hang")
+        && matches!(
+            skip_words(rest, &["a", "an", "the"]).first(),
+            Some(&"left") | Some(&"right") | Some(&"u-turn")
+        )
+    {
+        return parse_turn("turn", skip_words(rest, &["a", "an", "the"]), depth);
+    }
+    let mut out: Vec<MacroAction> = Vec::new();
+    let mut forward = false;
+    let mut i = 0;
+    // Direct object: "approach the table", "exit the bedroom", "take the stairs".
+    if OBJECT_VERBS.contains(&verb) && !is_plain_motion_verb(verb) {
+        if let Some((name, used)) = landmark(rest)? {
+            let name = if EXIT_VERBS.contains(&verb) { "door".to_owned() } else { name };
+            out.push(MacroAction::MoveTo { landmark: name });
+            i = used;
+        } else if EXIT_VERBS.contains(&verb) {
+            out.push(MacroAction::MoveTo { landmark: "door".to_owned() });
+        }
+    }
+    while i < rest.len() {
+        let w = rest[i];
+        if matches!(w, "back" | "backward" | "backwards" | "backwards,")
+            && out.is_empty()
+            && relation(&rest[i..]).is_none()
+        {
+            return Err("moving backwards is not a macro-action (turn around, then move forward)".to_owned());
+        }
+        if FORWARD_WORDS.contains(&w) || SKIP.contains(&w) || w == "," {
+            forward |= FORWARD_WORDS.contains(&w);
+            i += 1;
+            continue;
+        }
+        if let Some((value, unit, used)) = parse_quantity(&rest[i..]) {
+            match unit {
+                Some(Unit::Metres(factor)) => {
+                    out.push(MacroAction::MoveForward { dist: round_m(value * factor) })
+                }
+                Some(Unit::Steps) => {
+                    return Err("steps are not a distance; give metres, centimetres or feet".to_owned())
+                }
+                Some(Unit::Degrees) => return Err("degrees are an angle; say turn left or right".to_owned()),
+                None => return Err(format!("distance {value} has no unit (metres, centimetres, feet)")),
+            }
+            i += used;
+            continue;
+        }
+        if let Some((kind, used)) = relation(&rest[i..]) {
+            match relation_action(kind, &rest[i + used..])? {
+                Some((action, used2)) => {
+                    out.push(action);
+                    i += used + used2;
+                    continue;
+                }
+                // "in front of you": nothing more to read here
+                None => break,
+            }
+        }
+        // A bare direction before any destination: "go left down the hallway", "head right".
+        let dir = skip_words(&rest[i..], &["to", "the", "your"]);
+        let dir_used = rest.len() - i - dir.len();
+        if out.is_empty() && matches!(dir.first(), Some(&"left") | Some(&"right")) {
+            let side = if dir.first() == Some(&"left") { Side::Left } else { Side::Right };
+            let gentle = matches!(verb, "veer" | "bear") || (i > 0 && rest[i - 1] == "slightly");
+            out.push(turn(side, if gentle { 45.0 } else { 90.0 }));
+            i += dir_used + 1;
+            continue;
+        }
+        if is_verb(w) && !out.is_empty() || is_verb(w) && forward {
+            if out.is_empty() {
+                out.push(MacroAction::MoveForward { dist: crate::action::DEFAULT_DIST_M });
+            }
+            out.extend(parse_clause(&rest[i..], depth + 1)?);
+            return Ok(out);
+        }
+        if out.is_empty() && !forward {
+            if STOP_VERBS.contains(&verb) {
+                return Err(format!("'{verb}' with an unknown place ('{w}')"));
+            }
+            return Err(format!("no destination, distance or direction after '{verb}' (at '{w}')"));
+        }
+        // A qualifier after the destination ("on the left", "with the sink"): ignored.
+        break;
+    }
+    if out.is_empty() {
+        if forward {
+            out.push(MacroAction::MoveForward { dist: crate::action::DEFAULT_DIST_M });
+        } else if STOP_VERBS.contains(&verb) {
+            return Ok(Vec::new());
+        } else {
+            return Err(format!("'{verb}' has no destination, distance or direction"));
+        }
+    }
+    Ok(out)
+}
+
+/// Motion verbs that take a preposition before their destination ("go to", "walk past").
+fn is_plain_motion_verb(verb: &str) -> bool {
+    matches!(
+        verb,
+        "go" | "goes"
+            | "walk"
+            | "move"
+            | "navigate"
+            | "proceed"
+            | "travel"
+            | "drive"
+            | "continue"
+            | "get"
+            | "come"
+            | "run"
+            | "step"
+            | "advance"
+            | "arrive"
+            | "return"
+            | "keep"
+            | "head"
+            | "roll"
+            | "position"
+    ) || STOP_VERBS.contains(&verb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_in_words_and_digits() {
+        let n = |s: &str| parse_number(&s.split_whitespace().collect::<Vec<_>>()).map(|(v, _)| v);
+        assert_eq!(n("forty five degrees"), Some(45.0));
+        assert_eq!(n("forty-five"), Some(45.0));
+        assert_eq!(n("one hundred and eighty"), Some(180.0));
+        assert_eq!(n("two and a half meters"), Some(2.5));
+        assert_eq!(n("half a meter"), Some(0.5));
+        assert_eq!(n("a meter"), Some(1.0));
+        assert_eq!(n("a chair"), None);
+        assert_eq!(n("1.5"), Some(1.5));
+        assert_eq!(n("chair"), None);
+    }
+
+    #[test]
+    fn clauses_split_at_connectives_not_inside_between() {
+        let c =
+            split_clauses("Turn right by 45 degrees and then navigate in between the box and the counter.");
+        assert_eq!(c, vec!["turn right by 45 degrees", "navigate in between the box and the counter"]);
+        let c = split_clauses("Go 1.5m forward, then turn left and walk to the door");
+        assert_eq!(c, vec!["go 1.5 m forward", "turn left", "walk to the door"]);
+    }
+}

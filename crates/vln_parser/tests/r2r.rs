@@ -1,0 +1,62 @@
+//! The 1,021 human-written R2R instructions (tests/data/r2r, MIT) through the rule-based parser:
+//! each gives a valid plan or a clear error naming what failed; none panics.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code
+
+use serde_json::Value;
+use vln_parser::{ParseError, RuleParser};
+
+fn r2r_instructions() -> Vec<String> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data/r2r/R2R_val_seen_instructions.json");
+    let data: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    data.as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|path| {
+            path["instructions"].as_array().unwrap().iter().map(|i| i.as_str().unwrap().to_owned())
+        })
+        .collect()
+}
+
+/// Share of R2R instructions that must give a plan. R2R describes routes through houses with
+/// references the macro-actions cannot express ("the third door", "wait there" after prose), so
+/// many honest errors are expected; the floor only guards against the parser getting worse.
+const MIN_PLAN_SHARE: f64 = 0.5;
+
+#[test]
+fn every_r2r_instruction_gives_a_plan_or_a_clear_error() {
+    let parser = RuleParser::new(16, 2000);
+    let instructions = r2r_instructions();
+    assert_eq!(instructions.len(), 1021);
+    let (mut plans, mut errors) = (0usize, 0usize);
+    let mut reasons: std::collections::BTreeMap<String, usize> = Default::default();
+    for text in &instructions {
+        match parser.parse(text) {
+            Ok(plan) => {
+                // A plan is always re-validatable from its own JSON.
+                assert_eq!(vln_parser::Plan::from_json_str(&plan.to_json(), 16).unwrap(), plan);
+                plans += 1;
+            }
+            Err(e) => {
+                let kind = match &e {
+                    ParseError::UnparsedClause { clause, reason, .. } => {
+                        assert!(!clause.is_empty() && !reason.is_empty(), "{e}");
+                        reason.split(['(', '\'']).next().unwrap_or("").trim().to_owned()
+                    }
+                    ParseError::InvalidPlan(msg) => msg.clone(),
+                    ParseError::InvalidAction { reason, .. } => reason.clone(),
+                    other => panic!("unexpected error kind for {text:?}: {other}"),
+                };
+                *reasons.entry(kind).or_default() += 1;
+                errors += 1;
+            }
+        }
+    }
+    println!("R2R val_seen: {} instructions, {plans} valid plans, {errors} clear errors", instructions.len());
+    for (reason, n) in &reasons {
+        println!("  {n:4} {reason}");
+    }
+    assert_eq!(plans + errors, instructions.len());
+    let share = plans as f64 / instructions.len() as f64;
+    assert!(share >= MIN_PLAN_SHARE, "only {share:.3} of R2R instructions gave a plan");
+}
