@@ -1,0 +1,49 @@
+//! Speed of the simulated LoCoBot: one 640x480 D435 frame of the lab (RGB, depth with noise,
+//! labels) on one core, and discrete sim steps per second (kinematics + odometry, no rendering).
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use vln_core::{Pose2, Stamp};
+use vln_sim::{Action, SimConfig, Simulator, World};
+
+fn lab() -> World {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds/lab.yaml");
+    match World::from_path(&path) {
+        Ok(world) => world,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn simulator() -> Simulator {
+    match Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()) {
+        Ok(sim) => sim,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn bench_render(c: &mut Criterion) {
+    let mut sim = simulator();
+    c.bench_function("render lab 640x480 (noisy depth)", |b| b.iter(|| black_box(sim.render_robot_view())));
+    let sim = simulator();
+    let camera = sim.world_from_camera();
+    c.bench_function("render lab 640x480 (clean)", |b| b.iter(|| black_box(sim.render_clean(&camera))));
+}
+
+fn bench_steps(c: &mut Criterion) {
+    let mut sim = simulator();
+    let actions = [Action::MoveForward, Action::TurnLeft, Action::MoveForward, Action::TurnRight, Action::TurnRight];
+    let mut i = 0;
+    c.bench_function("sim step (discrete action)", |b| {
+        b.iter(|| {
+            i = (i + 1) % actions.len();
+            black_box(sim.step(actions[i]))
+        })
+    });
+    let mut sim = simulator();
+    c.bench_function("sim apply_twist 0.1 s", |b| b.iter(|| black_box(sim.apply_twist(0.2, 0.3, 0.1))));
+}
+
+criterion_group!(benches, bench_render, bench_steps);
+criterion_main!(benches);

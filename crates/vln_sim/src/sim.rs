@@ -1,0 +1,356 @@
+//! The simulated LoCoBot: owns the world, the base's true pose, the drifting odometry estimate, the
+//! simulated time and the seeded random streams; executes discrete actions and velocity commands
+//! with collisions, and renders what the D435 sees.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use vln_core::{wrap_angle, Pose2, Stamp};
+
+use crate::collision::{CollisionWorld, Obstacle};
+use crate::config::SimConfig;
+use crate::render::{Frame, Renderer};
+use crate::world::World;
+use crate::SimError;
+
+/// Longest rotation a twist is integrated in per piece, radians.
+const TWIST_SUBSTEP_RAD: f64 = 0.035;
+
+/// The four discrete actions of the point-goal controller (indices as in DD-PPO / habitat).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Action {
+    /// Do nothing (the episode's end).
+    Stop,
+    /// Drive forward by the configured step.
+    MoveForward,
+    /// Turn counter-clockwise by the configured angle.
+    TurnLeft,
+    /// Turn clockwise by the configured angle.
+    TurnRight,
+}
+
+impl Action {
+    /// The habitat action index: 0 stop, 1 forward, 2 left, 3 right.
+    pub fn index(self) -> u8 {
+        match self {
+            Action::Stop => 0,
+            Action::MoveForward => 1,
+            Action::TurnLeft => 2,
+            Action::TurnRight => 3,
+        }
+    }
+
+    /// The action of a habitat action index.
+    pub fn from_index(index: u8) -> Result<Self, SimError> {
+        match index {
+            0 => Ok(Action::Stop),
+            1 => Ok(Action::MoveForward),
+            2 => Ok(Action::TurnLeft),
+            3 => Ok(Action::TurnRight),
+            other => Err(SimError::InvalidInput(format!("unknown action index {other} (0..=3)"))),
+        }
+    }
+}
+
+/// What a motion (an action or a twist) did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionOutcome {
+    /// Simulated time when the motion ended.
+    pub stamp: Stamp,
+    /// How long the motion took, seconds.
+    pub duration_s: f64,
+    /// Distance the base really travelled, metres.
+    pub travelled_m: f64,
+    /// Angle the base really turned, radians (positive counter-clockwise).
+    pub turned_rad: f64,
+    /// What the base bumped into, if it did (it stops at contact).
+    pub collision: Option<Obstacle>,
+    /// True pose of the base in the world afterwards.
+    pub true_pose: Pose2,
+    /// The odometry estimate afterwards (odom frame = world pose at start).
+    pub odom_pose: Pose2,
+}
+
+/// The odometry estimate as the base would publish it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Odometry {
+    /// Time of the estimate.
+    pub stamp: Stamp,
+    /// Pose of the base in the odom frame (the base's start pose is the odom origin).
+    pub odom_from_base: Pose2,
+    /// Measured forward speed during the last motion, m/s (0 when idle).
+    pub linear_mps: f64,
+    /// Measured turn rate during the last motion, rad/s (0 when idle).
+    pub angular_radps: f64,
+}
+
+/// The simulated LoCoBot.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    world: World,
+    config: SimConfig,
+    renderer: Renderer,
+    collision: CollisionWorld,
+    actuation_rng: ChaCha8Rng,
+    odometry_rng: ChaCha8Rng,
+    sensor_rng: ChaCha8Rng,
+    now: Stamp,
+    world_from_base: Pose2,
+    world_from_odom: Pose2,
+    odom_from_base: Pose2,
+    odom_velocity: (f64, f64),
+}
+
+impl Simulator {
+    /// A robot at `world_from_base` in `world` at time `start`; errors when the configuration is
+    /// invalid or the start pose overlaps an obstacle.
+    pub fn new(world: World, config: SimConfig, world_from_base: Pose2, start: Stamp) -> Result<Self, SimError> {
+        config.validate()?;
+        let renderer = Renderer::new(&world, config.camera);
+        let collision = CollisionWorld::new(&world, config.robot_radius_m);
+        let stream = |k: u64| {
+            let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+            rng.set_stream(k);
+            rng
+        };
+        let mut sim = Self {
+            actuation_rng: stream(0),
+            odometry_rng: stream(1),
+            sensor_rng: stream(2),
+            world,
+            config,
+            renderer,
+            collision,
+            now: start,
+            world_from_base,
+            world_from_odom: world_from_base,
+            odom_from_base: Pose2::default(),
+            odom_velocity: (0.0, 0.0),
+        };
+        sim.reset(world_from_base)?;
+        Ok(sim)
+    }
+
+    /// Puts the robot at `world_from_base` and restarts the odometry there (time goes on).
+    pub fn reset(&mut self, world_from_base: Pose2) -> Result<(), SimError> {
+        let pose_finite = [world_from_base.x_m, world_from_base.y_m, world_from_base.yaw_rad].iter().all(|v| v.is_finite());
+        if !pose_finite {
+            return Err(SimError::InvalidInput(format!("pose {world_from_base:?} is not finite")));
+        }
+        let clearance = self.collision.clearance_m([world_from_base.x_m, world_from_base.y_m]);
+        if clearance < 0.0 {
+            return Err(SimError::PoseInCollision {
+                x_m: world_from_base.x_m,
+                y_m: world_from_base.y_m,
+                overlap_m: -clearance,
+            });
+        }
+        self.world_from_base = world_from_base;
+        self.world_from_odom = world_from_base;
+        self.odom_from_base = Pose2::default();
+        self.odom_velocity = (0.0, 0.0);
+        Ok(())
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Simulated time now.
+    pub fn now(&self) -> Stamp {
+        self.now
+    }
+
+    /// The ground-truth pose of the base in the world.
+    pub fn true_pose(&self) -> Pose2 {
+        self.world_from_base
+    }
+
+    /// Where the odom frame sits in the world (the pose at the last reset).
+    pub fn world_from_odom(&self) -> Pose2 {
+        self.world_from_odom
+    }
+
+    /// The current odometry estimate.
+    pub fn odometry(&self) -> Odometry {
+        Odometry {
+            stamp: self.now,
+            odom_from_base: self.odom_from_base,
+            linear_mps: self.odom_velocity.0,
+            angular_radps: self.odom_velocity.1,
+        }
+    }
+
+    /// Distance from the base's edge to the nearest obstacle at a world position, metres.
+    pub fn clearance_m(&self, x_m: f64, y_m: f64) -> f64 {
+        self.collision.clearance_m([x_m, y_m])
+    }
+
+    /// Lets simulated time pass with the base standing still.
+    pub fn advance(&mut self, dt_s: f64) -> Result<(), SimError> {
+        check_dt(dt_s)?;
+        self.now = self.now.plus_secs(dt_s);
+        self.odom_velocity = (0.0, 0.0);
+        Ok(())
+    }
+
+    /// Executes one discrete action with the configured step sizes and actuation noise; time
+    /// advances by the time the base needs at the configured speeds.
+    pub fn step(&mut self, action: Action) -> MotionOutcome {
+        let a = self.config.actuation;
+        let start = self.world_from_base;
+        let (travelled_m, turned_rad, collision, duration_s) = match action {
+            Action::Stop => (0.0, 0.0, None, 0.0),
+            Action::MoveForward => {
+                let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
+                let yaw_noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
+                let asked = a.forward_step_m * a.forward_scale + noise * a.forward_noise_std_m;
+                let (travelled, collision) = self.translate(asked.max(0.0));
+                let dyaw = yaw_noise * a.forward_yaw_noise_std_deg.to_radians();
+                self.world_from_base = Pose2::new(self.world_from_base.x_m, self.world_from_base.y_m, self.world_from_base.yaw_rad + dyaw);
+                (travelled, dyaw, collision, travelled / a.linear_speed_mps)
+            }
+            Action::TurnLeft | Action::TurnRight => {
+                let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
+                let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
+                let angle = sign * a.turn_step_deg.to_radians() * a.turn_scale + noise * a.turn_noise_std_deg.to_radians();
+                self.world_from_base = Pose2::new(start.x_m, start.y_m, start.yaw_rad + angle);
+                (0.0, angle, None, angle.abs() / a.angular_speed_dps.to_radians())
+            }
+        };
+        self.integrate_odometry(start);
+        self.now = self.now.plus_secs(duration_s);
+        // A discrete action ends with the base at rest.
+        self.odom_velocity = (0.0, 0.0);
+        if let Some(obstacle) = &collision {
+            tracing::debug!(action = ?action, travelled_m, ?obstacle, "collision");
+        }
+        tracing::trace!(action = ?action, x_m = self.world_from_base.x_m, y_m = self.world_from_base.y_m,
+            yaw_rad = self.world_from_base.yaw_rad, "step");
+        self.outcome(duration_s, travelled_m, turned_rad, collision)
+    }
+
+    /// Integrates a velocity command (`linear_mps` forward, `angular_radps` counter-clockwise) over
+    /// `dt_s` seconds: exact arcs are followed in short straight pieces, each checked for
+    /// collisions. On contact the base stops moving forward for the rest of `dt_s` but keeps turning.
+    pub fn apply_twist(&mut self, linear_mps: f64, angular_radps: f64, dt_s: f64) -> Result<MotionOutcome, SimError> {
+        check_dt(dt_s)?;
+        if !(linear_mps.is_finite() && angular_radps.is_finite()) {
+            return Err(SimError::InvalidInput(format!("twist ({linear_mps}, {angular_radps}) is not finite")));
+        }
+        let start = self.world_from_base;
+        let pieces_lin = (linear_mps.abs() * dt_s / self.config.actuation.twist_substep_m).ceil();
+        let pieces_ang = (angular_radps.abs() * dt_s / TWIST_SUBSTEP_RAD).ceil();
+        let pieces = pieces_lin.max(pieces_ang).clamp(1.0, 1e6) as usize;
+        let h = dt_s / pieces as f64;
+        let mut travelled_m = 0.0;
+        let mut collision = None;
+        for _ in 0..pieces {
+            let yaw0 = self.world_from_base.yaw_rad;
+            if collision.is_none() && linear_mps != 0.0 {
+                // Midpoint heading: a straight chord of the arc.
+                self.world_from_base.yaw_rad = yaw0 + angular_radps * h / 2.0;
+                let asked = linear_mps * h;
+                let (moved, hit) = self.translate(asked);
+                travelled_m += moved;
+                collision = hit;
+            }
+            self.world_from_base.yaw_rad = wrap_angle(yaw0 + angular_radps * h);
+        }
+        self.integrate_odometry(start);
+        let measured = start.inverse().compose(self.world_from_base);
+        self.odom_velocity = if dt_s > 0.0 {
+            (measured.x_m.hypot(measured.y_m).copysign(linear_mps) / dt_s, angular_radps)
+        } else {
+            (0.0, 0.0)
+        };
+        self.now = self.now.plus_secs(dt_s);
+        let turned = angular_radps * dt_s;
+        Ok(self.outcome(dt_s, travelled_m, turned, collision))
+    }
+
+    /// Renders the robot's current view (true pose, configured mount) with sensor noise.
+    pub fn render_robot_view(&mut self) -> Frame {
+        let pose = self.world_from_camera();
+        self.render(&pose)
+    }
+
+    /// Renders the view from any camera pose in the world with sensor noise, stamped now.
+    pub fn render(&mut self, world_from_camera: &Isometry3<f64>) -> Frame {
+        self.renderer.render(world_from_camera, self.now, &self.config.depth_noise, &mut self.sensor_rng)
+    }
+
+    /// Renders the view from any camera pose without noise or dropouts (ground truth).
+    pub fn render_clean(&self, world_from_camera: &Isometry3<f64>) -> Frame {
+        // The clean noise model draws no random numbers; a throwaway generator keeps the streams intact.
+        let mut unused = ChaCha8Rng::seed_from_u64(0);
+        self.renderer.render(world_from_camera, self.now, &crate::config::DepthNoiseConfig::none(), &mut unused)
+    }
+
+    /// The true pose of the camera's optical frame in the world.
+    pub fn world_from_camera(&self) -> Isometry3<f64> {
+        world_from_camera(self.world_from_base, &self.config.camera.mount)
+    }
+
+    /// Moves straight ahead along the current heading by `dist_m` (negative: backwards).
+    fn translate(&mut self, dist_m: f64) -> (f64, Option<Obstacle>) {
+        let p = self.world_from_base;
+        let sign = dist_m.signum();
+        let dir = [sign * p.yaw_rad.cos(), sign * p.yaw_rad.sin()];
+        let (moved, hit) = self.collision.sweep([p.x_m, p.y_m], dir, dist_m.abs());
+        self.world_from_base = Pose2 { x_m: p.x_m + dir[0] * moved, y_m: p.y_m + dir[1] * moved, yaw_rad: p.yaw_rad };
+        (moved, hit)
+    }
+
+    /// Adds the measured version of the true motion since `start` to the odometry estimate.
+    fn integrate_odometry(&mut self, start: Pose2) {
+        let o = self.config.odometry;
+        let delta = start.inverse().compose(self.world_from_base);
+        let dist = delta.x_m.hypot(delta.y_m);
+        let rot = delta.yaw_rad.abs();
+        let mut gauss = || -> f64 { StandardNormal.sample(&mut self.odometry_rng) };
+        // Errors random-walk: their variance grows linearly with the distance / angle moved.
+        let trans_err = gauss() * o.translation_noise_frac * dist.sqrt();
+        let yaw_err = gauss() * o.rotation_noise_frac * rot.sqrt() + gauss() * o.yaw_noise_rad_per_m * dist.sqrt();
+        let measured_dist = dist * o.translation_scale + trans_err;
+        let factor = if dist > 1e-12 { measured_dist / dist } else { 0.0 };
+        let measured = Pose2::new(delta.x_m * factor, delta.y_m * factor, delta.yaw_rad + yaw_err);
+        self.odom_from_base = self.odom_from_base.compose(measured);
+    }
+
+    fn outcome(&self, duration_s: f64, travelled_m: f64, turned_rad: f64, collision: Option<Obstacle>) -> MotionOutcome {
+        MotionOutcome {
+            stamp: self.now,
+            duration_s,
+            travelled_m,
+            turned_rad,
+            collision,
+            true_pose: self.world_from_base,
+            odom_pose: self.odom_from_base,
+        }
+    }
+}
+
+/// The optical frame of a camera on `mount` of a base at `world_from_base`.
+pub fn world_from_camera(world_from_base: Pose2, mount: &vln_core::CameraMount) -> Isometry3<f64> {
+    let base = Isometry3::from_parts(
+        Translation3::new(world_from_base.x_m, world_from_base.y_m, 0.0),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, world_from_base.yaw_rad),
+    );
+    base * mount.base_from_camera()
+}
+
+fn check_dt(dt_s: f64) -> Result<(), SimError> {
+    if dt_s.is_finite() && dt_s >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::InvalidInput(format!("time step {dt_s} s must be finite and not negative")))
+    }
+}
