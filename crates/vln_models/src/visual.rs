@@ -1,0 +1,443 @@
+//! Pixel-wise visual-language encoders behind the [`VisualEncoder`] trait: a camera frame in, a
+//! feature image of C channels (L2-normalised per pixel, in the text embeddings' space) out, at the
+//! encoder's own resolution (the mapper samples it per depth pixel).
+//!
+//! - [`OnnxVisualEncoder`]: the LSeg-style ONNX encoder of the contract. The frame is resized to the
+//!   model's input size (bilinear, on the 8-bit image as VLMaps' cv2 resize does) and normalised as
+//!   LSeg: `(x / 255 - 0.5) / 0.5` per channel (mean and std configurable).
+//! - [`GroundTruthSemanticEncoder`]: for the simulator only. It turns the simulator's object-id image
+//!   into the text embeddings of the objects' labels, measuring the rest of the system without a
+//!   vision-language model's errors (the ground-truth-semantics ablation of the literature).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use image::{imageops, ImageBuffer, Rgb};
+use ort::session::Session;
+use ort::value::TensorRef;
+use serde::{Deserialize, Serialize};
+
+use crate::contract::{ModelContract, ModelKind};
+use crate::runtime::{open_session, RuntimeOptions};
+use crate::text::TextEncoder;
+use crate::ModelError;
+
+/// A camera frame handed to an encoder.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraFrame<'a> {
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// RGB, 8 bits per channel, row-major, `width * height * 3` bytes.
+    pub rgb: &'a [u8],
+    /// The simulator's per-pixel object ids (`width * height`), when it provides them.
+    pub object_ids: Option<&'a [u32]>,
+}
+
+impl CameraFrame<'_> {
+    fn check_rgb(&self) -> Result<(), ModelError> {
+        let expected = self.width as usize * self.height as usize * 3;
+        if self.width == 0 || self.height == 0 || self.rgb.len() != expected {
+            return Err(ModelError::InvalidInput(format!(
+                "rgb frame {}x{} holds {} bytes, expected {expected}",
+                self.width,
+                self.height,
+                self.rgb.len()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A C x h x w feature image (channel-major, as the model returns it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureImage {
+    /// Channels C.
+    pub c: usize,
+    /// Rows h.
+    pub h: usize,
+    /// Columns w.
+    pub w: usize,
+    /// `c * h * w` values, index `(channel * h + y) * w + x`.
+    pub data: Vec<f32>,
+}
+
+impl FeatureImage {
+    /// A feature image whose size matches its data.
+    pub fn new(c: usize, h: usize, w: usize, data: Vec<f32>) -> Result<Self, ModelError> {
+        if c == 0 || h == 0 || w == 0 || data.len() != c * h * w {
+            return Err(ModelError::InvalidInput(format!(
+                "feature image {c}x{h}x{w} holds {} values",
+                data.len()
+            )));
+        }
+        Ok(Self { c, h, w, data })
+    }
+
+    /// One value; `None` outside the image.
+    pub fn get(&self, channel: usize, y: usize, x: usize) -> Option<f32> {
+        if channel >= self.c || y >= self.h || x >= self.w {
+            return None;
+        }
+        self.data.get((channel * self.h + y) * self.w + x).copied()
+    }
+
+    /// The C-vector of pixel (x, y), copied into `out` (length C); false outside the image.
+    pub fn pixel_into(&self, x: usize, y: usize, out: &mut [f32]) -> bool {
+        if x >= self.w || y >= self.h || out.len() != self.c {
+            return false;
+        }
+        let plane = self.h * self.w;
+        let offset = y * self.w + x;
+        for (channel, value) in out.iter_mut().enumerate() {
+            *value = self.data[channel * plane + offset];
+        }
+        true
+    }
+}
+
+/// Camera frame -> per-pixel visual-language features.
+pub trait VisualEncoder: Send {
+    /// Feature dimension C (equal to the text encoder's embedding dimension).
+    fn feature_dim(&self) -> usize;
+    /// Encodes one frame.
+    fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError>;
+}
+
+/// Config of the LSeg-style ONNX visual encoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LsegEncoderConfig {
+    /// The encoder in the contract's form (`models/export_lseg.py`).
+    pub model_path: PathBuf,
+    /// Model input size [width, height]; required when the model's H and W are dynamic, and must
+    /// equal them when they are fixed (None: take them from the model).
+    pub input_size: Option<[u32; 2]>,
+    /// Per-channel mean after scaling to 0..1 (LSeg: 0.5).
+    pub mean: [f32; 3],
+    /// Per-channel standard deviation (LSeg: 0.5).
+    pub std: [f32; 3],
+    /// Session options.
+    pub runtime: RuntimeOptions,
+}
+
+impl Default for LsegEncoderConfig {
+    fn default() -> Self {
+        Self {
+            model_path: PathBuf::from("models/lseg_vit_l16_480.onnx"),
+            input_size: None,
+            mean: [0.5; 3],
+            std: [0.5; 3],
+            runtime: RuntimeOptions::default(),
+        }
+    }
+}
+
+/// The LSeg-style ONNX encoder.
+pub struct OnnxVisualEncoder {
+    session: Session,
+    channels: usize,
+    input_width: u32,
+    input_height: u32,
+    scale: [f32; 3],
+    offset: [f32; 3],
+    input: Vec<f32>,
+}
+
+impl std::fmt::Debug for OnnxVisualEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxVisualEncoder")
+            .field("channels", &self.channels)
+            .field("input_width", &self.input_width)
+            .field("input_height", &self.input_height)
+            .finish_non_exhaustive()
+    }
+}
+
+impl OnnxVisualEncoder {
+    /// Loads the model and checks it against the visual-encoder contract (C must be fixed).
+    pub fn load(config: &LsegEncoderConfig) -> Result<Self, ModelError> {
+        if config.std.iter().any(|s| !s.is_finite() || *s <= 0.0)
+            || config.mean.iter().any(|m| !m.is_finite())
+        {
+            return Err(ModelError::Config(format!(
+                "visual encoder mean {:?} / std {:?}: std must be positive",
+                config.mean, config.std
+            )));
+        }
+        let path = &config.model_path;
+        let session = open_session(
+            path,
+            &config.runtime,
+            "visual encoder",
+            "export it with models/export_lseg.py, see models/README.md",
+        )?;
+        let contract = ModelContract::of(ModelKind::VisualEncoder);
+        let shapes = contract.check(&session, path)?;
+        let channels = match shapes.outputs[0][1] {
+            c if c > 0 => c as usize,
+            _ => {
+                return Err(contract.shape_error(
+                    path,
+                    "features",
+                    "f32 [1,C,h,w] with C fixed".into(),
+                    "a dynamic C".into(),
+                ))
+            }
+        };
+        let (model_h, model_w) = (shapes.inputs[0][2], shapes.inputs[0][3]);
+        let (input_width, input_height) = match (config.input_size, model_w > 0 && model_h > 0) {
+            (Some([w, h]), true) if (i64::from(w), i64::from(h)) != (model_w, model_h) => {
+                return Err(contract.shape_error(
+                    path,
+                    "image",
+                    format!("f32 [1,3,{h},{w}] (the configured input_size)"),
+                    format!("f32 [1,3,{model_h},{model_w}]"),
+                ))
+            }
+            (_, true) => (model_w as u32, model_h as u32),
+            (Some([w, h]), false) if w > 0 && h > 0 => (w, h),
+            _ => {
+                return Err(ModelError::Config(format!(
+                    "visual encoder {}: the model's input size is dynamic, set input_size [width, height]",
+                    path.display()
+                )))
+            }
+        };
+        // (x / 255 - mean) / std = x * scale + offset
+        let scale = [0, 1, 2].map(|i| 1.0 / (255.0 * config.std[i]));
+        let offset = [0, 1, 2].map(|i| -config.mean[i] / config.std[i]);
+        Ok(Self { session, channels, input_width, input_height, scale, offset, input: Vec::new() })
+    }
+
+    /// The model's input size (width, height).
+    pub fn input_size(&self) -> (u32, u32) {
+        (self.input_width, self.input_height)
+    }
+
+    /// Fills `self.input` with the resized, normalised CHW image.
+    fn prepare(&mut self, frame: &CameraFrame<'_>) -> Result<(), ModelError> {
+        frame.check_rgb()?;
+        let (w, h) = (self.input_width, self.input_height);
+        let resized;
+        let rgb: &[u8] = if (frame.width, frame.height) == (w, h) {
+            frame.rgb
+        } else {
+            let source: ImageBuffer<Rgb<u8>, &[u8]> =
+                ImageBuffer::from_raw(frame.width, frame.height, frame.rgb)
+                    .ok_or_else(|| ModelError::InvalidInput("rgb frame does not match its size".into()))?;
+            resized = imageops::resize(&source, w, h, imageops::FilterType::Triangle);
+            resized.as_raw()
+        };
+        let plane = w as usize * h as usize;
+        self.input.resize(3 * plane, 0.0);
+        for (i, px) in rgb.chunks_exact(3).enumerate() {
+            for (channel, &value) in px.iter().enumerate() {
+                self.input[channel * plane + i] =
+                    f32::from(value) * self.scale[channel] + self.offset[channel];
+            }
+        }
+        Ok(())
+    }
+}
+
+impl VisualEncoder for OnnxVisualEncoder {
+    fn feature_dim(&self) -> usize {
+        self.channels
+    }
+
+    fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
+        self.prepare(frame)?;
+        let shape = [1usize, 3, self.input_height as usize, self.input_width as usize];
+        let input = TensorRef::from_array_view((shape, self.input.as_slice()))
+            .map_err(|e| ModelError::ort("preparing the image tensor", e))?;
+        let outputs = self
+            .session
+            .run(ort::inputs!["image" => input])
+            .map_err(|e| ModelError::ort("running the visual encoder", e))?;
+        let (shape, data) = outputs["features"]
+            .try_extract_tensor::<f32>()
+            .map_err(|e| ModelError::ort("reading the visual features", e))?;
+        if shape.len() != 4 || shape[0] != 1 || shape[1] as usize != self.channels {
+            return Err(ModelError::InvalidInput(format!(
+                "visual encoder returned shape {:?}, expected [1,{},h,w]",
+                &shape[..],
+                self.channels
+            )));
+        }
+        tracing::trace!(h = shape[2], w = shape[3], "visual encoder ran");
+        FeatureImage::new(self.channels, shape[2] as usize, shape[3] as usize, data.to_vec())
+    }
+}
+
+/// Config of the ground-truth semantics encoder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GroundTruthSemanticsConfig {
+    /// Output columns (an encoder works at a lower resolution than the camera).
+    pub output_width: u32,
+    /// Output rows.
+    pub output_height: u32,
+    /// The label of ids missing from the table (floor, walls, anything unlabelled).
+    pub unknown_label: String,
+}
+
+impl Default for GroundTruthSemanticsConfig {
+    fn default() -> Self {
+        Self { output_width: 160, output_height: 120, unknown_label: "other".to_string() }
+    }
+}
+
+/// Ground-truth semantics (simulator only): each output pixel gets the text embedding of the label
+/// of the object seen at that pixel (nearest sample of the object-id image).
+#[derive(Debug, Clone)]
+pub struct GroundTruthSemanticEncoder {
+    config: GroundTruthSemanticsConfig,
+    dim: usize,
+    by_id: BTreeMap<u32, Vec<f32>>,
+    unknown: Vec<f32>,
+}
+
+impl GroundTruthSemanticEncoder {
+    /// Embeds every label of `labels_by_id` (and the unknown label) once with `text`.
+    pub fn new(
+        config: GroundTruthSemanticsConfig,
+        labels_by_id: &BTreeMap<u32, String>,
+        text: &mut dyn TextEncoder,
+    ) -> Result<Self, ModelError> {
+        if config.output_width == 0 || config.output_height == 0 {
+            return Err(ModelError::Config("ground-truth semantics output size must be positive".into()));
+        }
+        let mut labels: Vec<&str> = labels_by_id.values().map(String::as_str).collect();
+        labels.push(config.unknown_label.as_str());
+        let embeddings = text.encode(&labels)?;
+        let row = |i: usize| {
+            embeddings.row(i).map(<[f32]>::to_vec).ok_or_else(|| {
+                ModelError::InvalidInput(format!("text encoder returned {} embeddings", embeddings.len()))
+            })
+        };
+        let mut by_id = BTreeMap::new();
+        for (i, id) in labels_by_id.keys().enumerate() {
+            by_id.insert(*id, row(i)?);
+        }
+        let unknown = row(labels_by_id.len())?;
+        Ok(Self { config, dim: embeddings.dim, by_id, unknown })
+    }
+}
+
+impl VisualEncoder for GroundTruthSemanticEncoder {
+    fn feature_dim(&self) -> usize {
+        self.dim
+    }
+
+    fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
+        let ids = frame.object_ids.ok_or_else(|| {
+            ModelError::InvalidInput("the ground-truth semantics encoder needs the object-id image".into())
+        })?;
+        let (src_w, src_h) = (frame.width as usize, frame.height as usize);
+        if src_w == 0 || src_h == 0 || ids.len() != src_w * src_h {
+            return Err(ModelError::InvalidInput(format!(
+                "object-id image {src_w}x{src_h} holds {} ids",
+                ids.len()
+            )));
+        }
+        let (w, h) = (self.config.output_width as usize, self.config.output_height as usize);
+        let plane = w * h;
+        let mut data = vec![0.0f32; self.dim * plane];
+        for y in 0..h {
+            // the source pixel under the output pixel's centre
+            let sy = ((2 * y + 1) * src_h / (2 * h)).min(src_h - 1);
+            for x in 0..w {
+                let sx = ((2 * x + 1) * src_w / (2 * w)).min(src_w - 1);
+                let embedding = self.by_id.get(&ids[sy * src_w + sx]).unwrap_or(&self.unknown);
+                let offset = y * w + x;
+                for (channel, value) in embedding.iter().enumerate() {
+                    data[channel * plane + offset] = *value;
+                }
+            }
+        }
+        FeatureImage::new(self.dim, h, w, data)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::text::TextEmbeddings;
+
+    /// A text encoder giving one-hot embeddings by label: enough to test the wiring.
+    struct OneHot(Vec<String>);
+
+    impl TextEncoder for OneHot {
+        fn dim(&self) -> usize {
+            8
+        }
+        fn encode(&mut self, texts: &[&str]) -> Result<TextEmbeddings, ModelError> {
+            let mut data = Vec::new();
+            for text in texts {
+                let index = match self.0.iter().position(|l| l == text) {
+                    Some(i) => i,
+                    None => {
+                        self.0.push(text.to_string());
+                        self.0.len() - 1
+                    }
+                };
+                let mut row = vec![0.0; 8];
+                row[index] = 1.0;
+                data.extend(row);
+            }
+            Ok(TextEmbeddings { dim: 8, data })
+        }
+    }
+
+    #[test]
+    fn ground_truth_encoder_gives_each_pixel_its_label_embedding() {
+        let labels = BTreeMap::from([(7u32, "chair".to_string()), (9, "box".to_string())]);
+        let mut text = OneHot(vec![]);
+        let config = GroundTruthSemanticsConfig { output_width: 2, output_height: 2, ..Default::default() };
+        let mut encoder = GroundTruthSemanticEncoder::new(config, &labels, &mut text).unwrap();
+        // 4x4 ids: left half chair, top-right box, bottom-right unlabelled (id 0)
+        let ids = [7, 7, 9, 9, 7, 7, 9, 9, 7, 7, 0, 0, 7, 7, 0, 0];
+        let rgb = vec![0u8; 4 * 4 * 3];
+        let frame = CameraFrame { width: 4, height: 4, rgb: &rgb, object_ids: Some(&ids) };
+        let f = encoder.encode(&frame).unwrap();
+        assert_eq!((f.c, f.h, f.w), (8, 2, 2));
+        let chair = text.0.iter().position(|l| l == "chair").unwrap();
+        let other = text.0.iter().position(|l| l == "other").unwrap();
+        let b = text.0.iter().position(|l| l == "box").unwrap();
+        assert_eq!(f.get(chair, 0, 0), Some(1.0));
+        assert_eq!(f.get(chair, 1, 0), Some(1.0));
+        assert_eq!(f.get(b, 0, 1), Some(1.0));
+        assert_eq!(f.get(other, 1, 1), Some(1.0));
+        assert_eq!(f.get(chair, 1, 1), Some(0.0));
+    }
+
+    #[test]
+    fn ground_truth_encoder_rejects_frames_without_ids() {
+        let mut text = OneHot(vec![]);
+        let mut encoder = GroundTruthSemanticEncoder::new(
+            GroundTruthSemanticsConfig::default(),
+            &BTreeMap::new(),
+            &mut text,
+        )
+        .unwrap();
+        let rgb = vec![0u8; 12];
+        let frame = CameraFrame { width: 2, height: 2, rgb: &rgb, object_ids: None };
+        assert!(matches!(encoder.encode(&frame), Err(ModelError::InvalidInput(_))));
+        let ids = [1u32; 3];
+        let frame = CameraFrame { width: 2, height: 2, rgb: &rgb, object_ids: Some(&ids) };
+        assert!(matches!(encoder.encode(&frame), Err(ModelError::InvalidInput(_))));
+    }
+
+    #[test]
+    fn feature_image_checks_its_size() {
+        assert!(FeatureImage::new(2, 2, 2, vec![0.0; 7]).is_err());
+        let f = FeatureImage::new(2, 1, 2, vec![1.0, 2.0, 3.0, 4.0]).unwrap();
+        let mut px = [0.0; 2];
+        assert!(f.pixel_into(1, 0, &mut px));
+        assert_eq!(px, [2.0, 4.0]);
+        assert!(!f.pixel_into(2, 0, &mut px));
+        assert_eq!(f.get(1, 0, 0), Some(3.0));
+    }
+}
