@@ -1,1 +1,61 @@
 //! Language indexing and spatial goals: grounding macro-actions on the visual-language map.
+//! The label list `[landmark, default labels..., other]` is sent to the mapper through the
+//! [`MapQuery`] trait, the cells that won for the landmark are clustered with DBSCAN, the instance
+//! nearest in front of the robot is chosen, and each macro-action of DESIGN.md becomes a waypoint
+//! in the odometry frame plus the egocentric polar goal the controller wants. [`PlanExecutor`] is
+//! the pure state machine that sequences a plan (time and pose injected); the `vln_localizer` ROS
+//! node is a thin shell around it. Nothing here knows about ROS.
+
+pub mod cluster;
+pub mod config;
+pub mod executor;
+pub mod goals;
+pub mod ground;
+pub mod labels;
+pub mod snap;
+
+pub use cluster::{choose_cluster, find_clusters, ChoiceReason, Cluster};
+pub use config::{ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, LabelConfig, LocalizerConfig};
+pub use executor::{
+    Completion, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor, Update,
+};
+pub use goals::{action_name, SpatialGoal};
+pub use ground::{FixedAnswer, Grounding, LandmarkFix, Localizer, MapQuery};
+pub use labels::{LabelList, MATTERPORT_40};
+pub use snap::Snap;
+
+/// Errors of the localizer core.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocalizerError {
+    /// A configuration value out of range.
+    #[error("invalid localizer config: {0}")]
+    InvalidConfig(String),
+    /// A landmark phrase that is empty after trimming.
+    #[error("landmark must not be empty")]
+    EmptyLandmark,
+    /// More labels than a label index can hold.
+    #[error("{0} labels do not fit a u16 label index")]
+    TooManyLabels(usize),
+    /// A macro-action that cannot be grounded as given.
+    #[error("invalid macro-action: {0}")]
+    InvalidAction(String),
+    /// A grid whose data does not match its size.
+    #[error("malformed grid: {0}")]
+    MalformedGrid(String),
+    /// The map query failed (service down, bad answer); the step is left unchanged.
+    #[error("map query failed: {0}")]
+    Query(String),
+    /// No free cell near a waypoint that fell inside an obstacle.
+    #[error("no free cell within {radius_cells} cells of cell ({col}, {row})")]
+    NoFreeCell {
+        /// Column of the waypoint's cell.
+        col: i32,
+        /// Row of the waypoint's cell.
+        row: i32,
+        /// Search radius, cells.
+        radius_cells: i32,
+    },
+    /// A plan with no steps.
+    #[error("the plan is empty")]
+    EmptyPlan,
+}

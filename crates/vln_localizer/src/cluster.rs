@@ -1,0 +1,187 @@
+//! Landmark instances: DBSCAN (linfa-clustering) over the cells whose best label is the landmark,
+//! small clusters dropped, and the choice of one cluster relative to the robot.
+
+use linfa::traits::Transformer;
+use linfa_clustering::Dbscan;
+use ndarray::Array2;
+use serde::{Deserialize, Serialize};
+use vln_core::{wrap_angle, Cell, LabelGrid, Pose2};
+
+use crate::config::{ChoiceConfig, ClusterConfig};
+use crate::LocalizerError;
+
+/// One instance of a landmark on the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cluster {
+    /// Mean of the member cells' centres, odometry frame, metres.
+    pub centre_in_odom: [f64; 2],
+    /// Member cell count.
+    pub size_cells: usize,
+    /// Top-left cell of the bounding box (smallest column and row).
+    pub bbox_min: Cell,
+    /// Bottom-right cell of the bounding box (largest column and row).
+    pub bbox_max: Cell,
+    /// Distance from the centre to the farthest member cell's far edge, metres.
+    pub radius_m: f64,
+    /// Mean score of the member cells.
+    pub mean_score: f32,
+    /// Centres of the member cells, odometry frame, metres (kept for extents along any direction).
+    pub cells_in_odom: Vec<[f64; 2]>,
+    /// Cell edge of the map the cluster came from, metres.
+    pub resolution_m: f64,
+}
+
+impl Cluster {
+    /// How far the landmark reaches from its centre along the unit direction `dir`, metres,
+    /// including half a cell: the distance a waypoint on that side must keep to be clear of it.
+    pub fn extent_along(&self, dir: [f64; 2]) -> f64 {
+        let [cx, cy] = self.centre_in_odom;
+        let reach = self
+            .cells_in_odom
+            .iter()
+            .map(|p| (p[0] - cx) * dir[0] + (p[1] - cy) * dir[1])
+            .fold(0.0_f64, f64::max);
+        reach + 0.5 * self.resolution_m
+    }
+
+    /// Distance from a pose to the cluster's centre, metres.
+    pub fn distance_from(&self, pose: Pose2) -> f64 {
+        (self.centre_in_odom[0] - pose.x_m).hypot(self.centre_in_odom[1] - pose.y_m)
+    }
+
+    /// Bearing of the cluster's centre from a pose, radians, positive to the left.
+    pub fn bearing_from(&self, pose: Pose2) -> f64 {
+        let dy = self.centre_in_odom[1] - pose.y_m;
+        let dx = self.centre_in_odom[0] - pose.x_m;
+        wrap_angle(dy.atan2(dx) - pose.yaw_rad)
+    }
+}
+
+/// The clusters of the cells that won for `label` in a query's answer, largest first.
+pub fn find_clusters(
+    grid: &LabelGrid,
+    label: u16,
+    config: &ClusterConfig,
+) -> Result<Vec<Cluster>, LocalizerError> {
+    let expected = grid.width as usize * grid.height as usize;
+    if grid.data.len() != expected {
+        return Err(LocalizerError::MalformedGrid(format!(
+            "label grid has {} values for {}x{} cells",
+            grid.data.len(),
+            grid.width,
+            grid.height
+        )));
+    }
+    let mut cells: Vec<(Cell, f32)> = Vec::new();
+    for (cell, value) in grid.iter() {
+        if let Some(s) = value {
+            if s.label == label && s.score >= config.min_score {
+                cells.push((cell, s.score));
+            }
+        }
+    }
+    if cells.len() < config.min_points.max(1) {
+        return Ok(Vec::new());
+    }
+    let frame = grid.frame;
+    let mut points = Array2::<f64>::zeros((cells.len(), 2));
+    for (i, (cell, _)) in cells.iter().enumerate() {
+        let [x, y] = frame.cell_centre_in_odom(*cell);
+        points[[i, 0]] = x;
+        points[[i, 1]] = y;
+    }
+    let assignment = Dbscan::params(config.min_points)
+        .tolerance(config.eps_m)
+        .transform(&points)
+        .map_err(|e| LocalizerError::InvalidConfig(format!("clustering: {e}")))?;
+    let n_clusters = assignment.iter().flatten().map(|c| c + 1).max().unwrap_or(0);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n_clusters];
+    for (i, c) in assignment.iter().enumerate() {
+        if let Some(c) = c {
+            members[*c].push(i);
+        }
+    }
+    let mut clusters: Vec<Cluster> = members
+        .into_iter()
+        .filter(|m| !m.is_empty() && m.len() >= config.min_cluster_cells)
+        .map(|m| {
+            let n = m.len() as f64;
+            let pts: Vec<[f64; 2]> = m.iter().map(|&i| [points[[i, 0]], points[[i, 1]]]).collect();
+            let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
+            let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+            let radius = pts.iter().map(|p| (p[0] - cx).hypot(p[1] - cy)).fold(0.0, f64::max)
+                + frame.resolution_m * std::f64::consts::FRAC_1_SQRT_2;
+            let member_cells = m.iter().map(|&i| cells[i].0);
+            let (mut min, mut max) =
+                (Cell { col: i32::MAX, row: i32::MAX }, Cell { col: i32::MIN, row: i32::MIN });
+            for c in member_cells {
+                min = Cell { col: min.col.min(c.col), row: min.row.min(c.row) };
+                max = Cell { col: max.col.max(c.col), row: max.row.max(c.row) };
+            }
+            let mean_score = (m.iter().map(|&i| f64::from(cells[i].1)).sum::<f64>() / n) as f32;
+            Cluster {
+                centre_in_odom: [cx, cy],
+                size_cells: m.len(),
+                bbox_min: min,
+                bbox_max: max,
+                radius_m: radius,
+                mean_score,
+                cells_in_odom: pts,
+                resolution_m: frame.resolution_m,
+            }
+        })
+        .collect();
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.size_cells));
+    tracing::trace!(label, cells = cells.len(), clusters = clusters.len(), "clustered landmark cells");
+    Ok(clusters)
+}
+
+/// Why a cluster was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ChoiceReason {
+    /// The nearest cluster inside the front cone.
+    InFront,
+    /// None was in the front cone: the nearest overall.
+    NearestOverall,
+    /// The cluster nearest to the one chosen earlier in the same step.
+    Tracked,
+}
+
+/// The index of the chosen cluster: the nearest inside the front cone of `pose`, else the nearest
+/// overall; `None` when there are no clusters.
+pub fn choose_cluster(
+    clusters: &[Cluster],
+    pose: Pose2,
+    config: &ChoiceConfig,
+) -> Option<(usize, ChoiceReason)> {
+    let half_cone = config.front_cone_half_angle_deg.to_radians();
+    let nearest = |filter: &dyn Fn(&Cluster) -> bool| {
+        clusters
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| filter(c))
+            .min_by(|(_, a), (_, b)| a.distance_from(pose).total_cmp(&b.distance_from(pose)))
+            .map(|(i, _)| i)
+    };
+    if let Some(i) = nearest(&|c: &Cluster| c.bearing_from(pose).abs() <= half_cone) {
+        return Some((i, ChoiceReason::InFront));
+    }
+    nearest(&|_| true).map(|i| (i, ChoiceReason::NearestOverall))
+}
+
+/// The cluster nearest to `previous_centre` if it lies within `config.track_radius_m`.
+pub fn track_cluster(
+    clusters: &[Cluster],
+    previous_centre: [f64; 2],
+    config: &ChoiceConfig,
+) -> Option<usize> {
+    let d = |c: &Cluster| {
+        (c.centre_in_odom[0] - previous_centre[0]).hypot(c.centre_in_odom[1] - previous_centre[1])
+    };
+    clusters
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| d(c) <= config.track_radius_m)
+        .min_by(|(_, a), (_, b)| d(a).total_cmp(&d(b)))
+        .map(|(i, _)| i)
+}

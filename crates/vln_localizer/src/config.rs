@@ -1,0 +1,258 @@
+//! The one typed configuration of the localizer core: label list, clustering, cluster choice,
+//! spatial goals and plan execution. Every field has its default written once, in the `Default`
+//! impls below, and unknown fields are rejected so a typo in a config file is an error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::labels::MATTERPORT_40;
+use crate::LocalizerError;
+
+/// Everything the localizer core can be tuned with (each section's `Default` holds its defaults).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalizerConfig {
+    /// The label list sent to the mapper.
+    pub labels: LabelConfig,
+    /// DBSCAN over the cells that won for a landmark.
+    pub clustering: ClusterConfig,
+    /// Which cluster is "the" landmark.
+    pub choice: ChoiceConfig,
+    /// Where each macro-action puts its waypoint.
+    pub goals: GoalConfig,
+    /// Plan sequencing, step completion and the search behaviour.
+    pub executor: ExecutorConfig,
+}
+
+/// The label list `[landmark(s)..., default labels..., other]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LabelConfig {
+    /// Labels that compete with the landmark for every cell (so a "chair" cell is not won by the
+    /// landmark "table" only because nothing else was asked for).
+    pub default_labels: Vec<String>,
+    /// The catch-all label appended last.
+    pub other_label: String,
+}
+
+/// DBSCAN parameters, in metres and cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClusterConfig {
+    /// DBSCAN neighbourhood radius, metres (between cell centres).
+    pub eps_m: f64,
+    /// DBSCAN core-point threshold: cells (the cell itself included) within `eps_m`; at least 2.
+    pub min_points: usize,
+    /// Clusters with fewer cells than this are dropped as noise.
+    pub min_cluster_cells: usize,
+    /// Cells whose best score is below this do not count for the landmark (-1 keeps all).
+    pub min_score: f32,
+}
+
+/// How the landmark cluster is chosen among several.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ChoiceConfig {
+    /// Half-angle of the cone in front of the robot, degrees: the nearest cluster inside it wins;
+    /// when none is inside, the nearest overall.
+    pub front_cone_half_angle_deg: f64,
+    /// While a step runs, the landmark is re-grounded on the cluster nearest to the one chosen
+    /// before if it lies within this distance, metres, so the target does not jump between objects.
+    pub track_radius_m: f64,
+}
+
+/// Where the spatial goals go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalConfig {
+    /// `move_to`: gap between the landmark's extent and the waypoint, metres.
+    pub move_to_standoff_m: f64,
+    /// `move_to_left` / `move_to_right`: gap beside the landmark's extent, metres.
+    pub side_clearance_m: f64,
+    /// `move_to_front`: gap between the landmark's extent and the waypoint, towards the robot, metres.
+    pub front_distance_m: f64,
+    /// `move_to_back`: gap beyond the landmark's extent, metres.
+    pub back_distance_m: f64,
+    /// A waypoint is moved to the nearest free cell that has no obstacle within this radius, metres
+    /// (about the robot's radius), when such a cell exists; else to the nearest free cell.
+    pub obstacle_clearance_m: f64,
+    /// How far the nearest free cell is searched for, metres.
+    pub free_search_radius_m: f64,
+    /// Also move waypoints that fall on never-observed cells (off by default: the far side of a
+    /// landmark is often unobserved when the step starts).
+    pub snap_unknown: bool,
+}
+
+/// Plan execution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExecutorConfig {
+    /// A position goal is reached within this distance, metres.
+    pub position_tolerance_m: f64,
+    /// A heading goal (turns, face) is reached within this angle, degrees. Keep it above half the
+    /// controller's turn increment (15 deg) or turns can never finish by tolerance alone.
+    pub heading_tolerance_deg: f64,
+    /// A step fails when it has not finished after this many updates.
+    pub max_updates_per_step: u32,
+    /// A step fails when it has not finished after this long, seconds.
+    pub step_timeout_s: f64,
+    /// When a landmark is not found, the robot turns in place by this much per look, degrees
+    /// (positive = left).
+    pub search_turn_deg: f64,
+    /// Looks before the step fails with "not found".
+    pub search_max_turns: u32,
+}
+
+impl Default for LabelConfig {
+    fn default() -> Self {
+        Self {
+            default_labels: MATTERPORT_40.iter().map(|s| (*s).to_owned()).collect(),
+            other_label: "other".to_owned(),
+        }
+    }
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        Self { eps_m: 0.12, min_points: 4, min_cluster_cells: 20, min_score: -1.0 }
+    }
+}
+
+impl Default for ChoiceConfig {
+    fn default() -> Self {
+        Self { front_cone_half_angle_deg: 45.0, track_radius_m: 1.0 }
+    }
+}
+
+impl Default for GoalConfig {
+    fn default() -> Self {
+        Self {
+            move_to_standoff_m: 0.35,
+            side_clearance_m: 0.5,
+            front_distance_m: 0.75,
+            back_distance_m: 0.5,
+            obstacle_clearance_m: 0.2,
+            free_search_radius_m: 2.0,
+            snap_unknown: false,
+        }
+    }
+}
+
+impl Default for ExecutorConfig {
+    fn default() -> Self {
+        Self {
+            position_tolerance_m: 0.25,
+            heading_tolerance_deg: 10.0,
+            max_updates_per_step: 300,
+            step_timeout_s: 300.0,
+            search_turn_deg: 30.0,
+            search_max_turns: 12,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<(), LocalizerError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(LocalizerError::InvalidConfig(format!("{name} must be positive and finite, got {v}")))
+    }
+}
+
+fn non_negative(name: &str, v: f64) -> Result<(), LocalizerError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(LocalizerError::InvalidConfig(format!("{name} must be >= 0 and finite, got {v}")))
+    }
+}
+
+impl LocalizerConfig {
+    /// Checks the values that serde cannot: ranges, non-empty labels.
+    pub fn validate(&self) -> Result<(), LocalizerError> {
+        let bad = |m: String| Err(LocalizerError::InvalidConfig(m));
+        if self.labels.other_label.trim().is_empty() {
+            return bad("labels.other_label must not be empty".into());
+        }
+        if self.labels.default_labels.iter().any(|l| l.trim().is_empty()) {
+            return bad("labels.default_labels must not contain empty labels".into());
+        }
+        let c = &self.clustering;
+        positive("clustering.eps_m", c.eps_m)?;
+        if c.min_points < 2 {
+            return bad(format!("clustering.min_points must be at least 2, got {}", c.min_points));
+        }
+        if !(c.min_score.is_finite()) {
+            return bad(format!("clustering.min_score must be finite, got {}", c.min_score));
+        }
+        let cone = self.choice.front_cone_half_angle_deg;
+        if !(cone.is_finite() && cone > 0.0 && cone <= 180.0) {
+            return bad(format!("choice.front_cone_half_angle_deg must be in (0, 180], got {cone}"));
+        }
+        non_negative("choice.track_radius_m", self.choice.track_radius_m)?;
+        let g = &self.goals;
+        non_negative("goals.move_to_standoff_m", g.move_to_standoff_m)?;
+        non_negative("goals.side_clearance_m", g.side_clearance_m)?;
+        non_negative("goals.front_distance_m", g.front_distance_m)?;
+        non_negative("goals.back_distance_m", g.back_distance_m)?;
+        non_negative("goals.obstacle_clearance_m", g.obstacle_clearance_m)?;
+        non_negative("goals.free_search_radius_m", g.free_search_radius_m)?;
+        let e = &self.executor;
+        positive("executor.position_tolerance_m", e.position_tolerance_m)?;
+        positive("executor.heading_tolerance_deg", e.heading_tolerance_deg)?;
+        positive("executor.step_timeout_s", e.step_timeout_s)?;
+        if e.max_updates_per_step == 0 {
+            return bad("executor.max_updates_per_step must be at least 1".into());
+        }
+        if !(e.search_turn_deg.is_finite() && e.search_turn_deg != 0.0 && e.search_turn_deg.abs() <= 180.0) {
+            return bad(format!(
+                "executor.search_turn_deg must be non-zero and within +-180, got {}",
+                e.search_turn_deg
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_round_trip_through_json() {
+        let cfg = LocalizerConfig::default();
+        cfg.validate().unwrap();
+        let text = serde_json::to_string(&cfg).unwrap();
+        let back: LocalizerConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, cfg);
+        assert_eq!(cfg.labels.default_labels.len(), 40);
+    }
+
+    #[test]
+    fn partial_config_fills_defaults_and_unknown_fields_are_rejected() {
+        let cfg: LocalizerConfig = serde_json::from_str(
+            r#"{"clustering": {"eps_m": 0.2}, "choice": {"front_cone_half_angle_deg": 30}}"#,
+        )
+        .unwrap();
+        assert_eq!(cfg.clustering.eps_m, 0.2);
+        assert_eq!(cfg.clustering.min_points, ClusterConfig::default().min_points);
+        assert_eq!(cfg.choice.front_cone_half_angle_deg, 30.0);
+        let err = serde_json::from_str::<LocalizerConfig>(r#"{"clustering": {"epsilon": 0.2}}"#).unwrap_err();
+        assert!(err.to_string().contains("epsilon"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected_with_the_field_name() {
+        let mut cfg = LocalizerConfig::default();
+        cfg.clustering.min_points = 1;
+        assert!(cfg.validate().unwrap_err().to_string().contains("min_points"));
+        let mut cfg = LocalizerConfig::default();
+        cfg.choice.front_cone_half_angle_deg = 0.0;
+        assert!(cfg.validate().unwrap_err().to_string().contains("front_cone"));
+        let mut cfg = LocalizerConfig::default();
+        cfg.executor.search_turn_deg = 0.0;
+        assert!(cfg.validate().unwrap_err().to_string().contains("search_turn_deg"));
+        let mut cfg = LocalizerConfig::default();
+        cfg.clustering.eps_m = f64::NAN;
+        assert!(cfg.validate().unwrap_err().to_string().contains("eps_m"));
+    }
+}

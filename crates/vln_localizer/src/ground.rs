@@ -1,0 +1,221 @@
+//! Grounding a macro-action on the map: the label query (through [`MapQuery`]), clustering, the
+//! choice of the landmark instance, the spatial relation and the move out of obstacles.
+
+use serde::{Deserialize, Serialize};
+use vln_core::{LabelGrid, OccupancyGrid, Pose2};
+use vln_parser::MacroAction;
+
+use crate::cluster::{choose_cluster, find_clusters, track_cluster, ChoiceReason, Cluster};
+use crate::config::LocalizerConfig;
+use crate::goals::{
+    action_landmarks, between_target, closest_pair, pure_motion_goal, relation_target, snap_goal, SpatialGoal,
+};
+use crate::labels::LabelList;
+use crate::LocalizerError;
+
+/// The mapper seen from the localizer: per-cell best label for a list of label strings. The node
+/// implements it with the `/vln/vlmap/query` service (text embeddings computed and cached on its
+/// side); tests implement it with hand-built grids.
+pub trait MapQuery {
+    /// The answer for `labels` (label indices in the answer refer to this slice). Failures are
+    /// reported as [`LocalizerError::Query`].
+    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError>;
+}
+
+/// A fixed answer, whatever the labels: for tests, benches and offline tools that built the
+/// grid against a known label list.
+#[derive(Debug, Clone)]
+pub struct FixedAnswer(pub LabelGrid);
+
+impl MapQuery for FixedAnswer {
+    fn query(&mut self, _labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+        Ok(self.0.clone())
+    }
+}
+
+/// One landmark as it was located for a goal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LandmarkFix {
+    /// The landmark phrase.
+    pub landmark: String,
+    /// All its clusters on the map.
+    pub clusters: Vec<Cluster>,
+    /// Index of the chosen cluster in `clusters`.
+    pub chosen: usize,
+    /// Why it was chosen.
+    pub reason: ChoiceReason,
+}
+
+impl LandmarkFix {
+    /// The chosen cluster.
+    pub fn chosen_cluster(&self) -> Option<&Cluster> {
+        self.clusters.get(self.chosen)
+    }
+}
+
+/// The result of grounding one macro-action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Grounding {
+    /// A waypoint (and the landmarks it was derived from, empty for pure motions).
+    Goal {
+        /// The waypoint.
+        goal: SpatialGoal,
+        /// The landmarks used, in the action's order.
+        landmarks: Vec<LandmarkFix>,
+    },
+    /// Some landmark has no cluster on the map (yet).
+    NotFound {
+        /// The landmarks that were not found.
+        missing: Vec<String>,
+    },
+}
+
+/// The language-indexing localizer: stateless apart from its configuration.
+#[derive(Debug, Clone)]
+pub struct Localizer {
+    config: LocalizerConfig,
+}
+
+impl Localizer {
+    /// A localizer with a checked configuration.
+    pub fn new(config: LocalizerConfig) -> Result<Self, LocalizerError> {
+        config.validate()?;
+        Ok(Self { config })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LocalizerConfig {
+        &self.config
+    }
+
+    /// The label list of a query for these landmarks.
+    pub fn label_list(&self, landmarks: &[&str]) -> Result<LabelList, LocalizerError> {
+        LabelList::new(landmarks, &self.config.labels)
+    }
+
+    /// "Where is X?": every cluster of `label` on the map, nearest to `pose` first.
+    pub fn where_is(
+        &self,
+        label: &str,
+        pose: Pose2,
+        query: &mut dyn MapQuery,
+    ) -> Result<Vec<Cluster>, LocalizerError> {
+        let labels = self.label_list(&[label])?;
+        let grid = query.query(labels.labels())?;
+        let mut clusters = find_clusters(&grid, 0, &self.config.clustering)?;
+        clusters.sort_by(|a, b| a.distance_from(pose).total_cmp(&b.distance_from(pose)));
+        Ok(clusters)
+    }
+
+    /// Grounds `action` seen from `viewpoint`, querying the map only for landmark actions.
+    /// `tracked` holds, per landmark of the action, the centre chosen earlier in the same step (so
+    /// the goal follows the same object as the map improves); pass `&[]` at a step's start.
+    pub fn ground(
+        &self,
+        action: &MacroAction,
+        viewpoint: Pose2,
+        occupancy: Option<&OccupancyGrid>,
+        tracked: &[Option<[f64; 2]>],
+        query: &mut dyn MapQuery,
+    ) -> Result<Grounding, LocalizerError> {
+        if let Some(goal) = pure_motion_goal(action, viewpoint)? {
+            return Ok(Grounding::Goal { goal, landmarks: Vec::new() });
+        }
+        let names = action_landmarks(action);
+        let labels = self.label_list(&names)?;
+        let grid = query.query(labels.labels())?;
+        self.ground_on(action, viewpoint, occupancy, tracked, &grid, &labels)
+    }
+
+    /// The pure part of [`Localizer::ground`] for an answer already at hand.
+    pub fn ground_on(
+        &self,
+        action: &MacroAction,
+        viewpoint: Pose2,
+        occupancy: Option<&OccupancyGrid>,
+        tracked: &[Option<[f64; 2]>],
+        grid: &LabelGrid,
+        labels: &LabelList,
+    ) -> Result<Grounding, LocalizerError> {
+        if let Some(goal) = pure_motion_goal(action, viewpoint)? {
+            return Ok(Grounding::Goal { goal, landmarks: Vec::new() });
+        }
+        let names = action_landmarks(action);
+        let mut per_landmark: Vec<Vec<Cluster>> = Vec::with_capacity(names.len());
+        let mut missing = Vec::new();
+        for name in &names {
+            let index = labels.landmark_index(name).ok_or_else(|| {
+                LocalizerError::InvalidAction(format!("landmark '{name}' is not in the label list"))
+            })?;
+            let clusters = find_clusters(grid, index, &self.config.clustering)?;
+            if clusters.is_empty() {
+                missing.push((*name).to_owned());
+            }
+            per_landmark.push(clusters);
+        }
+        let same_label =
+            names.len() == 2 && labels.landmark_index(names[0]) == labels.landmark_index(names[1]);
+        if same_label && missing.is_empty() && per_landmark.first().is_some_and(|c| c.len() < 2) {
+            // "Between the chairs" needs two of them.
+            missing.push(names[0].to_owned());
+        }
+        if !missing.is_empty() {
+            tracing::debug!(?missing, "landmark not found on the map");
+            return Ok(Grounding::NotFound { missing });
+        }
+        let choice = &self.config.choice;
+        let pick = |i: usize, clusters: &[Cluster]| -> Option<(usize, ChoiceReason)> {
+            if let Some(Some(prev)) = tracked.get(i) {
+                if let Some(j) = track_cluster(clusters, *prev, choice) {
+                    return Some((j, ChoiceReason::Tracked));
+                }
+            }
+            choose_cluster(clusters, viewpoint, choice)
+        };
+        let mut fixes = Vec::with_capacity(names.len());
+        let goal = if let (MacroAction::MoveInBetween { .. }, [a, b]) = (action, per_landmark.as_slice()) {
+            let tracked_both = tracked.len() == 2 && tracked.iter().all(Option::is_some);
+            let (ia, ib, reason) = match (tracked_both, pick(0, a), pick(1, b)) {
+                (true, Some((ia, ChoiceReason::Tracked)), Some((ib, ChoiceReason::Tracked))) => {
+                    (ia, ib, ChoiceReason::Tracked)
+                }
+                _ => {
+                    let (ia, ib) = closest_pair(a, b, same_label)
+                        .ok_or_else(|| LocalizerError::InvalidAction("no pair of landmarks".into()))?;
+                    (ia, ib, ChoiceReason::NearestOverall)
+                }
+            };
+            let goal = between_target(&a[ia], &b[ib]);
+            fixes.push(LandmarkFix {
+                landmark: names[0].to_owned(),
+                clusters: a.clone(),
+                chosen: ia,
+                reason,
+            });
+            fixes.push(LandmarkFix {
+                landmark: names[1].to_owned(),
+                clusters: b.clone(),
+                chosen: ib,
+                reason,
+            });
+            goal
+        } else {
+            let clusters = per_landmark.into_iter().next().unwrap_or_default();
+            let (i, reason) = pick(0, &clusters)
+                .ok_or_else(|| LocalizerError::InvalidAction("no cluster to choose".into()))?;
+            let goal = relation_target(action, viewpoint, &clusters[i], &self.config.goals)?;
+            fixes.push(LandmarkFix { landmark: names[0].to_owned(), clusters, chosen: i, reason });
+            goal
+        };
+        let goal = match occupancy {
+            Some(occ) => snap_goal(goal, occ, &self.config.goals)?,
+            None => goal,
+        };
+        tracing::trace!(
+            target_x = goal.target_in_odom[0],
+            target_y = goal.target_in_odom[1],
+            "grounded landmark goal"
+        );
+        Ok(Grounding::Goal { goal, landmarks: fixes })
+    }
+}

@@ -1,0 +1,317 @@
+//! The plan executor driven by a simulated robot: sequencing, fixed pure motions, re-grounded
+//! landmark goals, stop handling, search then success or failure, timeouts and bad input.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use common::{blob, label_grid, occupancy, Recorder};
+use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
+use vln_localizer::{
+    Completion, ExecutionState, ExecutorInput, GoalCommand, LocalizerConfig, LocalizerError, PlanExecutor,
+    Update,
+};
+use vln_parser::MacroAction;
+
+/// A LoCoBot-like robot with the controller's discrete actions: 15 deg turns, 0.25 m steps, stop
+/// within 0.2 m (position goals) or 7.5 deg (heading goals).
+struct Sim {
+    pose: Pose2,
+    stopped: bool,
+    now: Stamp,
+}
+
+impl Sim {
+    fn new(pose: Pose2) -> Self {
+        Self { pose, stopped: false, now: Stamp::from_secs_f64(100.0) }
+    }
+
+    fn act(&mut self, goal: &GoalCommand) {
+        let turn = 15f64.to_radians();
+        let phi = goal.polar.phi_rad;
+        self.stopped = false;
+        if goal.heading_rad.is_some() {
+            if phi.abs() > turn / 2.0 {
+                self.pose = Pose2::new(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad + turn * phi.signum());
+            } else {
+                self.stopped = true;
+            }
+        } else if goal.polar.rho_m < 0.2 {
+            self.stopped = true;
+        } else if phi.abs() > 10f64.to_radians() {
+            self.pose = Pose2::new(self.pose.x_m, self.pose.y_m, self.pose.yaw_rad + turn * phi.signum());
+        } else {
+            self.pose = self.pose.compose(Pose2::new(goal.polar.rho_m.min(0.25), 0.0, 0.0));
+        }
+        self.now = self.now.plus_secs(1.0);
+    }
+
+    fn input<'a>(&self, occupancy: Option<&'a OccupancyGrid>) -> ExecutorInput<'a> {
+        ExecutorInput { now: self.now, pose: self.pose, controller_stopped: self.stopped, occupancy }
+    }
+}
+
+/// Runs until the plan is done or failed (or `limit` updates), returning every update.
+fn run(
+    exec: &mut PlanExecutor,
+    sim: &mut Sim,
+    q: &mut Recorder,
+    occ: Option<&OccupancyGrid>,
+    limit: usize,
+) -> Vec<Update> {
+    let mut updates = Vec::new();
+    for _ in 0..limit {
+        let u = exec.update(&sim.input(occ), q).unwrap();
+        if let Some(g) = &u.goal {
+            sim.act(g);
+        }
+        let state = u.status.state;
+        updates.push(u);
+        if matches!(state, ExecutionState::Succeeded | ExecutionState::Failed) {
+            break;
+        }
+    }
+    updates
+}
+
+fn executor() -> PlanExecutor {
+    PlanExecutor::new(LocalizerConfig::default()).unwrap()
+}
+
+#[test]
+fn a_multi_step_plan_runs_in_order_to_success() {
+    let blobs = [blob(0, [1.0, 3.0], 0.25), blob(0, [-2.0, 2.4], 0.25)];
+    // One answer serves both landmark steps: the chair query's label 0 is the chair; for the box
+    // query the test swaps in a map where label 0 is the box.
+    let chair_map = label_grid(&blobs[..1]);
+    let box_map = label_grid(&blobs[1..]);
+    let occ = occupancy(&blobs);
+    let plan = vec![
+        MacroAction::MoveForward { dist: 1.0 },
+        MacroAction::TurnLeft { angle: 90.0 },
+        MacroAction::MoveForward { dist: 0.5 },
+        MacroAction::MoveTo { landmark: "chair".into() },
+        MacroAction::Face { landmark: "box".into() },
+    ];
+    let mut exec = executor();
+    exec.start(plan).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(chair_map);
+    let mut completed = Vec::new();
+    let mut updates = Vec::new();
+    for _ in 0..200 {
+        let u = exec.update(&sim.input(Some(&occ)), &mut q).unwrap();
+        if let Some(c) = u.completed {
+            completed.push(c);
+        }
+        if u.status.action_index == 4 {
+            q.answer = box_map.clone();
+        }
+        if let Some(g) = &u.goal {
+            sim.act(g);
+        }
+        let done = u.status.state == ExecutionState::Succeeded;
+        assert_ne!(u.status.state, ExecutionState::Failed, "{:?}", u.status);
+        updates.push(u);
+        if done {
+            break;
+        }
+    }
+    let last = updates.last().unwrap();
+    assert_eq!(last.status.state, ExecutionState::Succeeded, "{:?}", last.status);
+    assert_eq!(completed.iter().map(|c| c.0).collect::<Vec<_>>(), [0, 1, 2, 3, 4]);
+    assert_eq!(completed[1].1, Completion::HeadingReached);
+    assert_eq!(completed[4].1, Completion::HeadingReached);
+    // Ended next to the chair, facing the box (to the west).
+    assert!((sim.pose.x_m - 1.0).abs() < 0.3 && (sim.pose.y_m - 2.4).abs() < 0.3, "{:?}", sim.pose);
+    assert!(wrap_angle(sim.pose.yaw_rad - PI).abs() < 15f64.to_radians(), "{:?}", sim.pose);
+    // Step 0's target never moved while the robot did; its polar goal did.
+    let step0: Vec<&GoalCommand> =
+        updates.iter().filter_map(|u| u.goal.as_ref()).filter(|g| g.action_index == 0).collect();
+    assert!(step0.len() >= 3);
+    assert!(step0.iter().all(|g| g.target_in_odom == [1.0, 0.0]));
+    assert!(step0.first().unwrap().polar.rho_m > step0.last().unwrap().polar.rho_m + 0.4);
+    // The turn was a heading goal to +90 deg, rotate in place.
+    let turn = updates.iter().filter_map(|u| u.goal.as_ref()).find(|g| g.action_index == 1).unwrap();
+    assert!((turn.heading_rad.unwrap() - FRAC_PI_2).abs() < 1e-9);
+    assert!(turn.polar.phi_rad > 0.0);
+    // Landmark steps carried their clusters for the markers.
+    let lm = updates.iter().find(|u| u.goal.as_ref().is_some_and(|g| g.action_index == 3)).unwrap();
+    assert_eq!(lm.landmarks.len(), 1);
+    assert_eq!(lm.landmarks[0].landmark, "chair");
+}
+
+#[test]
+fn a_stop_sent_before_the_steps_goal_does_not_finish_it() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveForward { dist: 2.0 }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[]));
+    let input = ExecutorInput {
+        now: Stamp::default(),
+        pose: Pose2::default(),
+        controller_stopped: true,
+        occupancy: None,
+    };
+    let u = exec.update(&input, &mut q).unwrap();
+    assert_eq!(u.completed, None);
+    assert_eq!(u.status.state, ExecutionState::Running);
+    // Once the goal was sent, a stop report finishes the step even short of the target.
+    let u = exec.update(&input, &mut q).unwrap();
+    assert_eq!(u.completed, Some((0, Completion::ControllerStopped)));
+    assert_eq!(u.status.state, ExecutionState::Succeeded);
+}
+
+#[test]
+fn landmark_goals_are_regrounded_as_the_map_improves() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[blob(0, [4.0, 0.0], 0.25)]));
+    let input = ExecutorInput {
+        now: Stamp::default(),
+        pose: Pose2::default(),
+        controller_stopped: false,
+        occupancy: None,
+    };
+    let first = exec.update(&input, &mut q).unwrap().goal.unwrap();
+    // The mapper now sees the chair 0.4 m further and another chair to the side (not tracked).
+    q.answer = label_grid(&[blob(0, [4.4, 0.0], 0.25), blob(0, [2.0, 1.5], 0.25)]);
+    let second = exec.update(&input, &mut q).unwrap();
+    let g = second.goal.unwrap();
+    assert!((g.target_in_odom[0] - first.target_in_odom[0] - 0.4).abs() < 0.06, "{first:?} -> {g:?}");
+    assert_eq!(second.landmarks[0].reason, vln_localizer::ChoiceReason::Tracked);
+    assert_eq!(q.asked.len(), 2);
+    // The chair drops out of the answer for a moment: keep going to where it was, no search.
+    q.answer = label_grid(&[]);
+    let third = exec.update(&input, &mut q).unwrap();
+    assert_eq!(third.status.state, ExecutionState::Running);
+    assert_eq!(third.goal.unwrap().target_in_odom, g.target_in_odom);
+}
+
+#[test]
+fn an_absent_landmark_makes_the_robot_look_around_then_fail_with_a_reason() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveTo { landmark: "unicorn".into() }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(label_grid(&[blob(1, [3.0, 0.0], 0.25)]));
+    let updates = run(&mut exec, &mut sim, &mut q, None, 500);
+    let last = updates.last().unwrap();
+    assert_eq!(last.status.state, ExecutionState::Failed);
+    assert!(
+        last.status.reason.contains("'unicorn'") && last.status.reason.contains("not found"),
+        "{}",
+        last.status.reason
+    );
+    let looks: Vec<&GoalCommand> = updates.iter().filter_map(|u| u.goal.as_ref()).collect();
+    assert!(looks.iter().all(|g| g.searching && g.heading_rad.is_some()));
+    assert!(updates[..updates.len() - 1].iter().all(|u| u.status.state == ExecutionState::Searching));
+    // Twelve 30 deg looks: the robot turned a full circle to the left, in place.
+    let turned: f64 =
+        looks.windows(2).map(|w| wrap_angle(w[1].heading_rad.unwrap() - w[0].heading_rad.unwrap())).sum();
+    assert!((turned - 11.0 * 30f64.to_radians()).abs() < 0.2, "{}", turned.to_degrees());
+    assert!(sim.pose.x_m.abs() < 1e-9 && sim.pose.y_m.abs() < 1e-9);
+}
+
+#[test]
+fn a_landmark_found_while_looking_around_is_then_reached() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(label_grid(&[]));
+    let behind_left = label_grid(&[blob(0, [-1.0, 2.5], 0.25)]);
+    let mut states = Vec::new();
+    for _ in 0..200 {
+        if sim.pose.yaw_rad > 80f64.to_radians() {
+            q.answer = behind_left.clone(); // the camera now sees it
+        }
+        let u = exec.update(&sim.input(None), &mut q).unwrap();
+        if let Some(g) = &u.goal {
+            sim.act(g);
+        }
+        states.push(u.status.state);
+        if matches!(u.status.state, ExecutionState::Succeeded | ExecutionState::Failed) {
+            break;
+        }
+    }
+    assert_eq!(states.first(), Some(&ExecutionState::Searching));
+    assert!(states.contains(&ExecutionState::Running));
+    assert_eq!(states.last(), Some(&ExecutionState::Succeeded), "{states:?}");
+    assert!((sim.pose.x_m + 1.0).hypot(sim.pose.y_m - 2.5) < 0.25 + 0.35 + 0.3, "{:?}", sim.pose);
+}
+
+#[test]
+fn a_step_that_never_finishes_fails_by_updates_or_by_time() {
+    let mut cfg = LocalizerConfig::default();
+    cfg.executor.max_updates_per_step = 3;
+    let mut exec = PlanExecutor::new(cfg).unwrap();
+    exec.start(vec![MacroAction::MoveForward { dist: 2.0 }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[]));
+    let input = ExecutorInput {
+        now: Stamp::default(),
+        pose: Pose2::default(),
+        controller_stopped: false,
+        occupancy: None,
+    };
+    let states: Vec<_> = (0..4).map(|_| exec.update(&input, &mut q).unwrap().status).collect();
+    assert!(states[..3].iter().all(|s| s.state == ExecutionState::Running));
+    assert_eq!(states[3].state, ExecutionState::Failed);
+    assert!(states[3].reason.contains("3 updates"), "{}", states[3].reason);
+
+    let mut cfg = LocalizerConfig::default();
+    cfg.executor.step_timeout_s = 5.0;
+    let mut exec = PlanExecutor::new(cfg).unwrap();
+    exec.start(vec![MacroAction::TurnLeft { angle: 90.0 }]).unwrap();
+    let mut input = input;
+    assert_eq!(exec.update(&input, &mut q).unwrap().status.state, ExecutionState::Running);
+    input.now = input.now.plus_secs(6.0);
+    let s = exec.update(&input, &mut q).unwrap().status;
+    assert_eq!(s.state, ExecutionState::Failed);
+    assert!(s.reason.contains("5 s"), "{}", s.reason);
+}
+
+#[test]
+fn a_query_failure_changes_nothing_and_is_retried() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[blob(0, [3.0, 0.0], 0.25)]));
+    q.fail = true;
+    let input = ExecutorInput {
+        now: Stamp::default(),
+        pose: Pose2::default(),
+        controller_stopped: false,
+        occupancy: None,
+    };
+    let err = exec.update(&input, &mut q).unwrap_err();
+    assert!(matches!(err, LocalizerError::Query(_)));
+    assert_eq!(exec.status().state, ExecutionState::Running);
+    assert_eq!(exec.status().updates, 0);
+    q.fail = false;
+    let u = exec.update(&input, &mut q).unwrap();
+    assert!(u.goal.is_some());
+    assert_eq!(exec.status().updates, 1);
+}
+
+#[test]
+fn bad_plans_are_rejected_and_the_running_one_is_kept() {
+    let mut exec = executor();
+    assert_eq!(exec.status().state, ExecutionState::Idle);
+    assert_eq!(exec.start(Vec::new()), Err(LocalizerError::EmptyPlan));
+    exec.start(vec![MacroAction::MoveForward { dist: 1.0 }]).unwrap();
+    let err =
+        exec.start(vec![MacroAction::TurnLeft { angle: 90.0 }, MacroAction::MoveTo { landmark: " ".into() }]);
+    assert!(err.unwrap_err().to_string().contains("step 1 (move_to)"));
+    let err = exec.start(vec![MacroAction::MoveForward { dist: f64::INFINITY }]);
+    assert!(err.is_err());
+    assert_eq!(exec.plan(), [MacroAction::MoveForward { dist: 1.0 }]);
+    exec.cancel();
+    let mut q = Recorder::new(label_grid(&[]));
+    let input = ExecutorInput {
+        now: Stamp::default(),
+        pose: Pose2::default(),
+        controller_stopped: false,
+        occupancy: None,
+    };
+    let u = exec.update(&input, &mut q).unwrap();
+    assert_eq!(u.status.state, ExecutionState::Idle);
+    assert!(u.goal.is_none());
+}
