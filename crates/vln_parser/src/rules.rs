@@ -185,8 +185,10 @@ const LEAD_FILLERS: &[&str] = &[
     "secondly",
     "please",
     "so",
-    "once",
     "you",
+    "you've",
+    "you're",
+    "you'll",
     "should",
     "will",
     "must",
@@ -218,17 +220,44 @@ const OBJECT_VERBS: &[&str] = &[
     "approach", "reach", "pass", "passing", "cross", "enter", "follow", "take", "find", "locate", "climb",
     "ascend", "descend", "reach", "visit", "head", "go", "goes", "walk", "move", "navigate", "proceed",
     "travel", "drive", "continue", "get", "come", "run", "step", "advance", "arrive", "return", "keep",
-    "make", "hang", "exit", "leave", "see", "use", "roll", "position",
+    "make", "hang", "exit", "leave", "see", "use", "roll", "position", "start", "begin",
 ];
 /// Leaving a room means going through its door: the only landmark such a clause gives.
 const EXIT_VERBS: &[&str] = &["exit", "leave"];
 
 fn is_verb(word: &str) -> bool {
-    TURN_VERBS.contains(&word)
-        || FACE_VERBS.contains(&word)
-        || STOP_VERBS.contains(&word)
-        || OBJECT_VERBS.contains(&word)
+    base_verb(word).is_some()
 }
+
+/// The verb a word is a form of: "walking", "entered", "turns" -> "walk", "enter", "turn".
+fn base_verb(word: &str) -> Option<&'static str> {
+    let find = |w: &str| {
+        [TURN_VERBS, FACE_VERBS, STOP_VERBS, OBJECT_VERBS].into_iter().flatten().find(|v| **v == w).copied()
+    };
+    if let Some(v) = find(word) {
+        return Some(v);
+    }
+    for suffix in ["ing", "ed", "s"] {
+        let Some(stem) = word.strip_suffix(suffix) else { continue };
+        if stem.len() < 2 {
+            continue;
+        }
+        if let Some(v) = find(stem).or_else(|| find(&format!("{stem}e"))) {
+            return Some(v);
+        }
+        // Doubled final consonant: "getting", "stopped".
+        let b = stem.as_bytes();
+        if b.len() >= 3 && b[b.len() - 1] == b[b.len() - 2] {
+            if let Some(v) = find(&stem[..stem.len() - 1]) {
+                return Some(v);
+            }
+        }
+    }
+    None
+}
+
+/// Words that open a clause about when or where the next action happens.
+const SUBORDINATORS: &[&str] = &["when", "once", "after", "upon", "while", "at"];
 
 fn strip_leading_fillers<'a, 'b>(mut words: &'b [&'a str]) -> &'b [&'a str] {
     while let Some(first) = words.first() {
@@ -251,7 +280,7 @@ const NP_STOPPERS: &[&str] = &[
     "beside", "before", "after", "while", "when", "as", "for", "under", "over", "through", "facing", "is",
     "are", "you", "your", "next", "nearby", "straight", "forward", "forwards", "left", "right", "up", "down",
     "along", "across", "around", "again", "if", "it", "just", "slowly", "till", "between", "against",
-    "inside", "outside", "onto", "front", "beyond", "away", "about", "instead", "without",
+    "inside", "outside", "onto", "beyond", "away", "about", "instead", "without",
 ];
 const DETERMINERS: &[&str] = &[
     "the", "a", "an", "your", "this", "that", "these", "those", "some", "its", "my", "our", "his", "her",
@@ -443,12 +472,31 @@ fn parse_clause(all_words: &[&str], depth: usize) -> Result<Vec<MacroAction>, St
         return Err("too many verbs in one clause".to_owned());
     }
     let words = strip_leading_fillers(all_words);
-    let Some((&verb, rest)) = words.split_first() else {
+    let Some((&first, rest)) = words.split_first() else {
         return Ok(Vec::new());
     };
     if is_done_clause(words) {
         return Ok(Vec::new());
     }
+    // "when you reach the door", "after walking into the room", "at the top of the stairs turn left"
+    if SUBORDINATORS.contains(&first) {
+        let Some(k) = rest.iter().position(|w| is_verb(w)) else {
+            if first == "at" {
+                return parse_motion("go", words, depth);
+            }
+            // "once there": a time reference, no action of its own
+            return Ok(Vec::new());
+        };
+        let mut out = Vec::new();
+        if first == "at" {
+            if let Some((name, _)) = landmark(&rest[..k])? {
+                out.push(MacroAction::MoveTo { landmark: name });
+            }
+        }
+        out.extend(parse_clause(&rest[k..], depth + 1)?);
+        return Ok(out);
+    }
+    let verb = base_verb(first).unwrap_or(first);
     if TURN_VERBS.contains(&verb) {
         return parse_turn(verb, rest, depth);
     }
@@ -739,12 +787,20 @@ fn relation(words: &[&str]) -> Option<(Relation, usize)> {
         }
         (
             "to" | "towards" | "toward" | "near" | "by" | "beside" | "at" | "into" | "onto" | "through"
-            | "past" | "passing" | "up" | "down" | "along" | "across" | "inside" | "in" | "until" | "till"
-            | "alongside" | "nearby" | "outside" | "around" | "thru" | "via" | "from" | "over",
+            | "past" | "passing" | "passed" | "up" | "down" | "along" | "across" | "inside" | "in" | "until"
+            | "till" | "alongside" | "nearby" | "outside" | "around" | "thru" | "via" | "from" | "over",
             _,
         ) => (Relation::To, 1),
         _ => return None,
     };
+    // "past the left side of the table", "towards the front of the oven": the inner relation wins.
+    if found == (Relation::To, 1) {
+        if let Some((inner, used)) = relation(&words[1..]) {
+            if !matches!(inner, Relation::To | Relation::Face) {
+                return Some((inner, used + 1));
+            }
+        }
+    }
     Some(found)
 }
 
@@ -796,7 +852,21 @@ fn landmark(words: &[&str]) -> Result<Option<(String, usize)>, String> {
     }
     let start = i;
     while let Some(w) = words.get(i) {
-        if NP_STOPPERS.contains(w) || (i > start && is_verb(w) && !is_noun_like_verb(w)) {
+        let front_noun = *w == "front" && words.get(i + 1) != Some(&"of");
+        // "the left doorway": a side word used as an adjective of the next noun
+        let side_adjective = i == start
+            && matches!(*w, "left" | "right")
+            && words
+                .get(i + 1)
+                .is_some_and(|n| !NP_STOPPERS.contains(n) && !matches!(*n, "side" | "hand" | "of"));
+        if *w == "front" && !front_noun {
+            break;
+        }
+        if !front_noun
+            && !side_adjective
+            && (NP_STOPPERS.contains(w)
+                || (is_verb(w) && !is_noun_like_verb(w) && (i > start || starts_clause(w))))
+        {
             break;
         }
         if i == start && parse_quantity(&words[i..]).is_some_and(|(_, unit, _)| unit.is_some()) {
@@ -806,7 +876,9 @@ fn landmark(words: &[&str]) -> Result<Option<(String, usize)>, String> {
         i += 1;
     }
     let phrase = &words[start..i];
-    if phrase.is_empty() {
+    // "wait at the top": a part of an unnamed place is no landmark.
+    if phrase.is_empty() || (phrase.len() == 1 && PART_NOUNS.contains(&phrase[0]) && phrase[0] != "entrance")
+    {
         return Ok(None);
     }
     if phrase.len() > crate::action::MAX_LANDMARK_WORDS {
@@ -815,10 +887,15 @@ fn landmark(words: &[&str]) -> Result<Option<(String, usize)>, String> {
     Ok(Some((phrase.join(" "), i)))
 }
 
+/// A verb that cannot begin a landmark phrase ("go", "turn"; unlike "exit" in "exit sign").
+fn starts_clause(word: &str) -> bool {
+    base_verb(word).is_some_and(|v| is_plain_motion_verb(v) || TURN_VERBS.contains(&v))
+}
+
 /// Verbs that are also common nouns of objects ("step" of the stairs, "run"...).
 fn is_noun_like_verb(word: &str) -> bool {
     matches!(
-        word,
+        base_verb(word).unwrap_or(word),
         "step" | "run" | "stand" | "face" | "park" | "pass" | "use" | "position" | "return" | "take"
     )
 }
@@ -847,16 +924,31 @@ fn parse_motion(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroActi
         "your",
         "way",
         "the",
-        "way",
         "for",
+        "midway",
+        "halfway",
+        "then",
     ];
+    const TURN_NOUN_SKIP: &[&str] = &[
+        "a",
+        "an",
+        "the",
+        "next",
+        "first",
+        "second",
+        "third",
+        "another",
+        "immediate",
+        "sharp",
+        "quick",
+        "slight",
+    ];
+    let turn_words = skip_words(rest, TURN_NOUN_SKIP);
     if matches!(verb, "make" | "take" | "hang")
-        && matches!(
-            skip_words(rest, &["a", "an", "the"]).first(),
-            Some(&"left") | Some(&"right") | Some(&"u-turn")
-        )
+        && matches!(turn_words.first(), Some(&"left") | Some(&"right"))
     {
-        return parse_turn("turn", skip_words(rest, &["a", "an", "the"]), depth);
+        let gentle = rest.first() == Some(&"slight") || rest.get(1) == Some(&"slight");
+        return parse_turn(if gentle { "bear" } else { "turn" }, turn_words, depth);
     }
     let mut out: Vec<MacroAction> = Vec::new();
     let mut forward = false;
@@ -878,6 +970,19 @@ fn parse_motion(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroActi
             && relation(&rest[i..]).is_none()
         {
             return Err("moving backwards is not a macro-action (turn around, then move forward)".to_owned());
+        }
+        // "start to go up the stairs", "go right to wait at the door", "stop once you are inside"
+        let next_is_verb = rest.get(i + 1).is_some_and(|n| is_verb(n));
+        if (w == "to" && next_is_verb)
+            || (SUBORDINATORS.contains(&w) && w != "at")
+            || (is_verb(w) && out.is_empty() && relation(&rest[i..]).is_none())
+        {
+            if out.is_empty() && forward {
+                out.push(MacroAction::MoveForward { dist: crate::action::DEFAULT_DIST_M });
+            }
+            let from = if w == "to" { i + 1 } else { i };
+            out.extend(parse_clause(&rest[from..], depth + 1)?);
+            return Ok(out);
         }
         if FORWARD_WORDS.contains(&w) || SKIP.contains(&w) || w == "," {
             forward |= FORWARD_WORDS.contains(&w);
@@ -910,6 +1015,14 @@ fn parse_motion(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroActi
             }
         }
         // A bare direction before any destination: "go left down the hallway", "head right".
+        // "stop right in front of it", "right next to": "right" as an intensifier, not a side.
+        if w == "right"
+            && (relation(&rest[i + 1..]).is_some()
+                || matches!(rest.get(i + 1), Some(&"there") | Some(&"here")))
+        {
+            i += 1;
+            continue;
+        }
         let dir = skip_words(&rest[i..], &["to", "the", "your"]);
         let dir_used = rest.len() - i - dir.len();
         if out.is_empty() && matches!(dir.first(), Some(&"left") | Some(&"right")) {
@@ -970,6 +1083,8 @@ fn is_plain_motion_verb(verb: &str) -> bool {
             | "head"
             | "roll"
             | "position"
+            | "start"
+            | "begin"
     ) || STOP_VERBS.contains(&verb)
 }
 

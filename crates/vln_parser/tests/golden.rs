@@ -6,10 +6,11 @@
 use serde_json::Value;
 use vln_parser::{FewShotPrompt, Plan, RuleParser};
 
-/// Exact-match rate the rule parser must keep on the golden set. The set holds paraphrases that a
-/// keyword parser is not expected to get fully right (it is there to measure, not to flatter);
-/// 0.9 leaves room for about one miss in ten while catching any real regression, which moves
-/// several cases at once.
+/// Exact-match rate the rule parser must keep on the golden set. The first 74 cases were written
+/// with the parser's design in mind; the last 12 were written afterwards as unseen paraphrases
+/// (about half of those miss: "turn left twice", "the space between X and Y", ...). 0.9 is the
+/// measured rate (about 0.93) less a margin of two cases, so any real regression, which moves
+/// several cases at once, fails the test.
 const MIN_EXACT_MATCH: f64 = 0.9;
 
 fn golden() -> Vec<(String, Plan)> {

@@ -18,10 +18,29 @@ fn r2r_instructions() -> Vec<String> {
         .collect()
 }
 
+/// The reason without its quoted specifics, to group similar errors.
+fn reason_kind(reason: &str) -> String {
+    let mut out = String::new();
+    let mut quoted = false;
+    for c in reason.chars() {
+        match c {
+            '\'' | '"' => {
+                quoted = !quoted;
+                out.push_str(if quoted { "'.." } else { "'" });
+            }
+            '(' => break,
+            c if !quoted => out.push(c),
+            _ => {}
+        }
+    }
+    out.trim().to_owned()
+}
+
 /// Share of R2R instructions that must give a plan. R2R describes routes through houses with
-/// references the macro-actions cannot express ("the third door", "wait there" after prose), so
-/// many honest errors are expected; the floor only guards against the parser getting worse.
-const MIN_PLAN_SHARE: f64 = 0.5;
+/// references the macro-actions cannot express ("the third door", "with your back to the
+/// doors"), so many honest errors are expected. Measured: 713 of 1,021 (0.70); the floor of 0.65
+/// guards against the parser getting worse without failing on a one-instruction change.
+const MIN_PLAN_SHARE: f64 = 0.65;
 
 #[test]
 fn every_r2r_instruction_gives_a_plan_or_a_clear_error() {
@@ -41,7 +60,7 @@ fn every_r2r_instruction_gives_a_plan_or_a_clear_error() {
                 let kind = match &e {
                     ParseError::UnparsedClause { clause, reason, .. } => {
                         assert!(!clause.is_empty() && !reason.is_empty(), "{e}");
-                        reason.split(['(', '\'']).next().unwrap_or("").trim().to_owned()
+                        reason_kind(reason)
                     }
                     ParseError::InvalidPlan(msg) => msg.clone(),
                     ParseError::InvalidAction { reason, .. } => reason.clone(),
@@ -53,6 +72,13 @@ fn every_r2r_instruction_gives_a_plan_or_a_clear_error() {
         }
     }
     println!("R2R val_seen: {} instructions, {plans} valid plans, {errors} clear errors", instructions.len());
+    if std::env::var_os("VLN_R2R_SHOW_ERRORS").is_some() {
+        for text in &instructions {
+            if let Err(e) = parser.parse(text) {
+                println!("{text:?}\n    -> {e}");
+            }
+        }
+    }
     for (reason, n) in &reasons {
         println!("  {n:4} {reason}");
     }
