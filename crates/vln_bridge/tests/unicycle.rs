@@ -2,6 +2,9 @@
 //! applies each command one tick late (the base's command latency) and publishes odometry every
 //! tick. Nothing here is the real base; it only checks the control loop closes.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use vln_bridge::{
     ActionExecutor, BridgeConfig, BridgeError, Completion, FailureReason, Hazard, Motion, OdomSample,

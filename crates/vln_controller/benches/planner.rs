@@ -1,10 +1,13 @@
 //! Map-planner decision time on a 20 m x 20 m map (400 x 400 cells of 5 cm) with furniture-sized
 //! obstacles; the target is under 20 ms per decision on one core.
 
+// criterion_group! generates an undocumented function.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use vln_controller::{ControllerConfig, MapController};
+use vln_controller::{ControllerConfig, Costmap, MapController};
 use vln_core::{Cell, MapFrame, Occupancy, OccupancyGrid, Pose2};
 
 /// A 20 m square map: observed floor in the middle 16 m, unknown around it, a border wall, a
@@ -61,6 +64,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             let mut ctl = MapController::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
             black_box(ctl.decide(black_box(start), black_box(far_goal), &grid))
+        })
+    });
+    c.bench_function("costmap_build_400x400", |b| {
+        b.iter(|| {
+            black_box(Costmap::build(&grid, &[[0.0, 0.0], far_goal], &config.planner).map(|m| m.width()))
         })
     });
     let near_goal = [2.0, -1.0];

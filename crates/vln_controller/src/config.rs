@@ -188,11 +188,9 @@ mod tests {
         let mut cfg = ControllerConfig::default();
         cfg.planner.unknown_cost = 0.5;
         assert!(cfg.validate().is_err());
-        let mut cfg = ControllerConfig::default();
-        cfg.goal_radius_m = f64::NAN;
+        let cfg = ControllerConfig { goal_radius_m: f64::NAN, ..ControllerConfig::default() };
         assert!(cfg.validate().is_err());
-        let mut cfg = ControllerConfig::default();
-        cfg.max_steps = 0;
+        let cfg = ControllerConfig { max_steps: 0, ..ControllerConfig::default() };
         assert!(cfg.validate().is_err());
     }
 }

@@ -27,9 +27,9 @@ pub struct Costmap {
     width: usize,
     height: usize,
     classes: Vec<CellClass>,
-    /// Squared centre distance, in cells, to the nearest obstacle; `u32::MAX` beyond the clearance
-    /// radius.
-    clearance_d2: Vec<u32>,
+    /// Chamfer distance (cells x100) to the nearest obstacle, capped at `clearance_cap`.
+    clearance: Vec<u32>,
+    clearance_cap: u32,
 }
 
 impl Costmap {
@@ -116,27 +116,27 @@ impl Costmap {
                 };
             }
         }
-        let mut map = Self { frame, origin, width, height, classes, clearance_d2: vec![u32::MAX; cells] };
+        let mut map =
+            Self { frame, origin, width, height, classes, clearance: vec![0; cells], clearance_cap: 0 };
         map.inflate(config.robot_radius_m + config.inflation_margin_m, config.clearance_radius_m);
         Ok(map)
     }
 
-    /// Records, for every cell within `clearance_radius_m` of an obstacle, the squared distance
-    /// (in cells, centre to centre) to the nearest one, and marks the cells within `radius_m` as
-    /// inflated.
+    /// Marks the cells whose centre lies within `radius_m` of an obstacle cell's centre as
+    /// inflated (exactly, by stamping a disc around each obstacle rim cell), and records every
+    /// cell's distance to the nearest obstacle up to `clearance_radius_m` (a two-pass chamfer
+    /// transform: octile distance, at most 8 % above the Euclidean one; it only shapes costs).
     fn inflate(&mut self, radius_m: f64, clearance_radius_m: f64) {
         let res = self.frame.resolution_m;
-        let outer_m = clearance_radius_m.max(radius_m);
         // The epsilon keeps a radius of exactly n cells (0.18 + 0.02 = 0.19999...) at n.
-        let reach = (outer_m / res + 1e-9).floor() as i64;
-        let outer_limit = (outer_m / res) * (outer_m / res) + 1e-6;
-        let inflate_limit = (radius_m / res) * (radius_m / res) + 1e-6;
+        let reach = (radius_m / res + 1e-9).floor() as i64;
+        let limit = (radius_m / res) * (radius_m / res) + 1e-6;
         let mut offsets = Vec::new();
         for dr in -reach..=reach {
             for dc in -reach..=reach {
                 let d2 = dr * dr + dc * dc;
-                if (d2 as f64) <= outer_limit && d2 > 0 {
-                    offsets.push((dc, dr, d2 as u32));
+                if (d2 as f64) <= limit && d2 > 0 {
+                    offsets.push((dc, dr));
                 }
             }
         }
@@ -144,45 +144,91 @@ impl Costmap {
         let is_obstacle = |classes: &[CellClass], c: i64, r: i64| {
             c >= 0 && r >= 0 && c < w && r < h && classes[(r * w + c) as usize] == CellClass::Obstacle
         };
+        let mut rim = Vec::new();
         for r in 0..h {
             for c in 0..w {
-                let k = (r * w + c) as usize;
-                if self.classes[k] != CellClass::Obstacle {
+                if self.classes[(r * w + c) as usize] != CellClass::Obstacle {
                     continue;
                 }
-                self.clearance_d2[k] = 0;
-                // Only the rim of an obstacle blob can be nearest to a cell outside it.
+                // Only the rim of an obstacle blob can reach cells the interior cannot.
                 let interior = is_obstacle(&self.classes, c - 1, r)
                     && is_obstacle(&self.classes, c + 1, r)
                     && is_obstacle(&self.classes, c, r - 1)
                     && is_obstacle(&self.classes, c, r + 1);
-                if interior {
+                if !interior {
+                    rim.push((c, r));
+                }
+            }
+        }
+        for &(c, r) in &rim {
+            for &(oc, or) in &offsets {
+                let (nc, nr) = (c + oc, r + or);
+                if nc < 0 || nr < 0 || nc >= w || nr >= h {
                     continue;
                 }
-                for &(oc, or, d2) in &offsets {
-                    let (nc, nr) = (c + oc, r + or);
-                    if nc < 0 || nr < 0 || nc >= w || nr >= h {
-                        continue;
-                    }
-                    let n = (nr * w + nc) as usize;
-                    if d2 < self.clearance_d2[n] {
-                        self.clearance_d2[n] = d2;
-                    }
+                let k = (nr * w + nc) as usize;
+                if matches!(self.classes[k], CellClass::Free | CellClass::Unknown) {
+                    self.classes[k] = CellClass::Inflated;
                 }
             }
         }
-        for (class, &d2) in self.classes.iter_mut().zip(&self.clearance_d2) {
-            if matches!(class, CellClass::Free | CellClass::Unknown) && f64::from(d2) <= inflate_limit {
-                *class = CellClass::Inflated;
+        self.chamfer(clearance_radius_m.max(radius_m) / res);
+    }
+
+    /// Two-pass 8-neighbour chamfer distance (in cells, x100) to the nearest obstacle, capped.
+    fn chamfer(&mut self, cap_cells: f64) {
+        let cap = (cap_cells * 100.0).ceil() as u32 + 141;
+        let (w, h) = (self.width, self.height);
+        let d = &mut self.clearance;
+        for (v, class) in d.iter_mut().zip(&self.classes) {
+            *v = if *class == CellClass::Obstacle { 0 } else { cap };
+        }
+        for r in 0..h {
+            for c in 0..w {
+                let k = r * w + c;
+                let mut best = d[k];
+                if c > 0 {
+                    best = best.min(d[k - 1] + 100);
+                }
+                if r > 0 {
+                    best = best.min(d[k - w] + 100);
+                    if c > 0 {
+                        best = best.min(d[k - w - 1] + 141);
+                    }
+                    if c + 1 < w {
+                        best = best.min(d[k - w + 1] + 141);
+                    }
+                }
+                d[k] = best.min(cap);
             }
         }
+        for r in (0..h).rev() {
+            for c in (0..w).rev() {
+                let k = r * w + c;
+                let mut best = d[k];
+                if c + 1 < w {
+                    best = best.min(d[k + 1] + 100);
+                }
+                if r + 1 < h {
+                    best = best.min(d[k + w] + 100);
+                    if c + 1 < w {
+                        best = best.min(d[k + w + 1] + 141);
+                    }
+                    if c > 0 {
+                        best = best.min(d[k + w - 1] + 141);
+                    }
+                }
+                d[k] = best.min(cap);
+            }
+        }
+        self.clearance_cap = cap;
     }
 
     /// Distance from the centre of a dense index to the nearest obstacle cell's centre, metres;
     /// `None` when it is farther than the clearance radius.
     pub fn clearance_m(&self, index: usize) -> Option<f64> {
-        let d2 = *self.clearance_d2.get(index)?;
-        (d2 != u32::MAX).then(|| f64::from(d2).sqrt() * self.frame.resolution_m)
+        let d = *self.clearance.get(index)?;
+        (d < self.clearance_cap).then(|| f64::from(d) / 100.0 * self.frame.resolution_m)
     }
 
     /// The map frame of the cells.

@@ -6,6 +6,26 @@
 //! instead. Both stop with a [`Reason`]: goal reached, goal in an obstacle, unreachable, step limit.
 //! Nothing here knows about ROS; the `vln_controller` node feeds [`Observation`]s to a
 //! [`LocalController`].
+//!
+//! ```
+//! use vln_controller::{ControllerConfig, DiscreteAction, LocalController, MapController, Observation};
+//! use vln_core::{Cell, MapFrame, Occupancy, OccupancyGrid, PolarGoal, Pose2};
+//!
+//! let frame = MapFrame::new(0.05, 10.0, 10.0).map_err(|e| e.to_string())?;
+//! let grid = OccupancyGrid::filled(frame, Cell { col: 0, row: 0 }, 200, 200, Occupancy::Free);
+//! let mut controller: Box<dyn LocalController> = Box::new(MapController::new(ControllerConfig::default())?);
+//! // On a new /vln/goal: convert it once to the odometry frame, and reset the step count.
+//! let pose = Pose2::new(0.0, 0.0, 0.0);
+//! let goal = PolarGoal { rho_m: 2.0, phi_rad: 0.0 };
+//! let goal_in_odom = pose.point_from_base(goal.point_in_base());
+//! controller.reset();
+//! // After each /vln/action_done and a newer map: one decision, published as /vln/action.
+//! let obs = Observation { pose, goal_in_odom, occupancy: Some(&grid), depth: None };
+//! let decision = controller.decide(&obs)?;
+//! assert_eq!(decision.action, DiscreteAction::MoveForward);
+//! assert!(!decision.reason.is_terminal());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod action;
 pub mod config;

@@ -91,7 +91,8 @@ impl Traversal<'_> {
             }
             _ => 0.0,
         };
-        Some(((base + near) * 100.0).round() as u64)
+        // Truncating x + 0.5 rounds (costs are positive) without a libm call.
+        Some(((base + near) * 100.0 + 0.5) as u64)
     }
 
     /// Whether the straight segment between two points crosses only enterable cells.
@@ -136,47 +137,19 @@ pub fn plan_on(
             None => return Err(PlanFailure::GoalBlocked),
         }
     };
-    let goal_cell = map.cell_at(goal);
-    let width = map.width() as i64;
-    let height = map.height() as i64;
-    let successors = |&index: &usize| {
-        let c = (index as i64) % width;
-        let r = (index as i64) / width;
-        let mut out: Vec<(usize, u64)> = Vec::with_capacity(8);
-        let open = |dc: i64, dr: i64| -> Option<(usize, u64)> {
-            let (nc, nr) = (c + dc, r + dr);
-            if nc < 0 || nr < 0 || nc >= width || nr >= height {
-                return None;
-            }
-            let k = (nr * width + nc) as usize;
-            rules.cost(k).map(|m| (k, m))
-        };
-        for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-            if let Some((k, m)) = open(dc, dr) {
-                out.push((k, m * STEP_COST / 100));
-            }
-        }
-        for (dc, dr) in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
-            // No corner cutting: both orthogonal neighbours must be open too.
-            if open(dc, 0).is_none() || open(0, dr).is_none() {
-                continue;
-            }
-            if let Some((k, m)) = open(dc, dr) {
-                out.push((k, m * DIAGONAL_COST / 100));
-            }
-        }
-        out
-    };
-    let heuristic = |&index: &usize| {
-        let c = map.cell_at(index);
-        let dx = u64::from((c.col - goal_cell.col).unsigned_abs());
-        let dy = u64::from((c.row - goal_cell.row).unsigned_abs());
+    // Entry costs (x100) of every cell, 0 where the robot's centre may not go: computed once so
+    // that the search does no per-neighbour geometry.
+    let costs: Vec<u32> = (0..map.width() * map.height())
+        .map(|i| rules.cost(i).map_or(0, |m| u32::try_from(m).unwrap_or(u32::MAX)))
+        .collect();
+    let (goal_col, goal_row) = (goal % map.width(), goal / map.width());
+    let heuristic = |index: usize| {
+        let dx = (index % map.width()).abs_diff(goal_col) as u64;
+        let dy = (index / map.width()).abs_diff(goal_row) as u64;
         let (lo, hi) = (dx.min(dy), dx.max(dy));
         DIAGONAL_COST * lo + STEP_COST * (hi - lo)
     };
-    let Some((cells, _cost)) =
-        pathfinding::directed::astar::astar(&start, successors, heuristic, |&i| i == goal)
-    else {
+    let Some(cells) = grid_astar(&costs, map.width(), map.height(), start, goal, heuristic) else {
         return Err(PlanFailure::Unreachable);
     };
     let unknown_cells = cells.iter().filter(|&&i| map.class_at(i) == CellClass::Unknown).count();
@@ -203,6 +176,91 @@ pub fn plan_on(
         goal_shift_m,
         steer_in_odom,
     })
+}
+
+/// A* over a dense grid of entry costs (x100 of a free cell; 0 = closed), 8-connected without
+/// corner cutting, with a consistent integer `heuristic`. The grid is dense and every cost is a
+/// small integer, so the search keeps its state in flat arrays and its open list in a ring of
+/// buckets indexed by f (Dial's queue: f never decreases under a consistent heuristic, and grows
+/// by at most one edge cost plus one heuristic step per expansion). A generic hash-map A* measured
+/// several times slower here, over the 20 ms budget on a 20 m map.
+fn grid_astar(
+    costs: &[u32],
+    width: usize,
+    height: usize,
+    start: usize,
+    goal: usize,
+    heuristic: impl Fn(usize) -> u64,
+) -> Option<Vec<usize>> {
+    let n = costs.len();
+    if start >= n || goal >= n || width == 0 {
+        return None;
+    }
+    let max_cost = u64::from(costs.iter().copied().max().unwrap_or(0));
+    let ring = (max_cost * DIAGONAL_COST / 100 + DIAGONAL_COST + 1) as usize;
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); ring];
+    let mut best = vec![u64::MAX; n];
+    let mut parent = vec![u32::MAX; n];
+    let mut closed = vec![false; n];
+    best[start] = 0;
+    let mut f_now = heuristic(start);
+    buckets[(f_now as usize) % ring].push(start as u32);
+    let mut queued = 1usize;
+    let enterable = |c: usize, r: usize| costs[r * width + c] > 0;
+    while queued > 0 {
+        let slot = (f_now as usize) % ring;
+        let Some(i) = buckets[slot].pop() else {
+            f_now += 1;
+            continue;
+        };
+        queued -= 1;
+        let i = i as usize;
+        // Skip stale entries: expanded already, or queued again with a lower f since.
+        if closed[i] || best[i] + heuristic(i) != f_now {
+            continue;
+        }
+        closed[i] = true;
+        if i == goal {
+            let mut path = vec![goal];
+            let mut at = goal;
+            while at != start {
+                at = parent[at] as usize;
+                path.push(at);
+            }
+            path.reverse();
+            return Some(path);
+        }
+        let g = best[i];
+        let (c, r) = (i % width, i / width);
+        let left = c > 0 && enterable(c - 1, r);
+        let right = c + 1 < width && enterable(c + 1, r);
+        let up = r > 0 && enterable(c, r - 1);
+        let down = r + 1 < height && enterable(c, r + 1);
+        let moves = [
+            (left, i.wrapping_sub(1), STEP_COST),
+            (right, i + 1, STEP_COST),
+            (up, i.wrapping_sub(width), STEP_COST),
+            (down, i + width, STEP_COST),
+            (left && up && enterable(c - 1, r - 1), i.wrapping_sub(width + 1), DIAGONAL_COST),
+            (right && up && enterable(c + 1, r - 1), i.wrapping_sub(width).wrapping_add(1), DIAGONAL_COST),
+            (left && down && enterable(c - 1, r + 1), (i + width).wrapping_sub(1), DIAGONAL_COST),
+            (right && down && enterable(c + 1, r + 1), i + width + 1, DIAGONAL_COST),
+        ];
+        for (open_move, k, step) in moves {
+            if !open_move || closed[k] {
+                continue;
+            }
+            let ng = g + u64::from(costs[k]) * step / 100;
+            if ng < best[k] {
+                best[k] = ng;
+                parent[k] = i as u32;
+                let f = ng + heuristic(k);
+                buckets[(f as usize) % ring].push(k as u32);
+                queued += 1;
+            }
+        }
+    }
+    None
 }
 
 /// The farthest path point within `lookahead_m` of `position` that is in straight sight of it
@@ -285,6 +343,58 @@ mod tests {
                 y += 0.025;
             }
             x += 0.025;
+        }
+    }
+
+    /// Edge cost of one step between neighbouring cells, as the search charges it.
+    fn edge(costs: &[u32], width: usize, a: usize, b: usize) -> u64 {
+        let diagonal = a % width != b % width && a / width != b / width;
+        u64::from(costs[b]) * if diagonal { DIAGONAL_COST } else { STEP_COST } / 100
+    }
+
+    proptest::proptest! {
+        /// The bucket-queue A* finds paths exactly as cheap as a plain Bellman-Ford relaxation.
+        #[test]
+        fn grid_astar_is_optimal(cells in proptest::collection::vec(0u32..6, 144), start in 0usize..144, goal in 0usize..144) {
+            let (w, h) = (12usize, 12usize);
+            let mut costs: Vec<u32> = cells.iter().map(|&c| if c == 0 { 0 } else { 100 * c }).collect();
+            costs[start] = costs[start].max(100);
+            let gc = goal % w;
+            let gr = goal / w;
+            let heuristic = |i: usize| {
+                let (dx, dy) = ((i % w).abs_diff(gc) as u64, (i / w).abs_diff(gr) as u64);
+                DIAGONAL_COST * dx.min(dy) + STEP_COST * (dx.max(dy) - dx.min(dy))
+            };
+            let found = grid_astar(&costs, w, h, start, goal, heuristic);
+            // Reference: relax every allowed move until nothing changes.
+            let mut dist = vec![u64::MAX; w * h];
+            dist[start] = 0;
+            let mut changed = true;
+            while changed {
+                changed = false;
+                for i in 0..w * h {
+                    if dist[i] == u64::MAX { continue; }
+                    let (c, r) = (i as i64 % w as i64, i as i64 / w as i64);
+                    for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                        let (nc, nr) = (c + dc, r + dr);
+                        if nc < 0 || nr < 0 || nc >= w as i64 || nr >= h as i64 { continue; }
+                        let open = |cc: i64, rr: i64| costs[(rr * w as i64 + cc) as usize] > 0;
+                        if !open(nc, nr) || (dc != 0 && dr != 0 && !(open(c + dc, r) && open(c, r + dr))) { continue; }
+                        let k = (nr * w as i64 + nc) as usize;
+                        let d = dist[i] + edge(&costs, w, i, k);
+                        if d < dist[k] { dist[k] = d; changed = true; }
+                    }
+                }
+            }
+            match found {
+                None => proptest::prop_assert_eq!(dist[goal], u64::MAX),
+                Some(path) => {
+                    proptest::prop_assert_eq!(path.first(), Some(&start));
+                    proptest::prop_assert_eq!(path.last(), Some(&goal));
+                    let cost: u64 = path.windows(2).map(|p| edge(&costs, w, p[0], p[1])).sum();
+                    proptest::prop_assert_eq!(cost, dist[goal]);
+                }
+            }
         }
     }
 
@@ -377,7 +487,7 @@ mod tests {
         // Nearest enterable cell to (1.8, 0): just outside the box's inflation, which reaches
         // 0.24 m beyond its sides (the nearest sides are 0.3 m away from the goal).
         let [gx, gy] = path.goal_in_odom;
-        let outside = gx < 1.5 - 0.2 || gx > 2.1 + 0.2 || gy.abs() > 0.3 + 0.2;
+        let outside = !(1.3..=2.3).contains(&gx) || gy.abs() > 0.5;
         assert!(outside, "{gx} {gy}");
         assert!(path.goal_shift_m > 0.5 && path.goal_shift_m < 0.6, "{}", path.goal_shift_m);
         let frame = g.frame;

@@ -2,6 +2,9 @@
 //! double of the base that applies each action's nominal motion exactly. The occupancy grid is the
 //! ground truth here, and every forward step is checked for contact by sampling the swept disc.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use proptest::prelude::*;
 use vln_controller::{
     ControllerConfig, Decision, DiscreteAction, LocalController, MapController, Observation, Reason,
@@ -141,8 +144,8 @@ fn crosses_a_furnished_room_three_metres() {
     fill(&mut grid, [1.9, 0.9], [2.3, 1.3], Occupancy::Obstacle); // chair
     fill(&mut grid, [1.9, -1.4], [2.3, -1.0], Occupancy::Obstacle); // chair
     fill(&mut grid, [3.6, -0.3], [3.9, 1.5], Occupancy::Obstacle); // cabinet beyond the goal
-    let goal = [2.9, 0.8]; // 3.0 m from the start
-    assert!((goal[0] as f64).hypot(goal[1]) > 2.99);
+    let goal: [f64; 2] = [2.9, 0.8]; // 3.0 m from the start
+    assert!(goal[0].hypot(goal[1]) > 2.99);
     let ep = run(&grid, Pose2::new(0.0, 0.0, 0.3), goal, ControllerConfig::default(), 300);
     assert_reached(&ep, goal);
 }
