@@ -83,7 +83,7 @@ fn bench_query(crit: &mut Criterion) {
                 for (i, f) in feat.iter_mut().enumerate() {
                     *f = (((row * 400 + col) * 31 + i * 7) as f32 * 0.618_034).fract() - 0.5;
                 }
-                map.set_feature(Cell { col, row }, &feat, 1).expect("feature");
+                map.set_feature(Cell { col: col as i32, row: row as i32 }, &feat, 1).expect("feature");
             }
         }
         let mem = map.memory();

@@ -88,8 +88,10 @@ impl MapperConfig {
         if self.feature_dim == 0 || self.feature_dim > 65_536 {
             return bad("feature_dim must be in 1..=65536");
         }
-        if !(self.min_depth_m.is_finite() && self.min_depth_m >= 0.0 && self.max_depth_m > self.min_depth_m)
-            || !self.max_depth_m.is_finite()
+        if !(self.min_depth_m.is_finite()
+            && self.min_depth_m >= 0.0
+            && self.max_depth_m > self.min_depth_m
+            && self.max_depth_m.is_finite())
         {
             return bad("need 0 <= min_depth_m < max_depth_m (finite)");
         }

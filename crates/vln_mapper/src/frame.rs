@@ -72,8 +72,10 @@ impl<'a> DepthFrame<'a> {
         let p = self.odom_from_base;
         let t = self.base_from_camera.translation.vector;
         let q = self.base_from_camera.rotation.coords;
-        if !(p.x_m.is_finite() && p.y_m.is_finite() && p.yaw_rad.is_finite())
-            || !t.iter().chain(q.iter()).all(|v| v.is_finite())
+        if !(p.x_m.is_finite()
+            && p.y_m.is_finite()
+            && p.yaw_rad.is_finite()
+            && t.iter().chain(q.iter()).all(|v| v.is_finite()))
         {
             return Err(MapError::InvalidPose { x_m: p.x_m, y_m: p.y_m, yaw_rad: p.yaw_rad });
         }

@@ -102,9 +102,8 @@ impl VlMap {
                 block[start * dim..(start + rows) * dim].convert_to_f32_slice(&mut wide[..rows * dim]);
                 let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim])
                     .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                let dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
+                let mut dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
                     .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                let mut dst = dst;
                 general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
                 for row in scores[..rows * labels].chunks_exact(labels) {
                     let mut best = LabelScore { label: 0, score: row[0] };
