@@ -182,8 +182,8 @@ pub fn plan_on(
 /// corner cutting, with a consistent integer `heuristic`. The grid is dense and every cost is a
 /// small integer, so the search keeps its state in flat arrays and its open list in a ring of
 /// buckets indexed by f (Dial's queue: f never decreases under a consistent heuristic, and grows
-/// by at most one edge cost plus one heuristic step per expansion). A generic hash-map A* measured
-/// several times slower here, over the 20 ms budget on a 20 m map.
+/// by at most one edge cost plus one heuristic step per expansion). The generic A* of the
+/// `pathfinding` crate (hash maps per node) measured 1.6-3x slower on the 400 x 400 bench.
 fn grid_astar(
     costs: &[u32],
     width: usize,
