@@ -115,6 +115,7 @@ fn forward_quarter_metre_within_two_centimetres() {
     assert_eq!(trace.completion.outcome, Outcome::Succeeded);
     assert_eq!(trace.completion.action, Some(DiscreteAction::MoveForward));
     let moved = base.pose.distance_to(start);
+    println!("forward: moved {moved:.4} m in {:.2} s", trace.completion.elapsed_s);
     assert!((moved - 0.25).abs() < 0.02, "moved {moved}");
     assert!((trace.completion.forward_m - 0.25).abs() <= 0.011, "reported {}", trace.completion.forward_m);
     assert!(wrap_angle(base.pose.yaw_rad - start.yaw_rad).abs() < 1f64.to_radians());
@@ -136,6 +137,7 @@ fn turns_fifteen_degrees_within_one_degree_both_ways() {
         settle(&mut base);
         assert_eq!(trace.completion.outcome, Outcome::Succeeded);
         let turned_deg = base.turned_rad.to_degrees();
+        println!("{action}: turned {turned_deg:.3} deg in {:.2} s", trace.completion.elapsed_s);
         assert!((turned_deg - sign * 15.0).abs() < 1.0, "{action}: turned {turned_deg} deg");
         assert!((trace.completion.turn_rad.to_degrees() - sign * 15.0).abs() <= 0.51);
         assert!(base.pose.distance_to(Pose2::new(0.0, 0.0, 0.0)) < 1e-9, "turns in place");
