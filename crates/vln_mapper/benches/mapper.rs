@@ -2,6 +2,9 @@
 //! 640x480 depth frame at several encoder resolutions and channel counts, and a 20-label query on a
 //! fully observed 20 m x 20 m map. Compare with `benches/vlmaps_numpy.py` (same scene and sizes).
 
+// criterion_group! generates an undocumented function; a bench may stop on a failed setup.
+#![allow(missing_docs, clippy::expect_used)]
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{Point3, Vector3};
 use vln_core::{CameraMount, Cell, Intrinsics, Pose2, Stamp};

@@ -366,24 +366,27 @@ impl VlMap {
         let n_pixels = fw * fh;
         let touched = s.touched_cells.len();
         reset(&mut s.acc, touched * dim, 0.0);
-        reset(&mut s.tile, TILE * dim, 0.0);
+        // Pad tile rows by one cache line: rows 2 KiB apart (C = 512) would all fall into the same
+        // two L1 sets and evict each other on every store of the transpose.
+        let stride = dim + 16;
+        reset(&mut s.tile, TILE * stride, 0.0);
         let data = features.data;
         let mut p = 0;
         while p < s.pairs.len() {
             let e0 = s.pairs[p].0 as usize / TILE * TILE;
             let e1 = (e0 + TILE).min(n_pixels);
             let span = e1 - e0;
-            for ch in 0..dim {
-                let src = &data[ch * n_pixels + e0..ch * n_pixels + e1];
-                for (j, &x) in src.iter().enumerate() {
-                    s.tile[j * dim + ch] = x;
+            let tile = &mut s.tile[..span * stride];
+            for (ch, plane) in data.chunks_exact(n_pixels).enumerate() {
+                for (j, &x) in plane[e0..e1].iter().enumerate() {
+                    tile[j * stride + ch] = x;
                 }
             }
             while p < s.pairs.len() && (s.pairs[p].0 as usize) < e1 {
                 let (e, t, n) = s.pairs[p];
                 let j = e as usize - e0;
                 debug_assert!(j < span);
-                let src = &s.tile[j * dim..(j + 1) * dim];
+                let src = &s.tile[j * stride..j * stride + dim];
                 let dst = &mut s.acc[t as usize * dim..(t as usize + 1) * dim];
                 if n == 1 {
                     for (d, &x) in dst.iter_mut().zip(src) {
