@@ -33,7 +33,8 @@ fn bench_render(c: &mut Criterion) {
 
 fn bench_steps(c: &mut Criterion) {
     let mut sim = simulator();
-    let actions = [Action::MoveForward, Action::TurnLeft, Action::MoveForward, Action::TurnRight, Action::TurnRight];
+    let actions =
+        [Action::MoveForward, Action::TurnLeft, Action::MoveForward, Action::TurnRight, Action::TurnRight];
     let mut i = 0;
     c.bench_function("sim step (discrete action)", |b| {
         b.iter(|| {

@@ -50,7 +50,13 @@ impl CollisionWorld {
         for (i, wall) in world.walls.iter().enumerate() {
             let (centre, size, yaw) = wall.as_box(world.wall_height_m);
             entries.push(Entry {
-                footprint: Footprint::Rect { centre, hx: size[0] / 2.0, hy: size[1] / 2.0, cos: yaw.cos(), sin: yaw.sin() },
+                footprint: Footprint::Rect {
+                    centre,
+                    hx: size[0] / 2.0,
+                    hy: size[1] / 2.0,
+                    cos: yaw.cos(),
+                    sin: yaw.sin(),
+                },
                 obstacle: Obstacle::Wall(i),
             });
         }
@@ -63,7 +69,9 @@ impl CollisionWorld {
                     cos: yaw_rad.cos(),
                     sin: yaw_rad.sin(),
                 },
-                Shape::Cylinder { radius_m, .. } => Footprint::Circle { centre: o.centre_m, radius: radius_m },
+                Shape::Cylinder { radius_m, .. } => {
+                    Footprint::Circle { centre: o.centre_m, radius: radius_m }
+                }
             };
             entries.push(Entry { footprint, obstacle: Obstacle::Object { index, label: o.label.clone() } });
         }

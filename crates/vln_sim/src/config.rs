@@ -82,14 +82,24 @@ pub struct DepthNoiseConfig {
 
 impl Default for DepthNoiseConfig {
     fn default() -> Self {
-        Self { sigma_at_1m_m: 0.004, edge_jump_fraction: 0.05, edge_dropout_prob: 0.7, random_dropout_prob: 0.002 }
+        Self {
+            sigma_at_1m_m: 0.004,
+            edge_jump_fraction: 0.05,
+            edge_dropout_prob: 0.7,
+            random_dropout_prob: 0.002,
+        }
     }
 }
 
 impl DepthNoiseConfig {
     /// No noise and no dropouts: the exact rendered geometry (quantised to millimetres).
     pub fn none() -> Self {
-        Self { sigma_at_1m_m: 0.0, edge_jump_fraction: 0.05, edge_dropout_prob: 0.0, random_dropout_prob: 0.0 }
+        Self {
+            sigma_at_1m_m: 0.0,
+            edge_jump_fraction: 0.05,
+            edge_dropout_prob: 0.0,
+            random_dropout_prob: 0.0,
+        }
     }
 }
 
@@ -154,7 +164,12 @@ pub struct OdometryConfig {
 
 impl Default for OdometryConfig {
     fn default() -> Self {
-        Self { translation_scale: 1.0, translation_noise_frac: 0.01, rotation_noise_frac: 0.01, yaw_noise_rad_per_m: 0.005 }
+        Self {
+            translation_scale: 1.0,
+            translation_noise_frac: 0.01,
+            rotation_noise_frac: 0.01,
+            yaw_noise_rad_per_m: 0.005,
+        }
     }
 }
 
@@ -164,7 +179,10 @@ impl SimConfig {
         let bad = |field: &str, value: f64, need: &str| {
             Err(SimError::InvalidConfig(format!("{field} = {value}: must be {need}")))
         };
-        self.camera.intrinsics.validate().map_err(|e| SimError::InvalidConfig(format!("camera.intrinsics: {e}")))?;
+        self.camera
+            .intrinsics
+            .validate()
+            .map_err(|e| SimError::InvalidConfig(format!("camera.intrinsics: {e}")))?;
         let c = &self.camera;
         if !(c.min_range_m.is_finite() && c.min_range_m >= 0.0) {
             return bad("camera.min_range_m", c.min_range_m, "zero or positive");
@@ -176,7 +194,10 @@ impl SimConfig {
             return Err(SimError::InvalidConfig("camera.mount: values must be finite".into()));
         }
         let n = &self.depth_noise;
-        for (field, v) in [("depth_noise.sigma_at_1m_m", n.sigma_at_1m_m), ("depth_noise.edge_jump_fraction", n.edge_jump_fraction)] {
+        for (field, v) in [
+            ("depth_noise.sigma_at_1m_m", n.sigma_at_1m_m),
+            ("depth_noise.edge_jump_fraction", n.edge_jump_fraction),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, v, "zero or positive");
             }
@@ -222,7 +243,8 @@ impl SimConfig {
 
     /// Parses a configuration from YAML (missing fields take their defaults) and validates it.
     pub fn from_yaml_str(text: &str) -> Result<Self, SimError> {
-        let config: SimConfig = serde_yaml::from_str(text).map_err(|e| SimError::InvalidConfig(e.to_string()))?;
+        let config: SimConfig =
+            serde_yaml::from_str(text).map_err(|e| SimError::InvalidConfig(e.to_string()))?;
         config.validate()?;
         Ok(config)
     }

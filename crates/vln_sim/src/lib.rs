@@ -74,8 +74,12 @@ impl SimError {
     pub(crate) fn in_file(self, path: &std::path::Path) -> Self {
         let name = Some(path.display().to_string());
         match self {
-            SimError::WorldSyntax { line, column, message, .. } => SimError::WorldSyntax { file: name, line, column, message },
-            SimError::WorldInvalid { line, field, reason, .. } => SimError::WorldInvalid { file: name, line, field, reason },
+            SimError::WorldSyntax { line, column, message, .. } => {
+                SimError::WorldSyntax { file: name, line, column, message }
+            }
+            SimError::WorldInvalid { line, field, reason, .. } => {
+                SimError::WorldInvalid { file: name, line, field, reason }
+            }
             other => other,
         }
     }

@@ -185,7 +185,12 @@ impl Renderer {
                 centre,
                 z0: 0.0,
                 z1: size[2],
-                shape: PrimShape::Box { hx: size[0] / 2.0, hy: size[1] / 2.0, cos: yaw.cos(), sin: yaw.sin() },
+                shape: PrimShape::Box {
+                    hx: size[0] / 2.0,
+                    hy: size[1] / 2.0,
+                    cos: yaw.cos(),
+                    sin: yaw.sin(),
+                },
                 colour: wall.colour,
                 label: LABEL_WALL,
             });
@@ -293,8 +298,8 @@ impl Renderer {
             }
         }
 
-        let mut rgb = RgbImage::new(k.width, k.height);
-        let mut labels = Gray16Image::new(k.width, k.height);
+        let mut rgb = vec![0u8; n * 3];
+        let mut labels = vec![LABEL_NONE; n];
         for v in 0..h {
             for u in 0..w {
                 let i = v * w + u;
@@ -307,7 +312,7 @@ impl Renderer {
                         (p.label, p.colour)
                     }
                 };
-                labels.put_pixel(u as u32, v as u32, Luma([label]));
+                labels[i] = label;
                 if label == LABEL_NONE {
                     continue;
                 }
@@ -316,17 +321,25 @@ impl Renderer {
                 let p = [origin[0] + t * d[0], origin[1] + t * d[1], origin[2] + t * d[2]];
                 let mut gain = self.light(&p, &normal[i]);
                 if label == LABEL_FLOOR {
-                    let tile = (p[0] / FLOOR_TILE_M).floor() + (p[1] / FLOOR_TILE_M).floor();
-                    if tile.rem_euclid(2.0) >= 1.0 {
+                    // Integer casts, not floor(): without SSE4.1 floor and round are libm calls.
+                    let tile = (p[0].max(0.0) / FLOOR_TILE_M) as i64 + (p[1].max(0.0) / FLOOR_TILE_M) as i64;
+                    if tile & 1 == 1 {
                         gain *= 0.92;
                     }
                 }
-                let px = base.map(|ch| (f64::from(ch) * gain).round().clamp(0.0, 255.0) as u8);
-                rgb.put_pixel(u as u32, v as u32, image::Rgb(px));
+                for (out, ch) in rgb[3 * i..3 * i + 3].iter_mut().zip(base) {
+                    // gain >= 0 and `as` saturates, so adding 0.5 rounds.
+                    *out = (f64::from(ch) * gain + 0.5) as u8;
+                }
             }
         }
 
         let depth_mm = self.depth_image(&depth, w, h, noise, rng);
+        // The buffers have exactly width x height pixels, so from_raw cannot fail.
+        let rgb =
+            RgbImage::from_raw(k.width, k.height, rgb).unwrap_or_else(|| RgbImage::new(k.width, k.height));
+        let labels = Gray16Image::from_raw(k.width, k.height, labels)
+            .unwrap_or_else(|| Gray16Image::new(k.width, k.height));
         tracing::trace!(stamp_ns = stamp.nanos, prims = self.prims.len(), "rendered frame");
         Frame { stamp, world_from_camera: *world_from_camera, intrinsics: k, rgb, depth_mm, labels }
     }
@@ -392,7 +405,8 @@ impl Renderer {
                         (v > 0).then(|| depth[i - w]),
                         (v + 1 < h).then(|| depth[i + w]),
                     ];
-                    let at_edge = neighbours.iter().flatten().any(|&zn| !zn.is_finite() || (zn - z).abs() > jump);
+                    let at_edge =
+                        neighbours.iter().flatten().any(|&zn| !zn.is_finite() || (zn - z).abs() > jump);
                     if at_edge && rng.gen::<f64>() < noise.edge_dropout_prob {
                         continue;
                     }
@@ -406,43 +420,59 @@ impl Renderer {
                 } else {
                     z
                 };
-                out[i] = (noisy * 1000.0).round().clamp(1.0, f64::from(u16::MAX)) as u16;
+                out[i] = (noisy * 1000.0 + 0.5).clamp(1.0, f64::from(u16::MAX)) as u16;
             }
         }
         Gray16Image::from_raw(w as u32, h as u32, out).unwrap_or_else(|| Gray16Image::new(w as u32, h as u32))
     }
 }
 
-/// The pixel rectangle [u0, u1) x [v0, v1) that holds the projection of these world points, or
-/// None when they are all behind the camera. Points straddling the camera plane give the full image.
+/// The pixel rectangle [u0, u1) x [v0, v1) that holds the projection of the box with these
+/// world corners (bit 0, 1, 2 of the index = upper x, y, z), or None when it is out of view. The
+/// box is clipped against the plane z = NEAR_EPS of the camera, so boxes beside or behind the
+/// camera only cover the pixels their front part can reach.
 fn screen_rect(
     camera_from_world: &Isometry3<f64>,
     k: &Intrinsics,
     corners: &[[f64; 3]; 8],
 ) -> Option<(usize, usize, usize, usize)> {
     let (w, h) = (k.width as usize, k.height as usize);
-    let mut any_front = false;
-    let mut any_behind = false;
-    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for c in corners {
-        let p: Vector3<f64> = (camera_from_world * Point3::from(*c)).coords;
-        if p.z <= 1e-3 {
-            any_behind = true;
-            continue;
-        }
-        any_front = true;
+    let in_camera: Vec<Vector3<f64>> =
+        corners.iter().map(|c| (camera_from_world * Point3::from(*c)).coords).collect();
+    let (mut umin, mut umax, mut vmin, mut vmax) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut add = |p: &Vector3<f64>| {
         let u = k.fx * p.x / p.z + k.cx;
         let v = k.fy * p.y / p.z + k.cy;
         umin = umin.min(u);
         umax = umax.max(u);
         vmin = vmin.min(v);
         vmax = vmax.max(v);
+    };
+    let mut any = false;
+    for (i, p) in in_camera.iter().enumerate() {
+        if p.z >= NEAR_EPS {
+            add(p);
+            any = true;
+        }
+        // Edges of the box (corners differing in one bit) that cross the clipping plane.
+        for bit in [1, 2, 4] {
+            let j = i | bit;
+            if j == i {
+                continue;
+            }
+            let q = &in_camera[j];
+            if (p.z - NEAR_EPS) * (q.z - NEAR_EPS) < 0.0 {
+                let s = (NEAR_EPS - p.z) / (q.z - p.z);
+                let mut x = p + (q - p) * s;
+                x.z = NEAR_EPS;
+                add(&x);
+                any = true;
+            }
+        }
     }
-    if !any_front {
+    if !any {
         return None;
-    }
-    if any_behind {
-        return Some((0, w, 0, h));
     }
     let clamp = |x: f64, n: usize| x.clamp(0.0, n as f64) as usize;
     let (u0, u1) = (clamp(umin.floor() - 1.0, w), clamp(umax.ceil() + 2.0, w));

@@ -105,7 +105,12 @@ pub struct Simulator {
 impl Simulator {
     /// A robot at `world_from_base` in `world` at time `start`; errors when the configuration is
     /// invalid or the start pose overlaps an obstacle.
-    pub fn new(world: World, config: SimConfig, world_from_base: Pose2, start: Stamp) -> Result<Self, SimError> {
+    pub fn new(
+        world: World,
+        config: SimConfig,
+        world_from_base: Pose2,
+        start: Stamp,
+    ) -> Result<Self, SimError> {
         config.validate()?;
         let renderer = Renderer::new(&world, config.camera);
         let collision = CollisionWorld::new(&world, config.robot_radius_m);
@@ -134,7 +139,8 @@ impl Simulator {
 
     /// Puts the robot at `world_from_base` and restarts the odometry there (time goes on).
     pub fn reset(&mut self, world_from_base: Pose2) -> Result<(), SimError> {
-        let pose_finite = [world_from_base.x_m, world_from_base.y_m, world_from_base.yaw_rad].iter().all(|v| v.is_finite());
+        let pose_finite =
+            [world_from_base.x_m, world_from_base.y_m, world_from_base.yaw_rad].iter().all(|v| v.is_finite());
         if !pose_finite {
             return Err(SimError::InvalidInput(format!("pose {world_from_base:?} is not finite")));
         }
@@ -214,13 +220,18 @@ impl Simulator {
                 let asked = a.forward_step_m * a.forward_scale + noise * a.forward_noise_std_m;
                 let (travelled, collision) = self.translate(asked.max(0.0));
                 let dyaw = yaw_noise * a.forward_yaw_noise_std_deg.to_radians();
-                self.world_from_base = Pose2::new(self.world_from_base.x_m, self.world_from_base.y_m, self.world_from_base.yaw_rad + dyaw);
+                self.world_from_base = Pose2::new(
+                    self.world_from_base.x_m,
+                    self.world_from_base.y_m,
+                    self.world_from_base.yaw_rad + dyaw,
+                );
                 (travelled, dyaw, collision, travelled / a.linear_speed_mps)
             }
             Action::TurnLeft | Action::TurnRight => {
                 let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
                 let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
-                let angle = sign * a.turn_step_deg.to_radians() * a.turn_scale + noise * a.turn_noise_std_deg.to_radians();
+                let angle = sign * a.turn_step_deg.to_radians() * a.turn_scale
+                    + noise * a.turn_noise_std_deg.to_radians();
                 self.world_from_base = Pose2::new(start.x_m, start.y_m, start.yaw_rad + angle);
                 (0.0, angle, None, angle.abs() / a.angular_speed_dps.to_radians())
             }
@@ -240,10 +251,17 @@ impl Simulator {
     /// Integrates a velocity command (`linear_mps` forward, `angular_radps` counter-clockwise) over
     /// `dt_s` seconds: exact arcs are followed in short straight pieces, each checked for
     /// collisions. On contact the base stops moving forward for the rest of `dt_s` but keeps turning.
-    pub fn apply_twist(&mut self, linear_mps: f64, angular_radps: f64, dt_s: f64) -> Result<MotionOutcome, SimError> {
+    pub fn apply_twist(
+        &mut self,
+        linear_mps: f64,
+        angular_radps: f64,
+        dt_s: f64,
+    ) -> Result<MotionOutcome, SimError> {
         check_dt(dt_s)?;
         if !(linear_mps.is_finite() && angular_radps.is_finite()) {
-            return Err(SimError::InvalidInput(format!("twist ({linear_mps}, {angular_radps}) is not finite")));
+            return Err(SimError::InvalidInput(format!(
+                "twist ({linear_mps}, {angular_radps}) is not finite"
+            )));
         }
         let start = self.world_from_base;
         let pieces_lin = (linear_mps.abs() * dt_s / self.config.actuation.twist_substep_m).ceil();
@@ -291,7 +309,12 @@ impl Simulator {
     pub fn render_clean(&self, world_from_camera: &Isometry3<f64>) -> Frame {
         // The clean noise model draws no random numbers; a throwaway generator keeps the streams intact.
         let mut unused = ChaCha8Rng::seed_from_u64(0);
-        self.renderer.render(world_from_camera, self.now, &crate::config::DepthNoiseConfig::none(), &mut unused)
+        self.renderer.render(
+            world_from_camera,
+            self.now,
+            &crate::config::DepthNoiseConfig::none(),
+            &mut unused,
+        )
     }
 
     /// The true pose of the camera's optical frame in the world.
@@ -305,7 +328,8 @@ impl Simulator {
         let sign = dist_m.signum();
         let dir = [sign * p.yaw_rad.cos(), sign * p.yaw_rad.sin()];
         let (moved, hit) = self.collision.sweep([p.x_m, p.y_m], dir, dist_m.abs());
-        self.world_from_base = Pose2 { x_m: p.x_m + dir[0] * moved, y_m: p.y_m + dir[1] * moved, yaw_rad: p.yaw_rad };
+        self.world_from_base =
+            Pose2 { x_m: p.x_m + dir[0] * moved, y_m: p.y_m + dir[1] * moved, yaw_rad: p.yaw_rad };
         (moved, hit)
     }
 
@@ -318,14 +342,21 @@ impl Simulator {
         let mut gauss = || -> f64 { StandardNormal.sample(&mut self.odometry_rng) };
         // Errors random-walk: their variance grows linearly with the distance / angle moved.
         let trans_err = gauss() * o.translation_noise_frac * dist.sqrt();
-        let yaw_err = gauss() * o.rotation_noise_frac * rot.sqrt() + gauss() * o.yaw_noise_rad_per_m * dist.sqrt();
+        let yaw_err =
+            gauss() * o.rotation_noise_frac * rot.sqrt() + gauss() * o.yaw_noise_rad_per_m * dist.sqrt();
         let measured_dist = dist * o.translation_scale + trans_err;
         let factor = if dist > 1e-12 { measured_dist / dist } else { 0.0 };
         let measured = Pose2::new(delta.x_m * factor, delta.y_m * factor, delta.yaw_rad + yaw_err);
         self.odom_from_base = self.odom_from_base.compose(measured);
     }
 
-    fn outcome(&self, duration_s: f64, travelled_m: f64, turned_rad: f64, collision: Option<Obstacle>) -> MotionOutcome {
+    fn outcome(
+        &self,
+        duration_s: f64,
+        travelled_m: f64,
+        turned_rad: f64,
+        collision: Option<Obstacle>,
+    ) -> MotionOutcome {
         MotionOutcome {
             stamp: self.now,
             duration_s,

@@ -198,16 +198,18 @@ impl World {
             column: e.location().map(|l| l.column()),
             message: e.to_string(),
         })?;
-        let invalid = |key: &str, index: Option<usize>, field: String, reason: String| SimError::WorldInvalid {
-            file: None,
-            line: locate(text, key, index),
-            field,
-            reason,
+        let invalid = |key: &str, index: Option<usize>, field: String, reason: String| {
+            SimError::WorldInvalid { file: None, line: locate(text, key, index), field, reason }
         };
 
         let [sx, sy] = file.size;
         if !(positive(sx) && positive(sy)) {
-            return Err(invalid("size", None, "size".into(), format!("room size {sx} x {sy} must be positive")));
+            return Err(invalid(
+                "size",
+                None,
+                "size".into(),
+                format!("room size {sx} x {sy} must be positive"),
+            ));
         }
         if !positive(file.wall_height) {
             return Err(invalid(
@@ -234,7 +236,12 @@ impl World {
         for (i, w) in file.walls.iter().enumerate() {
             let field = |f: &str| format!("walls[{i}].{f}");
             if !positive(w.thickness) {
-                return Err(invalid("walls", Some(i), field("thickness"), format!("{} must be positive", w.thickness)));
+                return Err(invalid(
+                    "walls",
+                    Some(i),
+                    field("thickness"),
+                    format!("{} must be positive", w.thickness),
+                ));
             }
             let length = (w.to[0] - w.from[0]).hypot(w.to[1] - w.from[1]);
             if !positive(length) {
@@ -260,7 +267,12 @@ impl World {
 
         let mut objects = Vec::with_capacity(file.objects.len());
         if file.objects.len() > usize::from(u16::MAX - FIRST_OBJECT_ID) {
-            return Err(invalid("objects", None, "objects".into(), "too many objects for 16-bit label ids".into()));
+            return Err(invalid(
+                "objects",
+                None,
+                "objects".into(),
+                "too many objects for 16-bit label ids".into(),
+            ));
         }
         for (i, o) in file.objects.iter().enumerate() {
             let field = |f: &str| format!("objects[{i}].{f} ({:?})", o.label);
@@ -303,8 +315,13 @@ impl World {
                     Shape::Cylinder { radius_m: radius, height_m: height }
                 }
             };
-            let object =
-                Object { label: o.label.clone(), centre_m: o.centre, elevation_m: o.elevation, shape, colour: o.colour };
+            let object = Object {
+                label: o.label.clone(),
+                centre_m: o.centre,
+                elevation_m: o.elevation,
+                shape,
+                colour: o.colour,
+            };
             if let Some(p) = object.footprint_extremes().into_iter().find(|&p| !inside(p)) {
                 return Err(err(
                     "centre",
@@ -358,9 +375,9 @@ fn positive(v: f64) -> bool {
 /// serde_yaml keeps no positions for values, so validation errors find their line from the text.
 fn locate(text: &str, key: &str, index: Option<usize>) -> Option<usize> {
     let lines: Vec<&str> = text.lines().collect();
-    let key_line = lines.iter().position(|l| {
-        l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with(':'))
-    })?;
+    let key_line = lines
+        .iter()
+        .position(|l| l.strip_prefix(key).is_some_and(|rest| rest.trim_start().starts_with(':')))?;
     let Some(index) = index else { return Some(key_line + 1) };
     let mut item_indent = None;
     let mut count = 0;
@@ -390,7 +407,8 @@ mod tests {
 
     #[test]
     fn locate_finds_sequence_items() {
-        let text = "name: a\nobjects:\n  # comment\n  - {label: x}\n  - label: y\n    shape: box\nwalls: []\n";
+        let text =
+            "name: a\nobjects:\n  # comment\n  - {label: x}\n  - label: y\n    shape: box\nwalls: []\n";
         assert_eq!(locate(text, "objects", Some(0)), Some(4));
         assert_eq!(locate(text, "objects", Some(1)), Some(5));
         assert_eq!(locate(text, "walls", None), Some(7));

@@ -144,9 +144,11 @@ fn twist_integrates_lines_turns_and_arcs() {
 
 #[test]
 fn starting_in_an_obstacle_is_an_error() {
-    let err = Simulator::new(room(), SimConfig::default(), Pose2::new(3.0, 2.9, 0.0), Stamp::default()).unwrap_err();
+    let err = Simulator::new(room(), SimConfig::default(), Pose2::new(3.0, 2.9, 0.0), Stamp::default())
+        .unwrap_err();
     assert!(matches!(err, SimError::PoseInCollision { .. }), "{err}");
-    let err = Simulator::new(room(), SimConfig::default(), Pose2::new(0.1, 2.0, 0.0), Stamp::default()).unwrap_err();
+    let err = Simulator::new(room(), SimConfig::default(), Pose2::new(0.1, 2.0, 0.0), Stamp::default())
+        .unwrap_err();
     assert!(matches!(err, SimError::PoseInCollision { .. }), "{err}");
 }
 
@@ -167,7 +169,8 @@ fn run(seed: u64, actions: &[Action]) -> (Vec<Pose2>, Vec<Pose2>, Vec<u16>) {
 #[test]
 fn same_seed_same_run_different_seed_different_run() {
     use Action::*;
-    let actions = [MoveForward, TurnLeft, MoveForward, MoveForward, TurnRight, TurnRight, MoveForward, TurnLeft];
+    let actions =
+        [MoveForward, TurnLeft, MoveForward, MoveForward, TurnRight, TurnRight, MoveForward, TurnLeft];
     let a = run(7, &actions);
     let b = run(7, &actions);
     let c = run(8, &actions);
@@ -221,6 +224,31 @@ proptest! {
             }
             let p = sim.true_pose();
             prop_assert!(sim.clearance_m(p.x_m, p.y_m) > 0.0, "inside an obstacle at {:?}", p);
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// The swept disk stops exactly at contact: free where it stops, touching just beyond, as
+    /// measured by the independent distance function `clearance_m`.
+    #[test]
+    fn sweep_stops_exactly_at_contact(x in 0.3..5.7f64, y in 0.3..3.7f64, heading in -PI..PI, dist in 0.0..6.0f64) {
+        let world = room();
+        let collision = vln_sim::collision::CollisionWorld::new(&world, 0.18);
+        prop_assume!(collision.clearance_m([x, y]) > 0.0);
+        let dir = [heading.cos(), heading.sin()];
+        let (moved, hit) = collision.sweep([x, y], dir, dist);
+        let at = |s: f64| collision.clearance_m([x + s * dir[0], y + s * dir[1]]);
+        prop_assert!(moved <= dist + 1e-12);
+        // Every point of the path is free.
+        for k in 0..=20 {
+            prop_assert!(at(moved * f64::from(k) / 20.0) > -1e-9, "path enters an obstacle");
+        }
+        if hit.is_some() {
+            prop_assert!(at(moved + 2.0 * vln_sim::collision::CONTACT_GAP_M) < 1e-9, "stopped short of contact");
+        } else {
+            prop_assert!((moved - dist).abs() < 1e-12);
         }
     }
 }

@@ -46,19 +46,27 @@ fn fit_plane(points: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
         cov += d * d.transpose();
     }
     let eig = cov.symmetric_eigen();
-    let (i_min, _) = eig.eigenvalues.iter().enumerate().fold((0, f64::INFINITY), |best, (i, &e)| {
-        if e < best.1 {
-            (i, e)
-        } else {
-            best
-        }
-    });
+    let (i_min, _) =
+        eig.eigenvalues.iter().enumerate().fold(
+            (0, f64::INFINITY),
+            |best, (i, &e)| {
+                if e < best.1 {
+                    (i, e)
+                } else {
+                    best
+                }
+            },
+        );
     let normal = eig.eigenvectors.column(i_min).into_owned().normalize();
     (normal, normal.dot(&mean))
 }
 
 /// RANSAC for the plane with most points within `tol_m`, refined by least squares on its inliers.
-fn ransac_plane(points: &[Vector3<f64>], tol_m: f64, rng: &mut ChaCha8Rng) -> (Vector3<f64>, f64, Vec<Vector3<f64>>) {
+fn ransac_plane(
+    points: &[Vector3<f64>],
+    tol_m: f64,
+    rng: &mut ChaCha8Rng,
+) -> (Vector3<f64>, f64, Vec<Vector3<f64>>) {
     let mut best: Option<(Vector3<f64>, f64)> = None;
     let mut best_count = 0;
     for _ in 0..500 {
@@ -123,9 +131,17 @@ fn tum_floor_is_one_flat_plane() {
                 .map(|(p, _)| n.dot(p) - d)
                 .filter(|r| r.abs() < 0.05)
                 .collect();
-            assert!(part.len() > 300, "only {} floor points in rows {v_lo}..{v_hi}, x/z {lo}..{hi}", part.len());
+            assert!(
+                part.len() > 300,
+                "only {} floor points in rows {v_lo}..{v_hi}, x/z {lo}..{hi}",
+                part.len()
+            );
             let offset = part.iter().sum::<f64>() / part.len() as f64;
-            println!("  rows {v_lo}..{v_hi}, x/z {lo}..{hi}: {} points, mean offset {:.2} mm", part.len(), offset * 1000.0);
+            println!(
+                "  rows {v_lo}..{v_hi}, x/z {lo}..{hi}: {} points, mean offset {:.2} mm",
+                part.len(),
+                offset * 1000.0
+            );
             assert!(offset.abs() < 0.01, "rows {v_lo}..{v_hi}, x/z {lo}..{hi} is {offset} m off the plane");
         }
     }
@@ -139,8 +155,10 @@ fn load_log(path: &Path) -> Vec<Matrix4<f64>> {
     lines
         .chunks(5)
         .map(|chunk| {
-            let values: Vec<f64> =
-                chunk[1..].iter().flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap())).collect();
+            let values: Vec<f64> = chunk[1..]
+                .iter()
+                .flat_map(|l| l.split_whitespace().map(|v| v.parse::<f64>().unwrap()))
+                .collect();
             Matrix4::from_row_slice(&values)
         })
         .collect()
@@ -149,7 +167,12 @@ fn load_log(path: &Path) -> Vec<Matrix4<f64>> {
 /// Projective association of frame `a`'s points with frame `b`'s depth, given world_from_camera
 /// poses: the distances (metres) along b's rays between a's points and b's surface, for points that
 /// land on a valid pixel of b.
-fn cross_frame_distances(depth_a: &[f64], depth_b: &[f64], pose_a: &Matrix4<f64>, pose_b: &Matrix4<f64>) -> Vec<f64> {
+fn cross_frame_distances(
+    depth_a: &[f64],
+    depth_b: &[f64],
+    pose_a: &Matrix4<f64>,
+    pose_b: &Matrix4<f64>,
+) -> Vec<f64> {
     let b_from_a = pose_b.try_inverse().unwrap() * pose_a;
     let mut out = Vec::new();
     for (p_a, _) in back_project(depth_a, 2) {

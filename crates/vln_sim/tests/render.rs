@@ -49,7 +49,9 @@ fn mean_std(xs: &[f64]) -> (f64, f64) {
 
 #[test]
 fn lab_renders_floor_walls_objects_with_shading() {
-    let mut sim = Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::from_secs_f64(5.0)).unwrap();
+    let mut sim =
+        Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::from_secs_f64(5.0))
+            .unwrap();
     let frame = sim.render_robot_view();
     assert_eq!((frame.rgb.width(), frame.rgb.height()), (640, 480));
     assert_eq!(frame.stamp, Stamp::from_secs_f64(5.0));
@@ -80,7 +82,8 @@ fn wall_at_known_distance_reads_that_distance_within_noise() {
     level_camera(&mut config);
     // The camera 4.0 m from the east wall (x = 6), looking straight at it: every wall pixel of a
     // level camera has optical depth 4.0 m.
-    let mut sim = Simulator::new(empty_room(), config.clone(), Pose2::new(2.0, 2.0, 0.0), Stamp::default()).unwrap();
+    let mut sim =
+        Simulator::new(empty_room(), config.clone(), Pose2::new(2.0, 2.0, 0.0), Stamp::default()).unwrap();
     let noisy = sim.render_robot_view();
     let depths = centre_depths_m(&noisy, 50);
     assert!(depths.len() > 9_000, "{} valid", depths.len());
@@ -90,7 +93,8 @@ fn wall_at_known_distance_reads_that_distance_within_noise() {
     assert!((std / sigma - 1.0).abs() < 0.1, "std {std} vs {sigma}");
 
     // Noise grows with the square of the distance: at 2 m it is a quarter.
-    let mut near = Simulator::new(empty_room(), config.clone(), Pose2::new(4.0, 2.0, 0.0), Stamp::default()).unwrap();
+    let mut near =
+        Simulator::new(empty_room(), config.clone(), Pose2::new(4.0, 2.0, 0.0), Stamp::default()).unwrap();
     let (mean2, std2) = mean_std(&centre_depths_m(&near.render_robot_view(), 50));
     assert!((mean2 - 2.0).abs() < 2e-3, "{mean2}");
     assert!((std / std2 - 4.0).abs() < 0.5, "noise ratio {}", std / std2);
@@ -112,7 +116,8 @@ fn beyond_range_and_edges_have_no_return() {
     assert!(centre_depths_m(&frame, 50).is_empty(), "wall at 4 m beyond a 3 m range must read 0");
 
     // Edges: in the lab, pixels next to a depth jump lose their return far more often than others.
-    let mut sim = Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()).unwrap();
+    let mut sim =
+        Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()).unwrap();
     let noisy = sim.render_robot_view();
     let clean = sim.render_clean(&sim.world_from_camera());
     let (w, h) = (clean.depth_mm.width(), clean.depth_mm.height());
@@ -145,7 +150,8 @@ fn beyond_range_and_edges_have_no_return() {
 /// Distance from point p to the segment a-b.
 fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1]];
-    let t = (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / (ab[0] * ab[0] + ab[1] * ab[1])).clamp(0.0, 1.0);
+    let t =
+        (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / (ab[0] * ab[0] + ab[1] * ab[1])).clamp(0.0, 1.0);
     (p[0] - a[0] - t * ab[0]).hypot(p[1] - a[1] - t * ab[1])
 }
 
@@ -157,7 +163,9 @@ fn yaw_towards(from: [f64; 2], target: [f64; 2]) -> f64 {
 #[test]
 fn label_image_matches_the_scene() {
     let world = lab();
-    let sim = Simulator::new(world.clone(), SimConfig::noise_free(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()).unwrap();
+    let sim =
+        Simulator::new(world.clone(), SimConfig::noise_free(), Pose2::new(4.0, 3.0, 0.0), Stamp::default())
+            .unwrap();
     // A level camera sees tall objects (whiteboard, door) from close by too.
     let mount = CameraMount { tilt_deg: 0.0, ..sim.config().camera.mount };
     let k = sim.config().camera.intrinsics;
@@ -172,7 +180,10 @@ fn label_image_matches_the_scene() {
         let towards_centre = (3.0 - object.centre_m[1]).atan2(4.0 - object.centre_m[0]);
         let dist = 0.9 + reach(object);
         let base = (0..24)
-            .map(|k| towards_centre + f64::from((k + 1) / 2) * if k % 2 == 0 { 1.0 } else { -1.0 } * 15f64.to_radians())
+            .map(|k| {
+                towards_centre
+                    + f64::from((k + 1) / 2) * if k % 2 == 0 { 1.0 } else { -1.0 } * 15f64.to_radians()
+            })
             .map(|a| [object.centre_m[0] + dist * a.cos(), object.centre_m[1] + dist * a.sin()])
             .find(|b| {
                 sim.clearance_m(b[0], b[1]) > 0.0
@@ -189,7 +200,11 @@ fn label_image_matches_the_scene() {
         let mid = Point3::new(object.centre_m[0], object.centre_m[1], z);
         let p = camera.inverse() * mid;
         let [u, v] = k.project([p.x, p.y, p.z]).unwrap();
-        assert!((0.0..640.0).contains(&u) && (0.0..480.0).contains(&v), "{} projects to ({u}, {v})", object.label);
+        assert!(
+            (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+            "{} projects to ({u}, {v})",
+            object.label
+        );
         let label = frame.labels.get_pixel(u.round() as u32, v.round() as u32)[0];
         assert_eq!(label, World::object_id(i), "{} at pixel ({u:.0}, {v:.0})", object.label);
         checked += 1;
@@ -199,7 +214,8 @@ fn label_image_matches_the_scene() {
     // The green chair straight ahead of the robot fills the image centre.
     let (gi, green) = world.find_object("green chair").unwrap();
     let base = [green.centre_m[0] - 1.2, green.centre_m[1]];
-    let camera = world_from_camera(Pose2::new(base[0], base[1], 0.0), &CameraMount { tilt_deg: 0.0, ..mount });
+    let camera =
+        world_from_camera(Pose2::new(base[0], base[1], 0.0), &CameraMount { tilt_deg: 0.0, ..mount });
     let frame = sim.render_clean(&camera);
     assert_eq!(frame.labels.get_pixel(320, 240)[0], World::object_id(gi));
     assert_eq!(frame.labels.get_pixel(0, 479)[0], LABEL_FLOOR);
@@ -245,7 +261,12 @@ fn surface_distance_m(world: &World, label: u16, p: [f64; 3]) -> f64 {
 }
 
 /// Mean distance of back-projected depth pixels (every 4th) from their labelled surface.
-fn mean_back_projection_error_m(world: &World, frame: &Frame, k: &Intrinsics, camera: &Isometry3<f64>) -> (f64, usize) {
+fn mean_back_projection_error_m(
+    world: &World,
+    frame: &Frame,
+    k: &Intrinsics,
+    camera: &Isometry3<f64>,
+) -> (f64, usize) {
     let (mut sum, mut n) = (0.0, 0usize);
     for v in (0..frame.depth_mm.height()).step_by(4) {
         for u in (0..frame.depth_mm.width()).step_by(4) {
@@ -265,11 +286,18 @@ fn mean_back_projection_error_m(world: &World, frame: &Frame, k: &Intrinsics, ca
 #[test]
 fn back_projection_lands_on_the_surfaces() {
     let world = lab();
-    let sim = Simulator::new(world.clone(), SimConfig::noise_free(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()).unwrap();
+    let sim =
+        Simulator::new(world.clone(), SimConfig::noise_free(), Pose2::new(4.0, 3.0, 0.0), Stamp::default())
+            .unwrap();
     let k = sim.config().camera.intrinsics;
     let mount = sim.config().camera.mount;
     let mut worst = 0.0f64;
-    for pose in [Pose2::new(4.0, 3.0, 0.0), Pose2::new(2.5, 2.5, 2.0), Pose2::new(6.0, 2.5, -1.2), Pose2::new(3.0, 3.5, 3.0)] {
+    for pose in [
+        Pose2::new(4.0, 3.0, 0.0),
+        Pose2::new(2.5, 2.5, 2.0),
+        Pose2::new(6.0, 2.5, -1.2),
+        Pose2::new(3.0, 3.5, 3.0),
+    ] {
         let camera = world_from_camera(pose, &mount);
         let frame = sim.render_clean(&camera);
         let (err, n) = mean_back_projection_error_m(&world, &frame, &k, &camera);

@@ -106,8 +106,14 @@ fn bad_sizes_and_missing_fields_are_rejected() {
         (GOOD.replace("size: [0.5, 0.5, 0.9], ", ""), "objects[0].size"),
         (GOOD.replace("size: [6.0, 4.0]", "size: [6.0, 0.0]"), "size"),
         (GOOD.replace("height: 0.6", "height: 3.6"), "objects[1].size"),
-        (GOOD.replace("objects:", "walls:\n  - {from: [1, 1], to: [1, 1], thickness: 0.1}\nobjects:"), "walls[0].to"),
-        (GOOD.replace("objects:", "walls:\n  - {from: [1, 1], to: [9, 1], thickness: 0.1}\nobjects:"), "walls[0].to"),
+        (
+            GOOD.replace("objects:", "walls:\n  - {from: [1, 1], to: [1, 1], thickness: 0.1}\nobjects:"),
+            "walls[0].to",
+        ),
+        (
+            GOOD.replace("objects:", "walls:\n  - {from: [1, 1], to: [9, 1], thickness: 0.1}\nobjects:"),
+            "walls[0].to",
+        ),
     ];
     for (text, field_wanted) in cases {
         match World::from_yaml_str(&text) {
