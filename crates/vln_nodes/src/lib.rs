@@ -1,1 +1,5 @@
-//! ROS 1 node binaries of vln-ros; each binary's main loads its config, builds its core and runs.
+//! The vln-ros ROS node binaries and what they share beyond `vln_ros`: conversions between the
+//! cores' domain types (plans, ...) and vln_msgs. Each binary's `main` is short: load the config
+//! from its private namespace, build the core, wire topics, spin.
+
+pub mod plan;

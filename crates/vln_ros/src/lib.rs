@@ -1,1 +1,33 @@
-//! ROS 1 glue for vln-ros nodes: node handle, parameters, message conversions, clocks.
+//! ROS 1 glue shared by the vln-ros node binaries: starting a node (logging, Ctrl-C, the rosrust
+//! handle passed down instead of a global), loading a node's typed config from its private
+//! namespace, the ROS clock as a [`vln_core::Clock`], and conversions between ROS messages and
+//! the pure core types. Cores never see a rosrust type; only this crate and the nodes do.
+
+pub mod convert;
+pub mod node;
+
+pub use node::{load_config, start_node, RosClock};
+
+/// Errors of the ROS glue.
+#[derive(Debug, thiserror::Error)]
+pub enum RosError {
+    /// rosrust failed (master unreachable, bad name...).
+    #[error("ROS: {0}")]
+    Ros(String),
+    /// A parameter in the node's namespace does not fit its config struct.
+    #[error("parameters under {namespace} do not fit the config: {reason}")]
+    BadConfig {
+        /// The namespace read.
+        namespace: String,
+        /// What did not fit.
+        reason: String,
+    },
+    /// A message that cannot be converted.
+    #[error("bad {kind} message: {reason}")]
+    BadMessage {
+        /// The message type.
+        kind: &'static str,
+        /// Why it was refused.
+        reason: String,
+    },
+}

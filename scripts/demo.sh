@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The main job (README): builds the nodes, starts roscore and the nodes of launch/sim.launch,
+# sends the paper's complex instruction and prints what the system does with it, then shuts
+# everything down. Outputs go to out/demo/. Usage: scripts/demo.sh [INSTRUCTION]
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$REPO"
+INSTRUCTION="${1:-Go to the left side of the green chair. Then, navigate to the right of the red chair ahead. Turn right by 45 degrees and then navigate in between the box and the counter.}"
+OUT="$REPO/out/demo"
+
+scripts/setup.sh --release
+# shellcheck source=env.sh
+source scripts/env.sh
+cargo build --release --locked --bins
+mkdir -p "$OUT"
+
+# A private master, so that a roscore the user already runs is left alone.
+port=$(/usr/bin/python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+export ROS_MASTER_URI="http://localhost:$port/"
+roslaunch -p "$port" vln sim.launch >"$OUT/roslaunch.log" 2>&1 &
+launch_pid=$!
+trap 'kill -INT $launch_pid 2>/dev/null; wait $launch_pid 2>/dev/null || true' EXIT
+
+echo "[demo] waiting for the nodes"
+for _ in $(seq 1 100); do
+  rosservice list 2>/dev/null | grep -q /vln_parser/parse && break
+  sleep 0.3
+done
+rostopic echo -n 1 /vln/plan >"$OUT/plan.txt" &
+echo_pid=$!
+sleep 1
+echo "[demo] instruction: $INSTRUCTION"
+rostopic pub -1 /vln/instruction std_msgs/String "data: '${INSTRUCTION//\'/\'\'}'" >/dev/null
+wait $echo_pid
+echo "[demo] plan (/vln/plan):"
+cat "$OUT/plan.txt"
+echo "[demo] parser status: $(rostopic echo -n 1 /vln_parser/status | head -1)"
+echo "[demo] outputs in $OUT"
