@@ -12,25 +12,24 @@ use vln_mapper::{
 
 const DIM: usize = 8;
 
-fn built_map() -> VlMap {
+fn built_map() -> Result<VlMap, MapError> {
     let k = Intrinsics::D435_640X480.scaled_to(80, 60);
     let mount = CameraMount::default();
     let depth = common::render_floor_and_wall(&k, &mount, Some(2.0));
-    let mut map = VlMap::new(MapperConfig { feature_dim: DIM, ..MapperConfig::default() }).unwrap();
+    let mut map = VlMap::new(MapperConfig { feature_dim: DIM, ..MapperConfig::default() })?;
     let mut rng = common::rng(3);
     for pose in [Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.2, 0.4, 0.5), Pose2::new(-1.0, 0.0, 3.0)] {
         let frame = DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, pose);
-        map.integrate_depth(&frame).unwrap();
+        map.integrate_depth(&frame)?;
         let data: Vec<f32> = (0..DIM * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data })
-            .unwrap();
+        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data })?;
     }
-    map
+    Ok(map)
 }
 
 #[test]
 fn save_then_load_gives_an_identical_map() {
-    let map = built_map();
+    let map = built_map().unwrap();
     assert!(map.feature_cells() > 100);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("map.vlmap");
@@ -55,7 +54,7 @@ fn save_then_load_gives_an_identical_map() {
 
 #[test]
 fn damaged_files_are_refused() {
-    let map = built_map();
+    let map = built_map().unwrap();
     let mut bytes = Vec::new();
     map.write_to(&mut bytes).unwrap();
     // Truncated.
@@ -134,7 +133,7 @@ proptest! {
 
 #[test]
 fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
-    let mut map = built_map();
+    let mut map = built_map().unwrap();
     let reference = map.clone();
     let k = Intrinsics::D435_640X480.scaled_to(80, 60);
     let mount = CameraMount::default();
