@@ -20,7 +20,7 @@ llm:
   # variable unset, or this empty, for local servers that need no key.
   api_key_env: OPENAI_API_KEY
   # Few-shot prompt file to use instead of the built-in copy of prompts/instruction_parser.txt.
-  prompt_file: null
+  # prompt_file: /path/to/my_prompt.txt   (ROS parameters cannot hold null: leave it out for the built-in prompt)
   connect_timeout_s: 5.0
   request_timeout_s: 30.0
   # Retries after the first attempt on HTTP 429, 5xx, timeouts and connection errors, waiting
