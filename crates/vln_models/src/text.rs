@@ -225,7 +225,7 @@ pub trait TextEncoder: Send {
 pub struct TextEncoderConfig {
     /// The text tower in the contract's form (`models/export_clip_text.py`).
     pub model_path: PathBuf,
-    /// The BPE vocabulary; empty means the copy compiled into the crate.
+    /// The BPE vocabulary file; None means the copy compiled into the crate.
     pub vocab_path: Option<PathBuf>,
     /// Session options.
     pub runtime: RuntimeOptions,
