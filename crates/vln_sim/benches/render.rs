@@ -1,6 +1,9 @@
 //! Speed of the simulated LoCoBot: one 640x480 D435 frame of the lab (RGB, depth with noise,
 //! labels) on one core, and discrete sim steps per second (kinematics + odometry, no rendering).
 
+// criterion_group! and criterion_main! generate undocumented functions.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 use std::path::PathBuf;
 

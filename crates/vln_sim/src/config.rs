@@ -251,8 +251,7 @@ impl SimConfig {
 
     /// A configuration without any noise or drift: exact actions, exact odometry, clean depth.
     pub fn noise_free() -> Self {
-        let mut c = Self::default();
-        c.depth_noise = DepthNoiseConfig::none();
+        let mut c = Self { depth_noise: DepthNoiseConfig::none(), ..Self::default() };
         c.actuation.forward_noise_std_m = 0.0;
         c.actuation.forward_yaw_noise_std_deg = 0.0;
         c.actuation.turn_noise_std_deg = 0.0;

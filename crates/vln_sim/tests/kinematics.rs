@@ -1,6 +1,9 @@
 //! Kinematics of the simulated Kobuki: discrete actions, twist integration, collisions at contact,
 //! odometry drift and seeded determinism.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::PathBuf;
 

@@ -2,6 +2,9 @@
 //! floor of a real TUM frame back-projects to one flat plane, and two frames of a sequence fused
 //! with their poses put the surfaces both see on the same points.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};

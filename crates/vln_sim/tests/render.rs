@@ -1,6 +1,9 @@
 //! The renderer against the world's geometry: depth of a wall at a known distance, noise growing
 //! with distance squared, labels of the object in view, and back-projection landing on surfaces.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::PathBuf;
 
 use nalgebra::{Isometry3, Point3};

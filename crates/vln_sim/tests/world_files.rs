@@ -1,5 +1,8 @@
 //! World files: the shipped rooms load, and bad files fail with errors naming the line and field.
 
+// Test helpers outside #[test] functions may unwrap too: a failure is a test failure.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::PathBuf;
 
 use vln_sim::{SimError, World};
