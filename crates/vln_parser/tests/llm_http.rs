@@ -158,8 +158,10 @@ fn fenced_json_reply_is_read_and_the_request_is_openai_shaped() {
     assert_eq!(body["temperature"], 0.0);
     let messages = body["messages"].as_array().unwrap();
     assert_eq!(messages[0]["role"], "system");
-    // system + 12 examples (user, assistant) + the instruction
-    assert_eq!(messages.len(), 1 + 2 * 12 + 1);
+    // system + every example (user, assistant) + the instruction
+    let examples = vln_parser::FewShotPrompt::parse(vln_parser::llm::DEFAULT_PROMPT, 16).unwrap().examples;
+    assert!(examples.len() >= 10);
+    assert_eq!(messages.len(), 1 + 2 * examples.len() + 1);
     assert!(last_user_message(body).contains("\"Go to the sofa and turn left\""));
     assert_eq!(seen[0].authorization, None, "no key configured, none sent");
 }
