@@ -1,6 +1,7 @@
 //! The `vln_parser` node on a private roscore: an instruction on /vln/instruction gives a latched
 //! /vln/plan that Debian's rostopic decodes; an LLM backend that cannot be reached falls back to the
 //! rules and says so in ~status; a bad instruction is refused and the node keeps running.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns panic on purpose
 
 use std::io::Write;
 use std::time::Duration;

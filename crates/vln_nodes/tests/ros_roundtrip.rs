@@ -1,6 +1,7 @@
 //! Proves the ROS plumbing end to end on a private, real roscore: rosrust publishes a vln_msgs
 //! message and a sensor_msgs/Image that Debian's `rostopic echo` decodes, and a rosrust
 //! subscriber receives what `rostopic pub` sends.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] fns panic on purpose
 
 use std::sync::mpsc;
 use std::time::Duration;
