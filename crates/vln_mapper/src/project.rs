@@ -17,8 +17,8 @@ use crate::MapError;
 
 /// Most cells one frame's window may span (a 3.5 m frame spans ~30,000).
 const MAX_WINDOW_CELLS: u64 = 1 << 24;
-/// Encoder pixels transposed from CHW at a time (a `TILE x C` f32 tile stays in L1/L2).
-const TILE: usize = 32;
+/// Channels summed per pass over the pairs: 16 f32 (one cache line, a few SIMD registers).
+const CB: usize = 16;
 
 /// What became of a depth frame's pixels in the geometry update.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -84,7 +84,7 @@ pub(crate) struct Scratch {
     touched_counts: Vec<u32>,
     pairs: Vec<(u32, u32, u32)>,
     acc: Vec<f32>,
-    tile: Vec<f32>,
+    cell_sum: Vec<f32>,
     mean: Vec<f32>,
     group: Vec<(u32, u32)>,
 }
@@ -181,8 +181,8 @@ impl VlMap {
                 }
                 let px = t.x + z * dir.x;
                 let py = t.y + z * dir.y;
-                let col = ((ox + px) * inv_res).floor() as i32;
-                let row = ((oy - py) * inv_res).floor() as i32;
+                let col = floor_i32((ox + px) * inv_res);
+                let row = floor_i32((oy - py) * inv_res);
                 rec.col = col;
                 rec.row = row;
                 rec.z_m = pz as f32;
@@ -361,44 +361,58 @@ impl VlMap {
             }
         }
 
-        // Sum the samples per cell in f32: transpose CHW tiles of TILE encoder pixels to
-        // pixel-major, then add each pixel's C-vector, times its sample count, to its cell.
+        // Sum the samples per cell in f32, reading the CHW image once, in order: CB channel planes
+        // at a time, walk the pairs (sorted by encoder pixel) and gather each pair's CB values.
+        // Consecutive pairs mostly share a cell, so a run's sum stays in registers and reaches the
+        // accumulator once. The accumulator is block-major (block, cell, CB lanes): one block's
+        // writes stay in a dense touched x 64-byte region instead of lines C x 4 bytes apart, which
+        // would all fall into the same few L1 sets.
         let n_pixels = fw * fh;
         let touched = s.touched_cells.len();
-        reset(&mut s.acc, touched * dim, 0.0);
-        // Pad tile rows by one cache line: rows 2 KiB apart (C = 512) would all fall into the same
-        // two L1 sets and evict each other on every store of the transpose.
-        let stride = dim + 16;
-        reset(&mut s.tile, TILE * stride, 0.0);
+        let blocks = dim.div_ceil(CB);
+        reset(&mut s.acc, blocks * touched * CB, 0.0);
         let data = features.data;
-        let mut p = 0;
-        while p < s.pairs.len() {
-            let e0 = s.pairs[p].0 as usize / TILE * TILE;
-            let e1 = (e0 + TILE).min(n_pixels);
-            let span = e1 - e0;
-            let tile = &mut s.tile[..span * stride];
-            for (ch, plane) in data.chunks_exact(n_pixels).enumerate() {
-                for (j, &x) in plane[e0..e1].iter().enumerate() {
-                    tile[j * stride + ch] = x;
+        let pairs = &s.pairs;
+        let full = dim / CB;
+        for (b, acc) in s.acc.chunks_exact_mut(touched * CB).enumerate().take(full) {
+            let ch0 = b * CB;
+            let planes: [&[f32]; CB] =
+                std::array::from_fn(|j| &data[(ch0 + j) * n_pixels..(ch0 + j + 1) * n_pixels]);
+            let flush = |acc: &mut [f32], t: u32, sum: &[f32; CB]| {
+                let dst = &mut acc[t as usize * CB..t as usize * CB + CB];
+                for (d, &v) in dst.iter_mut().zip(sum) {
+                    *d += v;
+                }
+            };
+            let mut cur = pairs.first().map_or(0, |p| p.1);
+            let mut sum = [0.0f32; CB];
+            for &(e, t, n) in pairs {
+                if t != cur {
+                    flush(acc, cur, &sum);
+                    sum = [0.0; CB];
+                    cur = t;
+                }
+                let e = e as usize;
+                let nf = n as f32;
+                let col: [f32; CB] = std::array::from_fn(|j| planes[j][e]);
+                for (a, &x) in sum.iter_mut().zip(&col) {
+                    *a += nf * x;
                 }
             }
-            while p < s.pairs.len() && (s.pairs[p].0 as usize) < e1 {
-                let (e, t, n) = s.pairs[p];
-                let j = e as usize - e0;
-                debug_assert!(j < span);
-                let src = &s.tile[j * stride..j * stride + dim];
-                let dst = &mut s.acc[t as usize * dim..(t as usize + 1) * dim];
-                if n == 1 {
-                    for (d, &x) in dst.iter_mut().zip(src) {
-                        *d += x;
-                    }
-                } else {
-                    let nf = n as f32;
-                    for (d, &x) in dst.iter_mut().zip(src) {
-                        *d += nf * x;
-                    }
+            if !pairs.is_empty() {
+                flush(acc, cur, &sum);
+            }
+        }
+        // The channels past the last full block (C not a multiple of CB) go to the last block's
+        // first lanes, one plane at a time.
+        if full < blocks {
+            let acc = &mut s.acc[full * touched * CB..];
+            for ch in full * CB..dim {
+                let j = ch - full * CB;
+                let plane = &data[ch * n_pixels..(ch + 1) * n_pixels];
+                for &(e, t, n) in pairs {
+                    acc[t as usize * CB + j] += n as f32 * plane[e as usize];
                 }
-                p += 1;
             }
         }
 
@@ -406,18 +420,25 @@ impl VlMap {
         let before = self.arena.len;
         let mut acc = std::mem::take(&mut self.scratch.acc);
         let mut mean = std::mem::take(&mut self.scratch.mean);
+        let mut cell_sum = std::mem::take(&mut self.scratch.cell_sum);
         reset(&mut mean, dim, 0.0);
+        reset(&mut cell_sum, blocks * CB, 0.0);
         let cells = std::mem::take(&mut self.scratch.touched_cells);
         let counts = std::mem::take(&mut self.scratch.touched_counts);
         for (t, (&cell, &n)) in cells.iter().zip(&counts).enumerate() {
+            for (b, dst) in cell_sum.chunks_exact_mut(CB).enumerate() {
+                let src = (b * touched + t) * CB;
+                dst.copy_from_slice(&acc[src..src + CB]);
+            }
             let r = self.record_index_or_insert(cell);
-            self.add_feature_sum(r, &acc[t * dim..(t + 1) * dim], n, &mut mean);
+            self.add_feature_sum(r, &cell_sum[..dim], n, &mut mean);
         }
         let stats =
             FeatureStats { samples, cells_updated: cells.len(), new_feature_cells: self.arena.len - before };
         acc.clear();
         self.scratch.acc = acc;
         self.scratch.mean = mean;
+        self.scratch.cell_sum = cell_sum;
         self.scratch.touched_cells = cells;
         self.scratch.touched_counts = counts;
         trace!(stamp_ns = frame.stamp.nanos, samples, cells = stats.cells_updated, "features fused");
@@ -442,6 +463,18 @@ fn coverage_starts(src: usize, dst: usize) -> Vec<usize> {
         *item = src;
     }
     starts
+}
+
+/// `x.floor() as i32` without the libm call (x86-64's baseline has no SSE4.1 rounding): truncate,
+/// then step down when truncation went up; the same saturation and NaN -> 0 as the cast.
+#[inline]
+fn floor_i32(x: f64) -> i32 {
+    let t = x as i32;
+    if f64::from(t) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 fn window(lo: Cell, hi: Cell) -> Result<Window, MapError> {
@@ -503,6 +536,41 @@ mod tests {
             }
         }
         assert_eq!(coverage_starts(640, 320)[1], 2);
+    }
+
+    #[test]
+    fn floor_i32_is_floor_then_cast() {
+        let values = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999,
+            -2.999,
+            1e-300,
+            -1e-300,
+            3e9,
+            -3e9,
+            2147483647.5,
+            -2147483648.5,
+            -2147483647.5,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for x in values {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn floor_i32_matches_on_any_value(x in proptest::num::f64::ANY, y in -1e6f64..1e6) {
+            proptest::prop_assert_eq!(floor_i32(x), x.floor() as i32);
+            proptest::prop_assert_eq!(floor_i32(y), y.floor() as i32);
+        }
     }
 
     #[test]
