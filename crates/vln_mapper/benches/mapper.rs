@@ -6,6 +6,7 @@
 #![allow(missing_docs, clippy::expect_used)]
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use half::slice::HalfFloatSliceExt;
 use nalgebra::{Point3, Vector3};
 use vln_core::{CameraMount, Cell, Intrinsics, Pose2, Stamp};
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
@@ -105,6 +106,33 @@ fn bench_query(crit: &mut Criterion) {
             .collect();
         group.bench_function(BenchmarkId::new("labels20", format!("C{c}")), |b| {
             b.iter(|| map.query(&text, labels).expect("query"))
+        });
+        // The query's two floors, measured apart: widening every cell's f16 feature to f32 (into a
+        // reused 1024-cell buffer), and the f32 matrix product alone (ndarray / matrixmultiply,
+        // 160,000 x C times C x 20, as 157 products of a cache-resident 1024-row block).
+        let cells: usize = 400 * 400;
+        let rows = 1024;
+        let halves: Vec<half::f16> =
+            (0..rows * c).map(|i| half::f16::from_f32((i as f32 * 0.618_034).fract() - 0.5)).collect();
+        let mut wide = vec![0.0f32; rows * c];
+        group.bench_function(BenchmarkId::new("widen_f16_only", format!("C{c}")), |b| {
+            b.iter(|| {
+                for _ in 0..cells.div_ceil(rows) {
+                    halves.convert_to_f32_slice(&mut wide);
+                }
+                wide[0]
+            })
+        });
+        let feats = ndarray::Array2::from_shape_vec((rows, c), wide.clone()).expect("shape");
+        let text_m = ndarray::Array2::from_shape_vec((labels, c), text.clone()).expect("shape");
+        let mut scores = ndarray::Array2::<f32>::zeros((rows, labels));
+        group.bench_function(BenchmarkId::new("matmul_f32_only", format!("C{c}")), |b| {
+            b.iter(|| {
+                for _ in 0..cells.div_ceil(rows) {
+                    ndarray::linalg::general_mat_mul(1.0, &feats, &text_m.t(), 0.0, &mut scores);
+                }
+                scores[[0, 0]]
+            })
         });
     }
     group.finish();
