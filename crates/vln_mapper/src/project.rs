@@ -17,8 +17,8 @@ use crate::MapError;
 
 /// Most cells one frame's window may span (a 3.5 m frame spans ~30,000).
 const MAX_WINDOW_CELLS: u64 = 1 << 24;
-/// Channels summed per pass over the pairs: 16 f32 (one cache line, a few SIMD registers).
-const CB: usize = 16;
+/// Channels summed per pass over the pairs: 8 f32 (two SSE registers; 16 and 32 measured slower).
+const CB: usize = 8;
 
 /// What became of a depth frame's pixels in the geometry update.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -141,8 +141,12 @@ impl VlMap {
         let scale = cfg.depth_u16_scale_m;
 
         let points = &mut self.scratch.points;
-        points.clear();
-        points.resize(w * h, PointRec::default());
+        // Every pixel's class is written below, and nothing reads the other fields of a point
+        // whose class is below FLOOR: no need to clear 16 bytes x pixels each frame.
+        if points.len() != w * h {
+            points.clear();
+            points.resize(w * h, PointRec::default());
+        }
         let mut stats = GeometryStats { pixels: w * h, ..GeometryStats::default() };
         let (mut lo_c, mut lo_r, mut hi_c, mut hi_r) = (i32::MAX, i32::MAX, i32::MIN, i32::MIN);
         for v in 0..h {
@@ -362,11 +366,12 @@ impl VlMap {
         }
 
         // Sum the samples per cell in f32, reading the CHW image once, in order: CB channel planes
-        // at a time, walk the pairs (sorted by encoder pixel) and gather each pair's CB values.
-        // Consecutive pairs mostly share a cell, so a run's sum stays in registers and reaches the
-        // accumulator once. The accumulator is block-major (block, cell, CB lanes): one block's
-        // writes stay in a dense touched x 64-byte region instead of lines C x 4 bytes apart, which
-        // would all fall into the same few L1 sets.
+        // at a time, walk the pairs (sorted by encoder pixel), gather each pair's CB values and
+        // add them, times the pair's count, to its cell (the order of the old per-pair sums, so
+        // the same f32 results). No branch on "same cell as the last pair": it mispredicts too
+        // often to pay off. The accumulator is block-major (block, cell, CB lanes), so one block's
+        // writes stay in a dense region instead of lines C x 4 bytes apart, which would all fall
+        // into the same few L1 sets.
         let n_pixels = fw * fh;
         let touched = s.touched_cells.len();
         let blocks = dim.div_ceil(CB);
@@ -378,29 +383,14 @@ impl VlMap {
             let ch0 = b * CB;
             let planes: [&[f32]; CB] =
                 std::array::from_fn(|j| &data[(ch0 + j) * n_pixels..(ch0 + j + 1) * n_pixels]);
-            let flush = |acc: &mut [f32], t: u32, sum: &[f32; CB]| {
-                let dst = &mut acc[t as usize * CB..t as usize * CB + CB];
-                for (d, &v) in dst.iter_mut().zip(sum) {
-                    *d += v;
-                }
-            };
-            let mut cur = pairs.first().map_or(0, |p| p.1);
-            let mut sum = [0.0f32; CB];
             for &(e, t, n) in pairs {
-                if t != cur {
-                    flush(acc, cur, &sum);
-                    sum = [0.0; CB];
-                    cur = t;
-                }
                 let e = e as usize;
                 let nf = n as f32;
                 let col: [f32; CB] = std::array::from_fn(|j| planes[j][e]);
-                for (a, &x) in sum.iter_mut().zip(&col) {
-                    *a += nf * x;
+                let dst = &mut acc[t as usize * CB..t as usize * CB + CB];
+                for (d, &x) in dst.iter_mut().zip(&col) {
+                    *d += nf * x;
                 }
-            }
-            if !pairs.is_empty() {
-                flush(acc, cur, &sum);
             }
         }
         // The channels past the last full block (C not a multiple of CB) go to the last block's

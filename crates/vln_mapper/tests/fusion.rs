@@ -105,13 +105,15 @@ fn reference_fuse(
 #[test]
 fn fused_means_match_a_per_pixel_reference() {
     let mount = CameraMount::default();
-    // An integer ratio (64x48 depth, 16x12 encoder) and a non-integer one (80x60, 26x20); C = 8
-    // (fewer channels than one summing block), 16 (exactly one) and 40 (two blocks and a rest).
+    // An integer ratio (64x48 depth, 16x12 encoder) and a non-integer one (80x60, 26x20); C = 5
+    // (fewer channels than one 8-channel summing block), 8 (exactly one), 20 (two and a rest) and
+    // 44 (five and a rest).
     for (dw, dh, fw, fh, dim) in [
         (64u32, 48u32, 16usize, 12usize, 8usize),
         (80, 60, 26, 20, 8),
-        (64, 48, 16, 12, 16),
-        (80, 60, 26, 20, 40),
+        (80, 60, 26, 20, 5),
+        (64, 48, 16, 12, 20),
+        (80, 60, 26, 20, 44),
     ] {
         let k = Intrinsics::D435_640X480.scaled_to(dw, dh);
         let depth = common::render_floor_and_wall(&k, &mount, Some(1.8));
