@@ -8,10 +8,16 @@ cd "$REPO"
 INSTRUCTION="${1:-Go to the left side of the green chair. Then, navigate to the right of the red chair ahead. Turn right by 45 degrees and then navigate in between the box and the counter.}"
 OUT="$REPO/out/demo"
 
-scripts/setup.sh --release
+# VLN_PROFILE=debug reuses the test build (faster to build, slower to run).
+PROFILE="${VLN_PROFILE:-release}"
+case "$PROFILE" in
+  release) scripts/setup.sh --release; cargo_profile=(--release) ;;
+  debug) scripts/setup.sh; cargo_profile=() ;;
+  *) echo "VLN_PROFILE must be release or debug, not '$PROFILE'" >&2; exit 2 ;;
+esac
 # shellcheck source=env.sh
 source scripts/env.sh
-cargo build --release --locked --bins
+cargo build "${cargo_profile[@]}" --locked --bins
 mkdir -p "$OUT"
 
 # A private master, so that a roscore the user already runs is left alone.
