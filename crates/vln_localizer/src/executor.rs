@@ -13,7 +13,7 @@ use vln_core::{wrap_angle, OccupancyGrid, PolarGoal, Pose2, Stamp};
 use vln_parser::MacroAction;
 
 use crate::config::LocalizerConfig;
-use crate::goals::{action_landmarks, action_name, pure_motion_goal, SpatialGoal};
+use crate::goals::{action_landmarks, pure_motion_goal, SpatialGoal};
 use crate::ground::{Grounding, LandmarkFix, Localizer, MapQuery};
 use crate::LocalizerError;
 
@@ -195,9 +195,7 @@ impl PlanExecutor {
                 Some(_) => Ok(()),
                 None => self.localizer.label_list(&action_landmarks(action)).map(|_| ()),
             });
-            check.map_err(|e| {
-                LocalizerError::InvalidAction(format!("step {i} ({}): {e}", action_name(action)))
-            })?;
+            check.map_err(|e| LocalizerError::InvalidAction(format!("step {i} ({}): {e}", action.name())))?;
         }
         tracing::info!(steps = plan.len(), "plan started");
         self.plan = plan;
@@ -230,7 +228,7 @@ impl PlanExecutor {
             }
             State::Failed { index, reason } => mk(ExecutionState::Failed, *index, reason.clone()),
             State::Active(a) => {
-                let name = self.plan.get(a.index).map_or("?", action_name);
+                let name = self.plan.get(a.index).map_or("?", MacroAction::name);
                 match &a.search {
                     Some(s) => mk(
                         ExecutionState::Searching,
@@ -283,13 +281,13 @@ impl PlanExecutor {
                     Ok(g) => g,
                     Err(e) => return Ok(self.fail(active.index, e.to_string(), completed)),
                 };
-                tracing::debug!(index = active.index, action = action_name(&action), "step started");
+                tracing::debug!(index = active.index, action = action.name(), "step started");
             }
             if active.updates >= cfg.max_updates_per_step {
                 let reason = format!(
                     "step {} ({}) did not finish within {} updates",
                     active.index + 1,
-                    action_name(&action),
+                    action.name(),
                     cfg.max_updates_per_step
                 );
                 return Ok(self.fail(active.index, reason, completed));
@@ -299,7 +297,7 @@ impl PlanExecutor {
                 let reason = format!(
                     "step {} ({}) did not finish within {} s",
                     active.index + 1,
-                    action_name(&action),
+                    action.name(),
                     cfg.step_timeout_s
                 );
                 return Ok(self.fail(active.index, reason, completed));

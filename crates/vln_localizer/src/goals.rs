@@ -125,7 +125,7 @@ pub fn relation_target(
         other => {
             return Err(LocalizerError::InvalidAction(format!(
                 "{} is not a single-landmark relation",
-                action_name(other)
+                other.name()
             )))
         }
     })
@@ -182,22 +182,6 @@ pub fn snap_goal(
         return Ok(goal);
     }
     Ok(SpatialGoal { target_in_odom: occupancy.frame.cell_centre_in_odom(moved), heading_rad: None, snap })
-}
-
-/// The macro-action's name as written in plans.
-pub fn action_name(action: &MacroAction) -> &'static str {
-    match action {
-        MacroAction::MoveForward { .. } => "move_forward",
-        MacroAction::TurnLeft { .. } => "turn_left",
-        MacroAction::TurnRight { .. } => "turn_right",
-        MacroAction::MoveTo { .. } => "move_to",
-        MacroAction::MoveToLeft { .. } => "move_to_left",
-        MacroAction::MoveToRight { .. } => "move_to_right",
-        MacroAction::MoveToFront { .. } => "move_to_front",
-        MacroAction::MoveToBack { .. } => "move_to_back",
-        MacroAction::MoveInBetween { .. } => "move_in_between",
-        MacroAction::Face { .. } => "face",
-    }
 }
 
 /// The landmark phrases an action refers to (empty for pure motions).

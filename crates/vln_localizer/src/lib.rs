@@ -19,7 +19,7 @@ pub use config::{ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, LabelC
 pub use executor::{
     Completion, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor, Update,
 };
-pub use goals::{action_name, SpatialGoal};
+pub use goals::SpatialGoal;
 pub use ground::{FixedAnswer, Grounding, LandmarkFix, Localizer, MapQuery};
 pub use labels::{LabelList, MATTERPORT_40};
 pub use snap::Snap;
