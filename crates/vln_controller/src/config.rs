@@ -104,7 +104,7 @@ fn non_negative(name: &str, value: f64) -> Result<(), ControllerError> {
 impl ControllerConfig {
     /// Checks every field; the controllers refuse a config that fails this.
     pub fn validate(&self) -> Result<(), ControllerError> {
-        self.steps.validate()?;
+        self.steps.validate().map_err(|e| ControllerError::InvalidConfig(e.to_string()))?;
         positive("goal_radius_m", self.goal_radius_m)?;
         if self.max_steps == 0 {
             return Err(ControllerError::InvalidConfig("max_steps must be at least 1".into()));

@@ -53,9 +53,9 @@ pub enum ControllerError {
     /// An input the controller needs was not given.
     #[error("missing input: {0}")]
     MissingInput(&'static str),
-    /// An action index outside habitat's 0..=3.
-    #[error("invalid action index {0} (expected 0 stop, 1 forward, 2 left, 3 right)")]
-    InvalidActionIndex(i64),
+    /// A core type refused its input (an action index outside 0..=3, ...).
+    #[error(transparent)]
+    Core(#[from] vln_core::CoreError),
     /// The robot, the goal and the map span more cells than the planner is allowed to search.
     #[error("planning area of {cells} cells exceeds the limit of {max}")]
     PlanAreaTooLarge {

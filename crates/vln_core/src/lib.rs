@@ -3,12 +3,14 @@
 //! y down), and injected time. Nothing here knows about ROS, ONNX or threads, so every other crate
 //! (and its tests) can use it as plain data and functions.
 
+pub mod action;
 pub mod camera;
 pub mod clock;
 pub mod grid;
 pub mod pose;
 pub mod window;
 
+pub use action::{ActionSteps, DiscreteAction};
 pub use camera::{CameraMount, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
@@ -24,6 +26,12 @@ pub enum CoreError {
     /// A map resolution that is not a positive finite number.
     #[error("invalid map resolution {0} m (must be positive and finite)")]
     InvalidResolution(f64),
+    /// An action index outside habitat's 0..=3.
+    #[error("invalid action index {0} (0 stop, 1 move_forward, 2 turn_left, 3 turn_right)")]
+    InvalidActionIndex(i64),
+    /// Step sizes that no base can execute.
+    #[error("invalid action steps: {0}")]
+    InvalidSteps(String),
 }
 
 /// Wraps an angle to (-pi, pi].

@@ -14,10 +14,11 @@ pub mod visual;
 
 pub use contract::{Dim, ModelContract, ModelKind, TensorSpec};
 pub use error::ModelError;
-pub use policy::{ActionSelection, DepthImage, PointGoalPolicy, PolicyAction, PolicyConfig, PolicyDecision};
+pub use policy::{ActionSelection, DepthImage, PointGoalPolicy, PolicyConfig, PolicyDecision};
 pub use runtime::{ExecutionProvider, RuntimeOptions};
 pub use text::{ClipTokenizer, OnnxTextEncoder, TextEmbeddings, TextEncoder, TextEncoderConfig};
 pub use visual::{
     CameraFrame, FeatureImage, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, LsegEncoderConfig,
     OnnxVisualEncoder, VisualEncoder,
 };
+pub use vln_core::DiscreteAction;

@@ -27,7 +27,7 @@ use rand::distributions::{Distribution, WeightedIndex};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use vln_core::PolarGoal;
+use vln_core::{DiscreteAction, PolarGoal};
 
 use crate::contract::{ModelContract, ModelKind, NUM_ACTIONS};
 use crate::runtime::{open_session, RuntimeOptions};
@@ -93,37 +93,11 @@ pub struct DepthImage<'a> {
     pub depth_m: &'a [f32],
 }
 
-/// One of the four actions, numbered as habitat (and the logits).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PolicyAction {
-    /// End the episode.
-    Stop = 0,
-    /// Forward by [`PolicyConfig::forward_step_m`].
-    MoveForward = 1,
-    /// Turn left (counter-clockwise) by [`PolicyConfig::turn_angle_deg`].
-    TurnLeft = 2,
-    /// Turn right by [`PolicyConfig::turn_angle_deg`].
-    TurnRight = 3,
-}
-
-impl PolicyAction {
-    /// The action of a logit index.
-    pub fn from_index(index: usize) -> Option<Self> {
-        [Self::Stop, Self::MoveForward, Self::TurnLeft, Self::TurnRight].get(index).copied()
-    }
-
-    /// The logit index.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-}
-
 /// What one step decided.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolicyDecision {
     /// The chosen action.
-    pub action: PolicyAction,
+    pub action: DiscreteAction,
     /// The four logits, in action order.
     pub logits: [f32; 4],
 }
@@ -289,7 +263,7 @@ impl PointGoalPolicy {
 
     /// One step with the policy's own record of the previous action (the one it chose last).
     pub fn step(&mut self, depth: &DepthImage<'_>, goal: PolarGoal) -> Result<PolicyDecision, ModelError> {
-        let prev = if self.new_episode { None } else { PolicyAction::from_index(self.prev_action as usize) };
+        let prev = if self.new_episode { None } else { DiscreteAction::from_index(self.prev_action).ok() };
         self.step_after(depth, goal, prev)
     }
 
@@ -300,7 +274,7 @@ impl PointGoalPolicy {
         &mut self,
         depth: &DepthImage<'_>,
         goal: PolarGoal,
-        executed_before: Option<PolicyAction>,
+        executed_before: Option<DiscreteAction>,
     ) -> Result<PolicyDecision, ModelError> {
         if !(goal.rho_m.is_finite() && goal.phi_rad.is_finite() && goal.rho_m >= 0.0) {
             return Err(ModelError::InvalidInput(format!(
@@ -358,8 +332,8 @@ impl PointGoalPolicy {
             ActionSelection::Argmax => argmax(&logits),
             ActionSelection::Sample => sample(&logits, &mut self.rng)?,
         };
-        let action = PolicyAction::from_index(index)
-            .ok_or_else(|| ModelError::InvalidInput(format!("action index {index} out of range")))?;
+        let action =
+            DiscreteAction::from_index(index as i64).map_err(|e| ModelError::InvalidInput(e.to_string()))?;
         self.prev_action = action.index() as i64;
         self.new_episode = false;
         tracing::trace!(?action, mask, prev_action, "policy step");

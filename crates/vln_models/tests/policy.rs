@@ -10,7 +10,7 @@ use std::f64::consts::FRAC_PI_2;
 
 use common::{f32s, max_abs_diff, model, reference};
 use vln_core::PolarGoal;
-use vln_models::{ActionSelection, DepthImage, ModelError, PointGoalPolicy, PolicyAction, PolicyConfig};
+use vln_models::{ActionSelection, DepthImage, DiscreteAction, ModelError, PointGoalPolicy, PolicyConfig};
 
 fn policy(name: &str) -> PointGoalPolicy {
     PointGoalPolicy::load(&PolicyConfig { model_path: model(name), ..Default::default() }).unwrap()
@@ -65,8 +65,8 @@ fn recurrent_state_carries_over_between_steps() {
     p1.step_after(&view(&a), goal, None).unwrap();
     p2.step_after(&view(&b), PolarGoal { rho_m: 4.0, phi_rad: -1.0 }, None).unwrap();
     // the same observation and previous action after different histories
-    let d1 = p1.step_after(&view(&last), goal, Some(PolicyAction::MoveForward)).unwrap();
-    let d2 = p2.step_after(&view(&last), goal, Some(PolicyAction::MoveForward)).unwrap();
+    let d1 = p1.step_after(&view(&last), goal, Some(DiscreteAction::MoveForward)).unwrap();
+    let d2 = p2.step_after(&view(&last), goal, Some(DiscreteAction::MoveForward)).unwrap();
     let diff = max_abs_diff(&d1.logits, &d2.logits);
     assert!(diff > 1e-3, "the history must matter: logits differ by only {diff}");
 }
@@ -95,7 +95,7 @@ fn new_episode_resets_the_state() {
     assert!(max_abs_diff(&restarted.logits, &expected.logits) < 1e-6);
 
     // without the reset, the same frame gives something else
-    let continued = used.step_after(&view(&first), goal, Some(PolicyAction::TurnLeft)).unwrap();
+    let continued = used.step_after(&view(&first), goal, Some(DiscreteAction::TurnLeft)).unwrap();
     assert!(max_abs_diff(&continued.logits, &expected.logits) > 1e-3);
 }
 

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use vln_core::{Pose2, Stamp};
-use vln_sim::{Action, SimConfig, Simulator, World};
+use vln_sim::{DiscreteAction, SimConfig, Simulator, World};
 
 fn lab() -> World {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds/lab.yaml");
@@ -36,8 +36,13 @@ fn bench_render(c: &mut Criterion) {
 
 fn bench_steps(c: &mut Criterion) {
     let mut sim = simulator();
-    let actions =
-        [Action::MoveForward, Action::TurnLeft, Action::MoveForward, Action::TurnRight, Action::TurnRight];
+    let actions = [
+        DiscreteAction::MoveForward,
+        DiscreteAction::TurnLeft,
+        DiscreteAction::MoveForward,
+        DiscreteAction::TurnRight,
+        DiscreteAction::TurnRight,
+    ];
     let mut i = 0;
     c.bench_function("sim step (discrete action)", |b| {
         b.iter(|| {

@@ -13,7 +13,8 @@ pub mod world;
 pub use collision::Obstacle;
 pub use config::{ActuationConfig, CameraConfig, DepthNoiseConfig, OdometryConfig, SimConfig};
 pub use render::{Frame, Gray16Image, Renderer};
-pub use sim::{world_from_camera, Action, MotionOutcome, Odometry, Simulator};
+pub use sim::{world_from_camera, MotionOutcome, Odometry, Simulator};
+pub use vln_core::DiscreteAction;
 pub use world::{Object, Shape, Wall, World, FIRST_OBJECT_ID, LABEL_FLOOR, LABEL_NONE, LABEL_WALL};
 
 /// Errors of the simulator.

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use vln_core::{wrap_angle, Pose2, Stamp};
+use vln_core::{wrap_angle, DiscreteAction, Pose2, Stamp};
 
 use crate::collision::{CollisionWorld, Obstacle};
 use crate::config::SimConfig;
@@ -16,42 +16,6 @@ use crate::SimError;
 
 /// Longest rotation a twist is integrated in per piece, radians.
 const TWIST_SUBSTEP_RAD: f64 = 0.035;
-
-/// The four discrete actions of the point-goal controller (indices as in DD-PPO / habitat).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Action {
-    /// Do nothing (the episode's end).
-    Stop,
-    /// Drive forward by the configured step.
-    MoveForward,
-    /// Turn counter-clockwise by the configured angle.
-    TurnLeft,
-    /// Turn clockwise by the configured angle.
-    TurnRight,
-}
-
-impl Action {
-    /// The habitat action index: 0 stop, 1 forward, 2 left, 3 right.
-    pub fn index(self) -> u8 {
-        match self {
-            Action::Stop => 0,
-            Action::MoveForward => 1,
-            Action::TurnLeft => 2,
-            Action::TurnRight => 3,
-        }
-    }
-
-    /// The action of a habitat action index.
-    pub fn from_index(index: u8) -> Result<Self, SimError> {
-        match index {
-            0 => Ok(Action::Stop),
-            1 => Ok(Action::MoveForward),
-            2 => Ok(Action::TurnLeft),
-            3 => Ok(Action::TurnRight),
-            other => Err(SimError::InvalidInput(format!("unknown action index {other} (0..=3)"))),
-        }
-    }
-}
 
 /// What a motion (an action or a twist) did.
 #[derive(Debug, Clone, PartialEq)]
@@ -209,12 +173,12 @@ impl Simulator {
 
     /// Executes one discrete action with the configured step sizes and actuation noise; time
     /// advances by the time the base needs at the configured speeds.
-    pub fn step(&mut self, action: Action) -> MotionOutcome {
+    pub fn step(&mut self, action: DiscreteAction) -> MotionOutcome {
         let a = self.config.actuation;
         let start = self.world_from_base;
         let (travelled_m, turned_rad, collision, duration_s) = match action {
-            Action::Stop => (0.0, 0.0, None, 0.0),
-            Action::MoveForward => {
+            DiscreteAction::Stop => (0.0, 0.0, None, 0.0),
+            DiscreteAction::MoveForward => {
                 let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
                 let yaw_noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
                 let asked = a.forward_step_m * a.forward_scale + noise * a.forward_noise_std_m;
@@ -227,8 +191,8 @@ impl Simulator {
                 );
                 (travelled, dyaw, collision, travelled / a.linear_speed_mps)
             }
-            Action::TurnLeft | Action::TurnRight => {
-                let sign = if action == Action::TurnLeft { 1.0 } else { -1.0 };
+            DiscreteAction::TurnLeft | DiscreteAction::TurnRight => {
+                let sign = if action == DiscreteAction::TurnLeft { 1.0 } else { -1.0 };
                 let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
                 let angle = sign * a.turn_step_deg.to_radians() * a.turn_scale
                     + noise * a.turn_noise_std_deg.to_radians();

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use proptest::prelude::*;
 use vln_core::{Pose2, Stamp};
-use vln_sim::{Action, Obstacle, SimConfig, SimError, Simulator, World};
+use vln_sim::{DiscreteAction, Obstacle, SimConfig, SimError, Simulator, World};
 
 fn lab() -> World {
     World::from_path(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds/lab.yaml")).unwrap()
@@ -35,26 +35,26 @@ fn sim_at(world: World, config: SimConfig, pose: Pose2) -> Simulator {
 #[test]
 fn forward_and_turns_move_as_configured() {
     let mut sim = sim_at(room(), SimConfig::noise_free(), Pose2::new(2.0, 2.0, 0.0));
-    let out = sim.step(Action::MoveForward);
+    let out = sim.step(DiscreteAction::MoveForward);
     assert!((out.true_pose.x_m - 2.25).abs() < 1e-12 && out.true_pose.y_m == 2.0, "{:?}", out.true_pose);
     assert!(out.collision.is_none());
     assert!((out.duration_s - 0.25 / 0.2).abs() < 1e-9);
     assert_eq!(sim.now(), Stamp::from_secs_f64(100.0 + 1.25));
-    let out = sim.step(Action::TurnLeft);
+    let out = sim.step(DiscreteAction::TurnLeft);
     assert!((out.true_pose.yaw_rad - 15f64.to_radians()).abs() < 1e-12);
-    sim.step(Action::TurnRight);
-    sim.step(Action::TurnRight);
+    sim.step(DiscreteAction::TurnRight);
+    sim.step(DiscreteAction::TurnRight);
     assert!((sim.true_pose().yaw_rad + 15f64.to_radians()).abs() < 1e-12);
     let before = sim.true_pose();
-    let out = sim.step(Action::Stop);
+    let out = sim.step(DiscreteAction::Stop);
     assert_eq!(out.true_pose, before);
     assert_eq!(out.duration_s, 0.0);
     // Noise-free odometry equals the true motion since the start.
     let odom = sim.odometry().odom_from_base;
     let truth = Pose2::new(2.0, 2.0, 0.0).inverse().compose(sim.true_pose());
     assert!(odom.distance_to(truth) < 1e-9 && (odom.yaw_rad - truth.yaw_rad).abs() < 1e-9);
-    assert_eq!(Action::from_index(3).unwrap(), Action::TurnRight);
-    assert!(Action::from_index(4).is_err());
+    assert_eq!(DiscreteAction::from_index(3).unwrap(), DiscreteAction::TurnRight);
+    assert!(DiscreteAction::from_index(4).is_err());
 }
 
 #[test]
@@ -64,9 +64,9 @@ fn step_sizes_and_under_travel_are_configurable() {
     config.actuation.forward_scale = 0.75;
     config.actuation.turn_step_deg = 90.0;
     let mut sim = sim_at(room(), config, Pose2::new(1.0, 2.0, 0.0));
-    let out = sim.step(Action::MoveForward);
+    let out = sim.step(DiscreteAction::MoveForward);
     assert!((out.travelled_m - 0.75).abs() < 1e-12);
-    sim.step(Action::TurnLeft);
+    sim.step(DiscreteAction::TurnLeft);
     assert!((sim.true_pose().yaw_rad - FRAC_PI_2).abs() < 1e-12);
 }
 
@@ -75,15 +75,15 @@ fn forward_into_a_wall_stops_at_contact_and_reports_it() {
     let config = SimConfig::noise_free();
     let radius = config.robot_radius_m;
     let mut sim = sim_at(room(), config, Pose2::new(5.4, 2.0, 0.0));
-    let first = sim.step(Action::MoveForward);
+    let first = sim.step(DiscreteAction::MoveForward);
     assert!(first.collision.is_none());
-    let second = sim.step(Action::MoveForward);
+    let second = sim.step(DiscreteAction::MoveForward);
     assert_eq!(second.collision, Some(Obstacle::BorderWall));
     let gap = 6.0 - radius - sim.true_pose().x_m;
     assert!(gap > 0.0 && gap < 2e-3, "stopped {gap} m short of contact");
     assert!(second.travelled_m < 0.25);
     // Pushing on: no motion, still reported.
-    let third = sim.step(Action::MoveForward);
+    let third = sim.step(DiscreteAction::MoveForward);
     assert_eq!(third.collision, Some(Obstacle::BorderWall));
     assert!(third.travelled_m < 1e-9);
 }
@@ -96,7 +96,7 @@ fn objects_stop_the_base_at_contact() {
     let mut sim = sim_at(room(), config.clone(), Pose2::new(3.0, 1.5, FRAC_PI_2));
     let mut hit = None;
     for _ in 0..10 {
-        if let Some(o) = sim.step(Action::MoveForward).collision {
+        if let Some(o) = sim.step(DiscreteAction::MoveForward).collision {
             hit = Some(o);
             break;
         }
@@ -155,7 +155,7 @@ fn starting_in_an_obstacle_is_an_error() {
     assert!(matches!(err, SimError::PoseInCollision { .. }), "{err}");
 }
 
-fn run(seed: u64, actions: &[Action]) -> (Vec<Pose2>, Vec<Pose2>, Vec<u16>) {
+fn run(seed: u64, actions: &[DiscreteAction]) -> (Vec<Pose2>, Vec<Pose2>, Vec<u16>) {
     let config = SimConfig { seed, ..SimConfig::default() };
     let mut sim = sim_at(lab(), config, Pose2::new(4.0, 3.0, 0.0));
     let mut truth = Vec::new();
@@ -171,7 +171,7 @@ fn run(seed: u64, actions: &[Action]) -> (Vec<Pose2>, Vec<Pose2>, Vec<u16>) {
 
 #[test]
 fn same_seed_same_run_different_seed_different_run() {
-    use Action::*;
+    use DiscreteAction::*;
     let actions =
         [MoveForward, TurnLeft, MoveForward, MoveForward, TurnRight, TurnRight, MoveForward, TurnLeft];
     let a = run(7, &actions);
@@ -189,9 +189,9 @@ fn odometry_drifts_away_from_the_truth() {
     // Drive a square loop 20 times (all free space around the start).
     for _ in 0..20 {
         for _ in 0..4 {
-            sim.step(Action::MoveForward);
+            sim.step(DiscreteAction::MoveForward);
             for _ in 0..6 {
-                sim.step(Action::TurnLeft);
+                sim.step(DiscreteAction::TurnLeft);
             }
         }
     }
@@ -205,7 +205,7 @@ fn odometry_drifts_away_from_the_truth() {
     config.odometry.translation_scale = 1.0 / 0.75;
     let mut sim = sim_at(room(), config, Pose2::new(1.0, 2.0, 0.0));
     for _ in 0..3 {
-        sim.step(Action::MoveForward);
+        sim.step(DiscreteAction::MoveForward);
     }
     assert!((sim.odometry().odom_from_base.x_m - 0.75 / 0.75).abs() < 1e-9);
 }
@@ -223,7 +223,7 @@ proptest! {
             if kind == 0 {
                 sim.apply_twist(v, w, 0.7).unwrap();
             } else {
-                sim.step(Action::from_index(kind).unwrap());
+                sim.step(DiscreteAction::from_index(i64::from(kind)).unwrap());
             }
             let p = sim.true_pose();
             prop_assert!(sim.clearance_m(p.x_m, p.y_m) > 0.0, "inside an obstacle at {:?}", p);
