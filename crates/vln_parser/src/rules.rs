@@ -245,11 +245,14 @@ fn base_verb(word: &str) -> Option<&'static str> {
         if let Some(v) = find(stem).or_else(|| find(&format!("{stem}e"))) {
             return Some(v);
         }
-        // Doubled final consonant: "getting", "stopped".
-        let b = stem.as_bytes();
-        if b.len() >= 3 && b[b.len() - 1] == b[b.len() - 2] {
-            if let Some(v) = find(&stem[..stem.len() - 1]) {
-                return Some(v);
+        // Doubled final consonant: "getting", "stopped". Compared as characters: a byte test
+        // would cut multi-byte characters in half.
+        let mut tail = stem.chars().rev();
+        if let (Some(last), Some(before)) = (tail.next(), tail.next()) {
+            if last == before && last.is_ascii_alphabetic() && stem.len() >= 3 {
+                if let Some(v) = find(&stem[..stem.len() - 1]) {
+                    return Some(v);
+                }
             }
         }
     }

@@ -122,3 +122,13 @@ fn errors_point_at_the_clause() {
     let e = parser.parse("Walk forward 200 meters").unwrap_err();
     assert!(matches!(e, ParseError::InvalidAction { index: 0, .. }), "{e}");
 }
+
+#[test]
+fn verb_endings_after_multibyte_characters_do_not_panic() {
+    // Found by arbitrary_text_never_panics: the stem "ᥥ" ends in two equal bytes, and the
+    // doubled-consonant rule cut it inside the character.
+    let parser = RuleParser::new(16, 2000);
+    for text in ["ᥥs", "ᥥing", "go ᥥed", "éés", "walk to the ᥥᥥs"] {
+        check(&parser, text);
+    }
+}
