@@ -165,10 +165,13 @@ impl Drop for RosMaster {
     }
 }
 
-/// Asks the master for its PID over XML-RPC; true when it answers.
+/// True when the master answers and roscore has finished its own set-up: `roscore` starts the
+/// master first and sets `/run_id` a moment later, and tools such as `rosparam` or `roslaunch`
+/// fail in that gap.
 pub fn master_answers(port: u16) -> bool {
-    let body = "<?xml version=\"1.0\"?><methodCall><methodName>getPid</methodName><params>\
-                <param><value><string>/vln_testkit</string></value></param></params></methodCall>";
+    let body = "<?xml version=\"1.0\"?><methodCall><methodName>getParam</methodName><params>\
+                <param><value><string>/vln_testkit</string></value></param>\
+                <param><value><string>/run_id</string></value></param></params></methodCall>";
     let request = format!(
         "POST / HTTP/1.0\r\nHost: localhost\r\nContent-Type: text/xml\r\nContent-Length: {}\r\n\r\n{body}",
         body.len()
@@ -180,7 +183,9 @@ pub fn master_answers(port: u16) -> bool {
     }
     let mut reply = String::new();
     let _ = stream.read_to_string(&mut reply);
-    reply.contains("<int>") || reply.contains("<i4>")
+    // The reply is [code, message, value]; code 1 means the parameter is set.
+    let compact: String = reply.split_whitespace().collect();
+    compact.contains("<data><value><int>1</int></value>") || compact.contains("<data><value><i4>1</i4></value>")
 }
 
 /// A child process (node, ROS tool) killed with its process group when dropped.
