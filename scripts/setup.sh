@@ -28,7 +28,9 @@ APT_PACKAGES=(
   ros-nav-msgs ros-visualization-msgs ros-tf2-msgs python3-std-msgs python3-sensor-msgs
   python3-geometry-msgs python3-nav-msgs python3-visualization-msgs python3-tf2-msgs python3-genpy
   python3-genmsg libsensor-msgs-dev libnav-msgs-dev libvisualization-msgs-dev libtf2-msgs-dev
-  libstd-msgs-dev libgeometry-msgs-dev
+  libstd-msgs-dev libgeometry-msgs-dev ros-std-srvs libstd-srvs-dev python3-std-srvs
+  # rviz and a virtual X server: the rviz screenshot test and headless users.
+  rviz xvfb imagemagick
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
