@@ -1,0 +1,35 @@
+<!-- vln-ros on the real LoCoBot WX250: the RealSense D435 and Kobuki drivers (not Debian packages:
+     install realsense2_camera and kobuki_node from the Interbotix / ROS sources on the robot) and
+     the five vln nodes. drivers:=false leaves the drivers out, for checking this file on a machine
+     without them or when they are already running. See docs/locobot.md for the driver settings
+     (aligned depth, 640x480 at 30 Hz) and topic remaps. -->
+<launch>
+  <arg name="drivers" default="true"/>
+  <arg name="rviz" default="false"/>
+  <arg name="mapper_host" default=""/>
+  <arg name="mapper_config" default="$(find vln)/config/vln_mapper.yaml"/>
+
+  <group if="$(arg drivers)">
+    <!-- RealSense D435: colour and depth at 640x480, 30 Hz, depth aligned to colour. -->
+    <include file="$(find realsense2_camera)/launch/rs_camera.launch">
+      <arg name="camera" value="camera"/>
+      <arg name="align_depth" value="true"/>
+      <arg name="color_width" value="640"/>
+      <arg name="color_height" value="480"/>
+      <arg name="color_fps" value="30"/>
+      <arg name="depth_width" value="640"/>
+      <arg name="depth_height" value="480"/>
+      <arg name="depth_fps" value="30"/>
+      <arg name="enable_sync" value="true"/>
+    </include>
+    <!-- Kobuki base: velocity in on /mobile_base/commands/velocity, /odom and bumper events out. -->
+    <include file="$(find kobuki_node)/launch/minimal.launch"/>
+  </group>
+
+  <include file="$(find vln)/launch/vln_nodes.launch">
+    <arg name="mapper_host" value="$(arg mapper_host)"/>
+    <arg name="mapper_config" value="$(arg mapper_config)"/>
+  </include>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find vln)/config/vln.rviz"/>
+</launch>
