@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod instruct;
 mod parse;
 
 #[derive(Debug, Parser)]
@@ -19,13 +20,17 @@ struct Cli {
 enum Command {
     /// Parse an instruction into macro-actions; prints the plan as a JSON array.
     Parse(parse::ParseArgs),
+    /// Give a running vln-ros graph an instruction and follow the episode until it ends.
+    Instruct(instruct::InstructArgs),
 }
 
 fn main() -> ExitCode {
-    init_logging();
+    // stdout carries the command's output; logs go to stderr, default level warn.
+    vln_ros::init_logging("warn");
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Parse(args) => parse::run(args),
+        Command::Instruct(args) => instruct::run(args),
     };
     match result {
         Ok(code) => code,
@@ -34,17 +39,4 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-/// Logs to stderr (stdout carries the command's output), filtered by `RUST_LOG`, default warn.
-fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    use std::io::IsTerminal;
-    let ansi = std::io::stderr().is_terminal();
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(ansi)
-        .with_writer(std::io::stderr)
-        .try_init();
 }

@@ -6,7 +6,7 @@
 pub mod convert;
 pub mod node;
 
-pub use node::{load_config, start_node, RosClock};
+pub use node::{init_logging, load_config, start_node, RosClock};
 
 /// Errors of the ROS glue.
 #[derive(Debug, thiserror::Error)]

@@ -12,7 +12,7 @@ use crate::RosError;
 /// Sets up logging (`RUST_LOG`, default info) and creates the node's rosrust handle. Ctrl-C
 /// (SIGINT, as roslaunch sends) asks the handle to shut down, so `ros.is_ok()` loops end.
 pub fn start_node(default_name: &str) -> Result<Arc<Ros>, RosError> {
-    init_logging();
+    init_logging("info");
     let ros = Arc::new(Ros::new(default_name).map_err(|e| RosError::Ros(format!("{e}")))?);
     let shutdown = ros.shutdown_sender();
     // A second handler (tests that start several nodes in one process) is not an error.
@@ -25,10 +25,10 @@ fn rosrust_master_uri() -> String {
     std::env::var("ROS_MASTER_URI").unwrap_or_else(|_| "(from __master:=)".into())
 }
 
-/// Logging to stderr through `tracing`, filtered by `RUST_LOG` (default `info`).
-pub fn init_logging() {
+/// Logging to stderr through `tracing`, filtered by `RUST_LOG` (else `default_filter`, e.g. `info`).
+pub fn init_logging(default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
     use std::io::IsTerminal;
     let ansi = std::io::stderr().is_terminal();
     let _ = tracing_subscriber::fmt()

@@ -1,0 +1,291 @@
+//! `vln instruct TEXT`: gives a running vln-ros graph (sim.launch, locobot.launch) an instruction
+//! on `/vln/instruction`, prints the plan and every change of `/vln/status` as it happens, and
+//! exits when the episode ends: 0 succeeded, 1 failed, 2 the parser refused the instruction,
+//! 3 timed out. With `--out DIR` it also writes what the episode left: the final occupancy and
+//! semantic maps (PNG), the trajectory drawn over the occupancy map (PNG) and `summary.json`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
+
+/// Arguments of `vln instruct`.
+#[derive(Debug, Args)]
+pub struct InstructArgs {
+    /// The instruction, e.g. "Go to the left side of the green chair."
+    pub text: String,
+    /// Give up after this many seconds of wall-clock time.
+    #[arg(long, default_value_t = 900.0)]
+    pub timeout_s: f64,
+    /// How long to wait for the parser to subscribe to the instruction topic.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait_s: f64,
+    /// Write maps, trajectory and a JSON summary here when the episode ends.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// What arrives from the graph while the episode runs.
+enum Event {
+    Status(vm::EpisodeStatus),
+    Plan(vm::Plan),
+    ParserStatus(String),
+    Odometry(nav_msgs::Odometry),
+    GroundTruth(nav_msgs::Odometry),
+    Occupancy(nav_msgs::OccupancyGrid),
+    Semantic(sensor_msgs::Image),
+}
+
+/// The episode as seen from outside, written to `summary.json`.
+#[derive(Debug, Default, Serialize)]
+struct Summary {
+    instruction: String,
+    outcome: String,
+    reason: String,
+    steps: u32,
+    plan: Vec<String>,
+    wall_time_s: f64,
+    /// Odometry poses `[x_m, y_m, yaw_rad]`, one every 2 cm or 5 degrees of motion.
+    trajectory_in_odom: Vec<[f64; 3]>,
+    /// Ground-truth poses in the world frame when a simulator publishes them.
+    trajectory_in_world: Vec<[f64; 3]>,
+}
+
+/// Runs the command; the exit code says how the episode ended.
+pub fn run(args: &InstructArgs) -> Result<ExitCode> {
+    let name = format!("vln_instruct_{}", std::process::id());
+    let ros = rosrust::api::Ros::new(&name).map_err(|e| anyhow::anyhow!("cannot start a ROS node: {e}"))?;
+    let (tx, rx) = mpsc::channel::<Event>();
+    let subscriptions = subscribe_all(&ros, &tx)?;
+    let publisher = ros
+        .publish::<std_msgs::String>("/vln/instruction", 1)
+        .map_err(|e| anyhow::anyhow!("cannot advertise /vln/instruction: {e}"))?;
+
+    let wait = Duration::from_secs_f64(args.wait_s);
+    let started = Instant::now();
+    while publisher.subscriber_count() == 0 {
+        if started.elapsed() > wait {
+            bail!("nothing subscribes to /vln/instruction after {wait:?}: is vln_parser running (roslaunch vln sim.launch)?");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Latched messages of an earlier episode arrive on connection: let them come, then forget them.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut latest = Latest::default();
+    for event in rx.try_iter() {
+        latest.keep_maps(event);
+    }
+
+    let sent_at = ros.now();
+    publisher
+        .send(std_msgs::String { data: args.text.clone() })
+        .map_err(|e| anyhow::anyhow!("cannot publish the instruction: {e}"))?;
+    println!("instruction: {}", args.text);
+
+    let mut summary = Summary { instruction: args.text.clone(), ..Summary::default() };
+    let deadline = Instant::now() + Duration::from_secs_f64(args.timeout_s);
+    let mut last_line = String::new();
+    let code = loop {
+        let Some(left) = deadline.checked_duration_since(Instant::now()) else {
+            summary.outcome = "timeout".into();
+            println!("timed out after {:.0} s", args.timeout_s);
+            break ExitCode::from(3);
+        };
+        let event = match rx.recv_timeout(left.min(Duration::from_millis(500))) {
+            Ok(event) => event,
+            Err(mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(mpsc::RecvTimeoutError::Disconnected) => bail!("lost the ROS subscriptions"),
+        };
+        match event {
+            Event::Plan(plan) if plan.instruction == args.text && plan.header.stamp >= sent_at => {
+                summary.plan = plan.actions.iter().map(describe_action).collect();
+                println!("plan ({}): {}", plan.backend, summary.plan.join(", "));
+            }
+            Event::ParserStatus(status) if status.starts_with("refused") => {
+                summary.outcome = "refused".into();
+                summary.reason = status.clone();
+                println!("{status}");
+                break ExitCode::from(2);
+            }
+            Event::Status(status) if status.instruction == args.text && status.header.stamp >= sent_at => {
+                summary.steps = status.step;
+                let line = status_line(&status);
+                if line != last_line {
+                    println!("{line}");
+                    last_line = line;
+                }
+                match status.state {
+                    vm::EpisodeStatus::SUCCEEDED => {
+                        summary.outcome = "succeeded".into();
+                        break ExitCode::SUCCESS;
+                    }
+                    vm::EpisodeStatus::FAILED => {
+                        summary.outcome = "failed".into();
+                        summary.reason = status.reason.clone();
+                        break ExitCode::from(1);
+                    }
+                    _ => {}
+                }
+            }
+            Event::Odometry(odom) => push_if_moved(&mut summary.trajectory_in_odom, pose_of(&odom)),
+            Event::GroundTruth(odom) => push_if_moved(&mut summary.trajectory_in_world, pose_of(&odom)),
+            other => latest.keep_maps(other),
+        }
+    };
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    drop(subscriptions);
+    if let Some(dir) = &args.out {
+        write_outputs(dir, &summary, &latest)
+            .with_context(|| format!("writing the outputs to {}", dir.display()))?;
+        println!("outputs written to {}", dir.display());
+    }
+    Ok(code)
+}
+
+fn subscribe_all(ros: &rosrust::api::Ros, tx: &mpsc::Sender<Event>) -> Result<Vec<rosrust::Subscriber>> {
+    fn sub<T: rosrust::Message>(
+        ros: &rosrust::api::Ros,
+        topic: &str,
+        tx: &mpsc::Sender<Event>,
+        wrap: fn(T) -> Event,
+    ) -> Result<rosrust::Subscriber> {
+        let tx = tx.clone();
+        ros.subscribe(topic, 10, move |msg: T| {
+            let _ = tx.send(wrap(msg));
+        })
+        .map_err(|e| anyhow::anyhow!("cannot subscribe to {topic}: {e}"))
+    }
+    Ok(vec![
+        sub(ros, "/vln/status", tx, Event::Status)?,
+        sub(ros, "/vln/plan", tx, Event::Plan)?,
+        sub(ros, "/vln_parser/status", tx, |m: std_msgs::String| Event::ParserStatus(m.data))?,
+        sub(ros, "/odom", tx, Event::Odometry)?,
+        sub(ros, "/vln/sim/ground_truth", tx, Event::GroundTruth)?,
+        sub(ros, "/vln/vlmap/occupancy", tx, Event::Occupancy)?,
+        sub(ros, "/vln/vlmap/semantic", tx, Event::Semantic)?,
+    ])
+}
+
+/// The latest map layers, for the outputs.
+#[derive(Default)]
+struct Latest {
+    occupancy: Option<nav_msgs::OccupancyGrid>,
+    semantic: Option<sensor_msgs::Image>,
+}
+
+impl Latest {
+    fn keep_maps(&mut self, event: Event) {
+        match event {
+            Event::Occupancy(grid) => self.occupancy = Some(grid),
+            Event::Semantic(image) => self.semantic = Some(image),
+            _ => {}
+        }
+    }
+}
+
+/// Keeps a trajectory short: a pose is added once the robot moved 2 cm or turned 5 degrees.
+fn push_if_moved(trajectory: &mut Vec<[f64; 3]>, pose: [f64; 3]) {
+    let moved = trajectory.last().is_none_or(|last| {
+        let turned = (pose[2] - last[2]).sin().atan2((pose[2] - last[2]).cos()).abs();
+        (pose[0] - last[0]).hypot(pose[1] - last[1]) > 0.02 || turned > 5f64.to_radians()
+    });
+    if moved {
+        trajectory.push(pose);
+    }
+}
+
+fn pose_of(odom: &nav_msgs::Odometry) -> [f64; 3] {
+    let p = &odom.pose.pose;
+    let q = &p.orientation;
+    let yaw_rad = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+    [p.position.x, p.position.y, yaw_rad]
+}
+
+fn describe_action(action: &vm::MacroAction) -> String {
+    match action.name.as_str() {
+        "move_forward" => format!("move_forward({} m)", action.dist_m),
+        "turn_left" | "turn_right" => format!("{}({} deg)", action.name, action.angle_deg),
+        "move_in_between" => format!("move_in_between({}, {})", action.landmark, action.landmark2),
+        name if !action.landmark.is_empty() => format!("{name}({})", action.landmark),
+        name => name.to_string(),
+    }
+}
+
+fn status_line(status: &vm::EpisodeStatus) -> String {
+    let state = match status.state {
+        vm::EpisodeStatus::IDLE => "idle",
+        vm::EpisodeStatus::RUNNING => "running",
+        vm::EpisodeStatus::SEARCHING => "searching",
+        vm::EpisodeStatus::SUCCEEDED => "succeeded",
+        vm::EpisodeStatus::FAILED => "FAILED",
+        _ => "unknown state",
+    };
+    let mut line = format!(
+        "[step {:>3}] action {}/{} {}: {state}",
+        status.step,
+        (status.action_index + 1).min(status.num_actions.max(1)),
+        status.num_actions,
+        status.action
+    );
+    if !status.reason.is_empty() {
+        line.push_str(" - ");
+        line.push_str(&status.reason);
+    }
+    line
+}
+
+fn write_outputs(dir: &Path, summary: &Summary, latest: &Latest) -> Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(summary)?)?;
+    if let Some(grid) = &latest.occupancy {
+        let mut picture = occupancy_picture(grid);
+        picture.save(dir.join("map.png"))?;
+        draw_trajectory(&mut picture, grid, &summary.trajectory_in_odom);
+        picture.save(dir.join("trajectory.png"))?;
+    }
+    if let Some(image) = &latest.semantic {
+        if image.encoding == "rgb8" && image.step == image.width * 3 {
+            let picture = image::RgbImage::from_raw(image.width, image.height, image.data.clone())
+                .context("semantic image of the wrong size")?;
+            picture.save(dir.join("semantic.png"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The occupancy grid as a picture with +y up: free white, obstacle black, unknown grey.
+fn occupancy_picture(grid: &nav_msgs::OccupancyGrid) -> image::RgbImage {
+    let (width, height) = (grid.info.width, grid.info.height);
+    image::RgbImage::from_fn(width, height, |x, y| {
+        let row = height - 1 - y;
+        let value = grid.data.get((row * width + x) as usize).copied().unwrap_or(-1);
+        match value {
+            v if v < 0 => image::Rgb([128, 128, 128]),
+            v if v >= 50 => image::Rgb([0, 0, 0]),
+            _ => image::Rgb([255, 255, 255]),
+        }
+    })
+}
+
+fn draw_trajectory(picture: &mut image::RgbImage, grid: &nav_msgs::OccupancyGrid, poses: &[[f64; 3]]) {
+    let resolution = f64::from(grid.info.resolution);
+    if resolution <= 0.0 {
+        return;
+    }
+    let origin = &grid.info.origin.position;
+    for pose in poses {
+        let col = ((pose[0] - origin.x) / resolution).floor();
+        let row = ((pose[1] - origin.y) / resolution).floor();
+        if col < 0.0 || row < 0.0 || col >= f64::from(picture.width()) || row >= f64::from(picture.height()) {
+            continue;
+        }
+        // Cell indices are within the picture, checked above.
+        let (x, y) = (col as u32, picture.height() - 1 - row as u32);
+        picture.put_pixel(x, y, image::Rgb([220, 30, 30]));
+    }
+}
