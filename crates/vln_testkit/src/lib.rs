@@ -29,6 +29,23 @@ pub fn repo_root() -> PathBuf {
         .unwrap_or_else(|_| Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."))
 }
 
+/// A binary of this workspace that cargo built next to the running test
+/// (`target/<profile>/<name>`): tests of one crate use the node binaries of another this way.
+/// `cargo test --workspace` builds them all first; a missing one is an error saying so.
+pub fn workspace_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the test binary")?;
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let profile_dir = exe.parent().and_then(Path::parent).context("the test binary has no target folder")?;
+    let path = profile_dir.join(name);
+    if !path.is_file() {
+        bail!(
+            "{} is not built: run `cargo build --workspace --bins` (cargo test --workspace does)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
 /// The environment Debian's ROS tools need, as (name, value) pairs, for a master at `uri`.
 pub fn ros_env(uri: &str, log_dir: &Path) -> Vec<(String, String)> {
     let repo = repo_root();
@@ -185,7 +202,8 @@ pub fn master_answers(port: u16) -> bool {
     let _ = stream.read_to_string(&mut reply);
     // The reply is [code, message, value]; code 1 means the parameter is set.
     let compact: String = reply.split_whitespace().collect();
-    compact.contains("<data><value><int>1</int></value>") || compact.contains("<data><value><i4>1</i4></value>")
+    compact.contains("<data><value><int>1</int></value>")
+        || compact.contains("<data><value><i4>1</i4></value>")
 }
 
 /// A child process (node, ROS tool) killed with its process group when dropped.
