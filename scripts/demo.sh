@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The main job (README): builds the nodes, starts roscore and the nodes of launch/sim.launch,
-# sends the paper's complex instruction and prints what the system does with it, then shuts
-# everything down. Outputs go to out/demo/. Usage: scripts/demo.sh [INSTRUCTION]
+# The main job (README): builds the nodes, starts roscore, the simulated lab and the five nodes
+# (launch/sim.launch), sends the paper's complex instruction, prints each step as it happens,
+# and shuts everything down. Outputs go to out/demo/. Usage: scripts/demo.sh [INSTRUCTION]
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
@@ -27,18 +27,15 @@ roslaunch -p "$port" vln sim.launch >"$OUT/roslaunch.log" 2>&1 &
 launch_pid=$!
 trap 'kill -INT $launch_pid 2>/dev/null; wait $launch_pid 2>/dev/null || true' EXIT
 
-echo "[demo] waiting for the nodes"
-for _ in $(seq 1 100); do
-  rosservice list 2>/dev/null | grep -q /vln_parser/parse && break
-  sleep 0.3
-done
-rostopic echo -n 1 /vln/plan >"$OUT/plan.txt" &
-echo_pid=$!
-sleep 1
-echo "[demo] instruction: $INSTRUCTION"
-rostopic pub -1 /vln/instruction std_msgs/String "data: '${INSTRUCTION//\'/\'\'}'" >/dev/null
-wait $echo_pid
-echo "[demo] plan (/vln/plan):"
-cat "$OUT/plan.txt"
-echo "[demo] parser status: $(rostopic echo -n 1 /vln_parser/status | head -1)"
-echo "[demo] outputs in $OUT"
+echo "[demo] roslaunch vln sim.launch (log: $OUT/roslaunch.log)"
+# vln instruct waits for the parser, prints the plan and each step, and writes the final map
+# (map.png, semantic.png), the trajectory (trajectory.png) and summary.json into $OUT.
+set +e
+vln instruct --timeout-s "${VLN_DEMO_TIMEOUT_S:-1800}" --out "$OUT" "$INSTRUCTION"
+code=$?
+set -e
+case $code in
+  0) echo "[demo] the robot completed the instruction; outputs in $OUT" ;;
+  *) echo "[demo] the episode did not succeed (vln instruct exit $code); outputs and log in $OUT" ;;
+esac
+exit $code
