@@ -1,0 +1,79 @@
+//! The launch files parse with Debian's roslaunch, start the nodes they should, and load each
+//! node's parameters from `config/` into its private namespace. `locobot.launch` is checked with
+//! `drivers:=false` (realsense2_camera and kobuki are not Debian packages), and the scale-out
+//! variant with the mapper on another machine parses too.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers panic on purpose
+
+use std::process::Command;
+
+use vln_testkit::{repo_root, ros_env};
+
+fn roslaunch(args: &[&str]) -> String {
+    let log_dir = tempfile::tempdir().unwrap();
+    let out = Command::new("/usr/bin/roslaunch")
+        .args(args)
+        .envs(ros_env("http://localhost:1/", log_dir.path()))
+        .output()
+        .expect("running roslaunch (scripts/setup.sh installs it)");
+    assert!(
+        out.status.success(),
+        "roslaunch {args:?} failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn nodes_of(args: &[&str]) -> Vec<String> {
+    let mut full = vec!["--nodes"];
+    full.extend_from_slice(args);
+    let mut nodes: Vec<String> = roslaunch(&full).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect();
+    nodes.sort();
+    nodes
+}
+
+fn params_of(args: &[&str]) -> serde_json::Value {
+    let mut full = vec!["--dump-params"];
+    full.extend_from_slice(args);
+    let yaml = roslaunch(&full);
+    serde_yaml::from_str(&yaml).unwrap()
+}
+
+const FIVE: [&str; 5] = ["/vln_bridge", "/vln_controller", "/vln_localizer", "/vln_mapper", "/vln_parser"];
+
+#[test]
+fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
+    let nodes = nodes_of(&["vln", "sim.launch"]);
+    let mut expected: Vec<String> = FIVE.iter().map(|s| s.to_string()).collect();
+    expected.push("/vln_sim".into());
+    expected.sort();
+    assert_eq!(nodes, expected);
+
+    let params = params_of(&["vln", "sim.launch", "seed:=42"]);
+    assert_eq!(params["/use_sim_time"], true);
+    assert_eq!(params["/vln_sim/seed"], 42);
+    for node in ["vln_sim", "vln_mapper", "vln_localizer", "vln_controller", "vln_bridge", "vln_parser"] {
+        let loaded = params.as_object().unwrap().keys().filter(|k| k.starts_with(&format!("/{node}/"))).count();
+        assert!(loaded > 0, "no parameters loaded for {node}");
+    }
+    let with_rviz = nodes_of(&["vln", "sim.launch", "rviz:=true"]);
+    assert!(with_rviz.contains(&"/rviz".to_string()), "{with_rviz:?}");
+}
+
+#[test]
+fn locobot_launch_without_drivers_runs_the_five_nodes() {
+    let nodes = nodes_of(&["vln", "locobot.launch", "drivers:=false"]);
+    assert_eq!(nodes, FIVE.to_vec());
+    let scaled_out = nodes_of(&["vln", "locobot.launch", "drivers:=false", "mapper_host:=gpu-workstation"]);
+    assert_eq!(scaled_out, FIVE.to_vec());
+}
+
+#[test]
+fn replay_launch_plays_a_bag_into_the_mapper_and_localizer() {
+    let bag = repo_root().join("tests/data/bags/lab_scan.bag");
+    let bag_arg = format!("bag:={}", bag.display());
+    let nodes = nodes_of(&["vln", "replay.launch", &bag_arg]);
+    assert_eq!(nodes, ["/rosbag_play", "/vln_localizer", "/vln_mapper", "/vln_parser"]);
+    let params = params_of(&["vln", "replay.launch", &bag_arg]);
+    assert_eq!(params["/use_sim_time"], true);
+}
