@@ -4,6 +4,7 @@
 //! the pure core types. Cores never see a rosrust type; only this crate and the nodes do.
 
 pub mod convert;
+pub mod images;
 pub mod node;
 
 pub use node::{load_config, start_node, RosClock};
@@ -30,4 +31,7 @@ pub enum RosError {
         /// Why it was refused.
         reason: String,
     },
+    /// An image message or buffer that does not add up (encoding, step, size).
+    #[error("bad image: {0}")]
+    Image(images::ImageError),
 }
