@@ -97,6 +97,19 @@ if [[ ! -f "$PYMSG/.stamp" || "$(cat "$PYMSG/.stamp")" != "$want" ]]; then
   echo "$want" >"$PYMSG/.stamp"
 fi
 
+# 4b. genpy bindings of the vendored kobuki_msgs (Debian has no python3-kobuki-msgs) -----------
+PYKOB="$REPO/.vendor/ros_py/kobuki_msgs"
+want="$(cat "$REPO"/msg/kobuki_msgs/msg/*.msg | sha256sum | cut -d' ' -f1)"
+if [[ ! -f "$PYKOB/.stamp" || "$(cat "$PYKOB/.stamp")" != "$want" ]]; then
+  log "generating Python bindings of kobuki_msgs"
+  rm -rf "$PYKOB" && mkdir -p "$PYKOB/msg"
+  /usr/bin/python3 /usr/lib/genpy/genmsg_py.py -p kobuki_msgs -o "$PYKOB/msg" \
+    -Ikobuki_msgs:"$REPO/msg/kobuki_msgs/msg" "$REPO"/msg/kobuki_msgs/msg/*.msg >/dev/null
+  /usr/bin/python3 /usr/lib/genpy/genmsg_py.py --initpy -p kobuki_msgs -o "$PYKOB/msg" >/dev/null
+  touch "$PYKOB/__init__.py"
+  echo "$want" >"$PYKOB/.stamp"
+fi
+
 # 5. ROS package folder: roslaunch/rosrun find the binaries through ros/vln ---------------------
 mkdir -p "$REPO/ros/vln/bin"
 for bin in vln vln_parser vln_mapper vln_localizer vln_controller vln_bridge vln_sim; do

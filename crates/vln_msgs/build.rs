@@ -4,4 +4,5 @@ fn main() {
     println!("cargo:rerun-if-env-changed=CMAKE_PREFIX_PATH");
     println!("cargo:rerun-if-changed=../../msg/vln_msgs/msg");
     println!("cargo:rerun-if-changed=../../msg/vln_msgs/srv");
+    println!("cargo:rerun-if-changed=../../msg/kobuki_msgs/msg");
 }
