@@ -1,11 +1,17 @@
 <!-- vln-ros on the simulated LoCoBot: vln_sim stands in for the Kobuki and RealSense drivers
      (same topics, frames and sim time on /clock), and the five vln nodes run as on the robot.
-       roslaunch vln sim.launch world:=$(rospack find vln)/config/worlds/lab.yaml seed:=7 rviz:=true
+       roslaunch vln sim.launch world:=lab seed:=7 start_x:=1.0 start_y:=1.0 start_yaw_deg:=45 rviz:=true
+     (world:=NAME is config/worlds/NAME.yaml; world_file:=PATH takes any world file)
      then give an instruction:  vln instruct "Go to the left side of the green chair."
      (or rostopic pub -1 /vln/instruction std_msgs/String "data: '...'"). -->
 <launch>
-  <arg name="world" default="$(find vln)/config/worlds/lab.yaml"/>
+  <arg name="world" default="lab"/>
+  <arg name="world_file" default="$(find vln)/config/worlds/$(arg world).yaml"/>
   <arg name="seed" default="0"/>
+  <arg name="start_x" default="4.0"/>
+  <arg name="start_y" default="3.0"/>
+  <arg name="start_yaw_deg" default="0.0"/>
+  <arg name="real_time_factor" default="1.0"/>
   <arg name="sim_config" default="$(find vln)/config/vln_sim.yaml"/>
   <arg name="rviz" default="false"/>
   <arg name="mapper_host" default=""/>
@@ -15,8 +21,12 @@
 
   <node pkg="vln" type="vln_sim" name="vln_sim" output="screen" required="true">
     <rosparam file="$(arg sim_config)" command="load"/>
-    <param name="world" value="$(arg world)"/>
-    <param name="seed" value="$(arg seed)"/>
+    <param name="world" value="$(arg world_file)"/>
+    <param name="sim/seed" value="$(arg seed)" type="int"/>
+    <param name="start/x_m" value="$(arg start_x)" type="double"/>
+    <param name="start/y_m" value="$(arg start_y)" type="double"/>
+    <param name="start/yaw_deg" value="$(arg start_yaw_deg)" type="double"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)" type="double"/>
   </node>
 
   <include file="$(find vln)/launch/vln_nodes.launch">

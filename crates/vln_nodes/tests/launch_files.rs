@@ -51,7 +51,7 @@ fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
 
     let params = params_of(&["vln", "sim.launch", "seed:=42"]);
     assert_eq!(params["/use_sim_time"], true);
-    assert_eq!(params["/vln_sim/seed"], 42);
+    assert_eq!(params["/vln_sim/sim/seed"], 42);
     for node in ["vln_sim", "vln_mapper", "vln_localizer", "vln_controller", "vln_bridge", "vln_parser"] {
         let loaded = params.as_object().unwrap().keys().filter(|k| k.starts_with(&format!("/{node}/"))).count();
         assert!(loaded > 0, "no parameters loaded for {node}");
