@@ -11,6 +11,7 @@ mod config;
 mod frame;
 mod io;
 mod map;
+mod pipeline;
 mod pose_buffer;
 mod project;
 mod query;
@@ -19,6 +20,10 @@ pub use config::{MapperConfig, PoseBufferConfig};
 pub use frame::{check_color_matches_depth, DepthFrame, DepthImage, FeatureImage};
 pub use io::{FORMAT_MAGIC, FORMAT_VERSION};
 pub use map::{CellRecord, MemoryReport, VlMap};
+pub use pipeline::{
+    ColorInput, DepthBuffer, DepthInput, EncodeJob, FrameOutcome, FramePipeline, LabelInput, PipelineStats,
+    SkipReason, SyncConfig,
+};
 pub use pose_buffer::PoseBuffer;
 pub use project::{FeatureStats, GeometryStats};
 pub use query::{label_colour, semantic_image, SemanticImage, UNOBSERVED_COLOUR};

@@ -41,6 +41,11 @@ impl PoseBuffer {
         self.poses.len()
     }
 
+    /// The stamp of the newest message held.
+    pub fn newest_stamp(&self) -> Option<Stamp> {
+        self.poses.last_key_value().map(|(s, _)| *s)
+    }
+
     /// Whether no message is held.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
