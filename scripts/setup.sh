@@ -28,7 +28,7 @@ APT_PACKAGES=(
   ros-nav-msgs ros-visualization-msgs ros-tf2-msgs python3-std-msgs python3-sensor-msgs
   python3-geometry-msgs python3-nav-msgs python3-visualization-msgs python3-tf2-msgs python3-genpy
   python3-genmsg libsensor-msgs-dev libnav-msgs-dev libvisualization-msgs-dev libtf2-msgs-dev
-  libstd-msgs-dev libgeometry-msgs-dev
+  libstd-msgs-dev libgeometry-msgs-dev ros-std-srvs python3-std-srvs libstd-srvs-dev
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

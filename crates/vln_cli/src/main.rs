@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod map;
 mod parse;
 
 #[derive(Debug, Parser)]
@@ -19,6 +20,8 @@ struct Cli {
 enum Command {
     /// Parse an instruction into macro-actions; prints the plan as a JSON array.
     Parse(parse::ParseArgs),
+    /// Build the map offline from a bag; prints a JSON summary.
+    Map(map::MapArgs),
 }
 
 fn main() -> ExitCode {
@@ -26,6 +29,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Parse(args) => parse::run(args),
+        Command::Map(args) => map::run(args),
     };
     match result {
         Ok(code) => code,

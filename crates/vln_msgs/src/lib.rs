@@ -18,6 +18,7 @@ rosrust::rosmsg_include!(
     sensor_msgs / CameraInfo,
     visualization_msgs / MarkerArray,
     tf2_msgs / TFMessage,
+    std_srvs / Trigger,
     vln_msgs / MacroAction,
     vln_msgs / Plan,
     vln_msgs / PointGoal,

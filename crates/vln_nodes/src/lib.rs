@@ -2,4 +2,5 @@
 //! cores' domain types (plans, ...) and vln_msgs. Each binary's `main` is short: load the config
 //! from its private namespace, build the core, wire topics, spin.
 
+pub mod mapper_node;
 pub mod plan;

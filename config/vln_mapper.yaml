@@ -1,0 +1,112 @@
+# Online visual-language mapper (vln_mapper node and `vln map --config`). Every field is optional;
+# these are the defaults. Unknown fields are errors.
+
+# Visual encoder: onnx (LSeg-style model below, CLIP text encoder for labels), ground_truth
+# (simulator only: /vln/sim/label_image ids turned into their labels' text embeddings), or none
+# (geometry and occupancy only). The map's feature_dim is taken from the encoder.
+encoder: onnx
+visual_encoder:
+  # The encoder in the contract's form (models/export_lseg.py, see models/README.md).
+  model_path: models/lseg_vit_l16_480.onnx
+  # input_size: [480, 360]   (required only when the model's H and W are dynamic; no null here)
+  mean: [0.5, 0.5, 0.5]
+  std: [0.5, 0.5, 0.5]
+  runtime:
+    # cpu, cuda or tensorrt (the last two need the onnxruntime-gpu library at ORT_DYLIB_PATH);
+    # a provider the library lacks is an error, never a silent CPU fallback.
+    execution_provider: cpu
+    device_id: 0
+    # Threads inside one operator; 0 lets ONNX Runtime choose.
+    intra_threads: 0
+text_encoder:
+  # CLIP text tower (models/export_clip_text.py); the built-in BPE vocabulary is used unless
+  # vocab_path is given.
+  model_path: models/clip_text_vit_b32.onnx
+  runtime:
+    execution_provider: cpu
+    device_id: 0
+    intra_threads: 0
+  max_batch: 64
+ground_truth:
+  # Resolution of the ground-truth feature image (an encoder works below camera resolution).
+  output_width: 160
+  output_height: 120
+  # Label of ids the simulator's names do not cover.
+  unknown_label: other
+# Labels of the /vln/vlmap/semantic colour layer (label i gets colour i).
+default_labels: [wall, floor, chair, table, sofa, bed, cabinet, counter, sink, toilet, plant,
+  tv monitor, door, window, shelf, box, trash can, refrigerator, oven, other]
+
+map:
+  # Cell edge, metres.
+  resolution_m: 0.05
+  # Edge of the square initial extent (fixes cell (0, 0); the map grows past it).
+  initial_size_m: 20.0
+  # Channels C; replaced by the encoder's (kept for encoder: none).
+  feature_dim: 512
+  # Depth kept between these, metres (D435 depth is poor far away).
+  min_depth_m: 0.1
+  max_depth_m: 3.5
+  # Metres per unit of 16UC1 depth (0.001: millimetres).
+  depth_u16_scale_m: 0.001
+  # Points up to this height are floor (free); between it and robot_height_m obstacles.
+  floor_margin_m: 0.05
+  robot_height_m: 0.65
+  # Points above this are dropped (ceiling, lamps).
+  ceiling_m: 2.0
+  # Obstacle points a cell needs to count as an obstacle.
+  min_obstacle_points: 3
+  # A frame with more zero / NaN / negative depth than this fraction is skipped.
+  max_invalid_depth_fraction: 0.95
+  # Camera pose on the base, used until /tf_static gives it (or always with extrinsics: config).
+  camera_mount:
+    height_m: 0.53
+    forward_m: 0.0
+    tilt_deg: -15.7
+  pose_buffer:
+    # A frame uses odometry at most this far from its stamp, seconds (interpolated between two).
+    tolerance_s: 0.1
+    # Odometry kept, seconds.
+    history_s: 30.0
+
+sync:
+  # Colour, depth and label images with stamps this close form one frame, seconds.
+  tolerance_s: 0.02
+  # An image without partner is dropped (counted) once the newest image is this much newer, s.
+  max_wait_s: 0.5
+  # A frame waits at most this long (stamp time) for odometry at or after its stamp, seconds.
+  pose_wait_s: 0.2
+  # Frames waiting for the encoder (the node keeps 1: the newest; vln map encodes every frame).
+  max_queued_jobs: 1
+
+# tf_static: the chain base_frame -> ... -> camera_frame from /tf_static (map.camera_mount until
+# it arrives); config: always map.camera_mount.
+extrinsics: tf_static
+base_frame: base_footprint
+camera_frame: camera_color_optical_frame
+# Frame of the published OccupancyGrid and semantic image.
+odom_frame: odom
+# Occupancy and semantic layers are published this often (and right after the first frame that
+# follows a /vln/action_done).
+publish_rate_hz: 1.0
+# The map file written by ~save and on shutdown (relative to the node's working directory); empty
+# turns saving off.
+save_path: vln_map.vlmap
+save_on_shutdown: true
+# A saved map to continue from; empty starts an empty map.
+load_path: ""
+
+topics:
+  color: /camera/color/image_raw
+  depth: /camera/aligned_depth_to_color/image_raw
+  camera_info: /camera/color/camera_info
+  odom: /odom
+  tf_static: /tf_static
+  # Empty: not subscribed.
+  action_done: /vln/action_done
+  label_image: /vln/sim/label_image
+  label_names: /vln/sim/label_names
+  occupancy: /vln/vlmap/occupancy
+  semantic: /vln/vlmap/semantic
+  query_service: /vln/vlmap/query
+  save_service: ~save

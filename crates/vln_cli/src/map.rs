@@ -1,0 +1,224 @@
+//! `vln map --bag FILE --out DIR`: builds the map offline from a recorded bag with the mapper
+//! node's own pipeline (`vln_nodes::mapper_node`), as fast as it can, every frame encoded; writes
+//! `map.vlmap` (FORMAT.md), `occupancy.png`, `semantic.png` (with an encoder) and `summary.json` to
+//! DIR and prints the summary on stdout.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use rosbag::{ChunkRecord, MessageRecord, RosBag};
+use rosrust::RosMsg;
+use serde_json::json;
+use vln_core::Occupancy;
+use vln_mapper::{SkipReason, VlMap};
+use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, tf2_msgs};
+use vln_nodes::mapper_node::{
+    encode_and_fuse, label_names_from_json, EncoderKind, Encoders, MapperCore, MapperNodeConfig,
+};
+
+/// Arguments of `vln map`.
+#[derive(Debug, clap::Args)]
+pub struct MapArgs {
+    /// The bag to read (plain, lz4 or bz2).
+    #[arg(long)]
+    pub bag: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Mapper config in the layout of config/vln_mapper.yaml (defaults when absent).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override the config's encoder: onnx, ground_truth or none.
+    #[arg(long)]
+    pub encoder: Option<String>,
+    /// Read poses from this topic instead of the config's odometry topic (for instance the
+    /// simulator's /vln/sim/ground_truth, to map in the world frame without drift).
+    #[arg(long)]
+    pub pose_topic: Option<String>,
+}
+
+/// Runs `vln map`.
+pub fn run(args: &MapArgs) -> Result<ExitCode> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_yaml::from_str::<MapperNodeConfig>(&text)
+                .with_context(|| format!("config {}", path.display()))?
+        }
+        None => MapperNodeConfig::default(),
+    };
+    if let Some(kind) = &args.encoder {
+        config.encoder = serde_json::from_value::<EncoderKind>(serde_json::Value::String(kind.clone()))
+            .with_context(|| format!("--encoder {kind}: expected onnx, ground_truth or none"))?;
+    }
+    if let Some(topic) = &args.pose_topic {
+        config.topics.odom = topic.clone();
+    }
+    config.map.validate().context("config map")?;
+    let summary = build(&config, &args.bag, &args.out)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Replays the bag through the pipeline and writes DIR; returns the summary.
+pub fn build(config: &MapperNodeConfig, bag_path: &Path, out: &Path) -> Result<serde_json::Value> {
+    let mut encoders = Encoders::load(config)?;
+    let queue = if encoders.wants_frames() { usize::MAX } else { 0 };
+    let mut core = MapperCore::new(config, encoders.feature_dim(), queue)?;
+    let bag = RosBag::new(bag_path).with_context(|| format!("opening the bag {}", bag_path.display()))?;
+    let t = &config.topics;
+    let mut topics: BTreeMap<u32, String> = BTreeMap::new();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let (mut geometry, mut features) = (Duration::ZERO, Duration::ZERO);
+    let start = Instant::now();
+    for record in bag.chunk_records() {
+        let ChunkRecord::Chunk(chunk) = record.context("reading a bag chunk")? else { continue };
+        for message in chunk.messages() {
+            match message.context("reading a bag record")? {
+                MessageRecord::Connection(c) => {
+                    topics.insert(c.id, c.topic.to_string());
+                }
+                MessageRecord::MessageData(m) => {
+                    let Some(topic) = topics.get(&m.conn_id) else { continue };
+                    *counts.entry(topic.clone()).or_insert(0) += 1;
+                    let began = Instant::now();
+                    let image = topic == &t.color || topic == &t.depth || topic == &t.label_image;
+                    feed(&mut core, &mut encoders, config, topic, m.data);
+                    if image {
+                        core.pipeline.process();
+                    }
+                    geometry += began.elapsed();
+                    let began = Instant::now();
+                    while let Some(job) = core.pipeline.take_job() {
+                        encode_and_fuse(&mut core.pipeline, &mut encoders, &job);
+                    }
+                    features += began.elapsed();
+                }
+            }
+        }
+    }
+    let began = Instant::now();
+    core.pipeline.flush();
+    geometry += began.elapsed();
+    let began = Instant::now();
+    while let Some(job) = core.pipeline.take_job() {
+        encode_and_fuse(&mut core.pipeline, &mut encoders, &job);
+    }
+    features += began.elapsed();
+    let wall = start.elapsed();
+
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let map = core.pipeline.map();
+    map.save(&out.join("map.vlmap")).context("saving the map")?;
+    write_occupancy_png(map, &out.join("occupancy.png"))?;
+    let k = config.default_labels.len();
+    let wrote_semantic = k > 0 && encoders.default_label_embeddings.len() == k * map.feature_dim();
+    if wrote_semantic {
+        let image = map.semantic(&encoders.default_label_embeddings, k)?;
+        let rgb: Vec<u8> = image.data.iter().flatten().copied().collect();
+        write_png(&out.join("semantic.png"), image.width, image.height, rgb, image::ColorType::Rgb8)?;
+    }
+    let stats = core.pipeline.stats();
+    let used = stats.frames_used.max(1) as f64;
+    let memory = map.memory();
+    let skipped: BTreeMap<&str, u64> =
+        stats.skipped.iter().map(|(r, n)| (SkipReason::as_str(*r), *n)).collect();
+    let summary = json!({
+        "bag": bag_path.display().to_string(),
+        "out": out.display().to_string(),
+        "encoder": config.encoder,
+        "feature_dim": map.feature_dim(),
+        "frames_used": stats.frames_used,
+        "frames_fused": stats.frames_fused,
+        "frames_skipped": stats.skipped_total(),
+        "skipped": skipped,
+        "messages": counts,
+        "ms_per_frame": wall.as_secs_f64() * 1e3 / used,
+        "geometry_ms_per_frame": geometry.as_secs_f64() * 1e3 / used,
+        "features_ms_per_frame": features.as_secs_f64() * 1e3 / stats.frames_fused.max(1) as f64,
+        "wall_s": wall.as_secs_f64(),
+        "cells_observed": map.observed_cells(),
+        "feature_cells": map.feature_cells(),
+        "feature_bytes": memory.feature_bytes,
+        "map_bytes": memory.total_bytes,
+        "files": if wrote_semantic { vec!["map.vlmap", "occupancy.png", "semantic.png"] } else { vec!["map.vlmap", "occupancy.png"] },
+    });
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)?)
+        .context("writing summary.json")?;
+    Ok(summary)
+}
+
+/// Decodes one bag message of a topic the mapper reads and hands it to the core.
+fn feed(core: &mut MapperCore, encoders: &mut Encoders, config: &MapperNodeConfig, topic: &str, data: &[u8]) {
+    let t = &config.topics;
+    let bad = |core: &mut MapperCore, reason: SkipReason, e: &dyn std::fmt::Display| {
+        core.pipeline.skip(reason, None, &format!("undecodable {topic} record: {e}"));
+    };
+    if topic == t.color {
+        match sensor_msgs::Image::decode(data) {
+            Ok(m) => core.on_color(&m),
+            Err(e) => bad(core, SkipReason::BadColorImage, &e),
+        }
+    } else if topic == t.depth {
+        match sensor_msgs::Image::decode(data) {
+            Ok(m) => core.on_depth(&m),
+            Err(e) => bad(core, SkipReason::BadDepthImage, &e),
+        }
+    } else if topic == t.camera_info {
+        match sensor_msgs::CameraInfo::decode(data) {
+            Ok(m) => core.on_camera_info(&m),
+            Err(e) => bad(core, SkipReason::BadCameraInfo, &e),
+        }
+    } else if topic == t.odom {
+        match nav_msgs::Odometry::decode(data) {
+            Ok(m) => core.on_odometry(&m),
+            Err(e) => bad(core, SkipReason::BadOdometry, &e),
+        }
+    } else if topic == t.tf_static {
+        if let Ok(m) = tf2_msgs::TFMessage::decode(data) {
+            core.on_tf_static(&m);
+        }
+    } else if config.encoder == EncoderKind::GroundTruth && topic == t.label_image {
+        match sensor_msgs::Image::decode(data) {
+            Ok(m) => core.on_label_image(&m),
+            Err(e) => bad(core, SkipReason::BadLabelImage, &e),
+        }
+    } else if config.encoder == EncoderKind::GroundTruth && topic == t.label_names {
+        let names = std_msgs::String::decode(data)
+            .map_err(anyhow::Error::from)
+            .and_then(|m| label_names_from_json(&m.data))
+            .and_then(|names| encoders.set_label_names(&names));
+        if let Err(e) = names {
+            tracing::warn!(error = %format!("{e:#}"), "label names refused");
+        }
+    }
+}
+
+/// The occupancy layer as a greyscale PNG, one pixel per cell, rows = map rows (top-down view,
+/// the robot's start heading to the right): free 255, obstacle 0, unknown 128.
+fn write_occupancy_png(map: &VlMap, path: &Path) -> Result<()> {
+    let grid = map.occupancy_grid();
+    let grey = grid
+        .data
+        .iter()
+        .map(|o| match o {
+            Occupancy::Free => 255u8,
+            Occupancy::Obstacle => 0,
+            Occupancy::Unknown => 128,
+        })
+        .collect();
+    write_png(path, grid.width, grid.height, grey, image::ColorType::L8)
+}
+
+fn write_png(path: &Path, width: u32, height: u32, data: Vec<u8>, colour: image::ColorType) -> Result<()> {
+    if width == 0 || height == 0 {
+        // An empty map still gets a (1x1 unknown) image, so DIR always has the same files.
+        return write_png(path, 1, 1, vec![128; colour.bytes_per_pixel() as usize], colour);
+    }
+    image::save_buffer(path, &data, width, height, colour)
+        .with_context(|| format!("writing {}", path.display()))
+}

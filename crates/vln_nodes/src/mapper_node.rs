@@ -1,0 +1,596 @@
+//! The glue of the `vln_mapper` node, shared with `vln map --bag`: the node's config
+//! (`config/vln_mapper.yaml`), ROS messages into the pure [`FramePipeline`] (decoding failures
+//! become skip reasons), the camera extrinsics from /tf_static, the configured visual encoder, and
+//! the map out as messages (nav_msgs/OccupancyGrid, the semantic colour image, QueryMap answers).
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+use tracing::{info, warn};
+use vln_core::{Cell, Occupancy, OccupancyGrid, Stamp};
+use vln_mapper::{
+    ColorInput, DepthBuffer, DepthInput, EncodeJob, FeatureImage, FramePipeline, LabelInput, MapperConfig,
+    SemanticImage, SkipReason, SyncConfig, VlMap,
+};
+use vln_models::{
+    CameraFrame, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, LsegEncoderConfig, OnnxTextEncoder,
+    OnnxVisualEncoder, TextEncoder, TextEncoderConfig, VisualEncoder,
+};
+use vln_msgs::{nav_msgs, sensor_msgs, tf2_msgs, vln_msgs as vm};
+use vln_ros::convert::{intrinsics_from_camera_info, pose_from_odometry, stamp_from_time};
+use vln_ros::images::{self, DepthValues};
+
+/// Which visual encoder fills the map's features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderKind {
+    /// The LSeg-style ONNX encoder (`visual_encoder`), with the CLIP text encoder for labels.
+    Onnx,
+    /// Simulator only: the label image's object ids turned into their labels' text embeddings.
+    GroundTruth,
+    /// Geometry and occupancy only.
+    None,
+}
+
+/// Where the camera's pose on the base comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExtrinsicsSource {
+    /// The /tf_static chain `base_frame` -> ... -> `camera_frame`; the config's `map.camera_mount`
+    /// until it has arrived.
+    TfStatic,
+    /// Always `map.camera_mount`.
+    Config,
+}
+
+/// Topic and service names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapperTopics {
+    /// Colour images (rgb8 or bgr8).
+    pub color: String,
+    /// Depth aligned to colour (16UC1 mm or 32FC1 m).
+    pub depth: String,
+    /// The colour camera's CameraInfo.
+    pub camera_info: String,
+    /// Odometry (nav_msgs/Odometry, frame odom).
+    pub odom: String,
+    /// Static transforms (camera extrinsics).
+    pub tf_static: String,
+    /// The bridge's "motion finished" (vln_msgs/DiscreteAction); empty: not subscribed.
+    pub action_done: String,
+    /// The simulator's object-id image (mono16), for `encoder: ground_truth`.
+    pub label_image: String,
+    /// The simulator's label names (std_msgs/String, JSON array by id), for `encoder: ground_truth`.
+    pub label_names: String,
+    /// Occupancy out (nav_msgs/OccupancyGrid).
+    pub occupancy: String,
+    /// Semantic colour image out (sensor_msgs/Image rgb8, one pixel per cell, rows = map rows).
+    pub semantic: String,
+    /// The query service (vln_msgs/QueryMap).
+    pub query_service: String,
+    /// The save service (std_srvs/Trigger).
+    pub save_service: String,
+}
+
+impl Default for MapperTopics {
+    fn default() -> Self {
+        Self {
+            color: "/camera/color/image_raw".into(),
+            depth: "/camera/aligned_depth_to_color/image_raw".into(),
+            camera_info: "/camera/color/camera_info".into(),
+            odom: "/odom".into(),
+            tf_static: "/tf_static".into(),
+            action_done: "/vln/action_done".into(),
+            label_image: "/vln/sim/label_image".into(),
+            label_names: "/vln/sim/label_names".into(),
+            occupancy: "/vln/vlmap/occupancy".into(),
+            semantic: "/vln/vlmap/semantic".into(),
+            query_service: "/vln/vlmap/query".into(),
+            save_service: "~save".into(),
+        }
+    }
+}
+
+/// Every parameter of the `vln_mapper` node (and of `vln map`, which reads the same file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapperNodeConfig {
+    /// The map core (resolution, depth range, heights, camera mount, pose matching).
+    pub map: MapperConfig,
+    /// Frame assembly.
+    pub sync: SyncConfig,
+    /// Which visual encoder; `map.feature_dim` is taken from it.
+    pub encoder: EncoderKind,
+    /// The ONNX visual encoder (`encoder: onnx`).
+    pub visual_encoder: LsegEncoderConfig,
+    /// The ONNX text encoder (labels of the semantic layer; ground-truth label embeddings).
+    pub text_encoder: TextEncoderConfig,
+    /// The ground-truth semantics encoder (`encoder: ground_truth`).
+    pub ground_truth: GroundTruthSemanticsConfig,
+    /// Labels of the semantic colour layer (index i gets `label_colour(i)`).
+    pub default_labels: Vec<String>,
+    /// Where the camera extrinsics come from.
+    pub extrinsics: ExtrinsicsSource,
+    /// The base frame of the extrinsics chain.
+    pub base_frame: String,
+    /// The camera optical frame of the extrinsics chain.
+    pub camera_frame: String,
+    /// Frame of the published OccupancyGrid and semantic image.
+    pub odom_frame: String,
+    /// Occupancy and semantic layers published this often, Hz.
+    pub publish_rate_hz: f64,
+    /// Where the map is saved (`~save`, shutdown); empty: never saved.
+    pub save_path: String,
+    /// Save on shutdown.
+    pub save_on_shutdown: bool,
+    /// A saved map to continue from; empty: start empty.
+    pub load_path: String,
+    /// Topic and service names.
+    pub topics: MapperTopics,
+}
+
+impl Default for MapperNodeConfig {
+    fn default() -> Self {
+        Self {
+            map: MapperConfig::default(),
+            sync: SyncConfig::default(),
+            encoder: EncoderKind::Onnx,
+            visual_encoder: LsegEncoderConfig::default(),
+            text_encoder: TextEncoderConfig::default(),
+            ground_truth: GroundTruthSemanticsConfig::default(),
+            default_labels: [
+                "wall",
+                "floor",
+                "chair",
+                "table",
+                "sofa",
+                "bed",
+                "cabinet",
+                "counter",
+                "sink",
+                "toilet",
+                "plant",
+                "tv monitor",
+                "door",
+                "window",
+                "shelf",
+                "box",
+                "trash can",
+                "refrigerator",
+                "oven",
+                "other",
+            ]
+            .map(String::from)
+            .to_vec(),
+            extrinsics: ExtrinsicsSource::TfStatic,
+            base_frame: "base_footprint".into(),
+            camera_frame: "camera_color_optical_frame".into(),
+            odom_frame: "odom".into(),
+            publish_rate_hz: 1.0,
+            save_path: "vln_map.vlmap".into(),
+            save_on_shutdown: true,
+            load_path: String::new(),
+            topics: MapperTopics::default(),
+        }
+    }
+}
+
+/// Static transforms by child frame: the parent and `parent_from_child`.
+#[derive(Debug, Clone, Default)]
+pub struct TfTree {
+    parent_of: HashMap<String, (String, Isometry3<f64>)>,
+}
+
+fn frame_name(name: &str) -> String {
+    name.trim_start_matches('/').to_string()
+}
+
+impl TfTree {
+    /// Adds the transforms of a TFMessage (later ones replace earlier ones of the same child).
+    pub fn insert(&mut self, msg: &tf2_msgs::TFMessage) {
+        for t in &msg.transforms {
+            let tr = &t.transform.translation;
+            let r = &t.transform.rotation;
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(r.w, r.x, r.y, r.z));
+            let iso = Isometry3::from_parts(Translation3::new(tr.x, tr.y, tr.z), q);
+            self.parent_of.insert(frame_name(&t.child_frame_id), (frame_name(&t.header.frame_id), iso));
+        }
+    }
+
+    /// `base_from_child` through the chain of parents, `None` while a link is missing.
+    pub fn chain(&self, base: &str, child: &str) -> Option<Isometry3<f64>> {
+        let (base, mut cur) = (frame_name(base), frame_name(child));
+        let mut acc = Isometry3::identity();
+        for _ in 0..64 {
+            if cur == base {
+                return Some(acc);
+            }
+            let (parent, parent_from_cur) = self.parent_of.get(&cur)?;
+            acc = parent_from_cur * acc;
+            cur = parent.clone();
+        }
+        None
+    }
+}
+
+/// Messages into the pipeline: decoding, conversions, extrinsics. Used by the node's callbacks and
+/// by `vln map`'s bag loop.
+pub struct MapperCore {
+    /// The pipeline and its map.
+    pub pipeline: FramePipeline,
+    tf: TfTree,
+    extrinsics: ExtrinsicsSource,
+    base_frame: String,
+    camera_frame: String,
+    have_tf: bool,
+}
+
+impl MapperCore {
+    /// A core over an empty map (or the map at `config.load_path`) with `feature_dim` channels.
+    pub fn new(config: &MapperNodeConfig, feature_dim: usize, max_queued_jobs: usize) -> Result<Self> {
+        let want_labels = config.encoder == EncoderKind::GroundTruth;
+        let sync = SyncConfig { max_queued_jobs, ..config.sync.clone() };
+        let pipeline = if config.load_path.is_empty() {
+            let map_config = MapperConfig { feature_dim, ..config.map.clone() };
+            FramePipeline::new(map_config, sync, want_labels).context("building the map")?
+        } else {
+            let map = VlMap::load(std::path::Path::new(&config.load_path))
+                .with_context(|| format!("loading the map {}", config.load_path))?;
+            if map.feature_dim() != feature_dim {
+                bail!(
+                    "the map {} has C = {}, the encoder {feature_dim}",
+                    config.load_path,
+                    map.feature_dim()
+                );
+            }
+            FramePipeline::resume(map, sync, want_labels)?
+        };
+        Ok(Self {
+            pipeline,
+            tf: TfTree::default(),
+            extrinsics: config.extrinsics,
+            base_frame: config.base_frame.clone(),
+            camera_frame: config.camera_frame.clone(),
+            have_tf: false,
+        })
+    }
+
+    /// A colour image.
+    pub fn on_color(&mut self, msg: &sensor_msgs::Image) {
+        let stamp = stamp_from_time(msg.header.stamp);
+        match images::decode_rgb(msg) {
+            Ok(b) => {
+                self.pipeline.push_color(ColorInput { stamp, width: b.width, height: b.height, rgb: b.rgb })
+            }
+            Err(e) => self.pipeline.skip(SkipReason::BadColorImage, Some(stamp), &e.to_string()),
+        }
+    }
+
+    /// A depth image.
+    pub fn on_depth(&mut self, msg: &sensor_msgs::Image) {
+        let stamp = stamp_from_time(msg.header.stamp);
+        match images::decode_depth(msg) {
+            Ok(b) => {
+                let depth = match b.values {
+                    DepthValues::Millimetres(v) => DepthBuffer::U16(v),
+                    DepthValues::Metres(v) => DepthBuffer::F32M(v),
+                };
+                self.pipeline.push_depth(DepthInput { stamp, width: b.width, height: b.height, depth });
+            }
+            Err(e) => self.pipeline.skip(SkipReason::BadDepthImage, Some(stamp), &e.to_string()),
+        }
+    }
+
+    /// A ground-truth label image.
+    pub fn on_label_image(&mut self, msg: &sensor_msgs::Image) {
+        let stamp = stamp_from_time(msg.header.stamp);
+        match images::decode_mono16(msg) {
+            Ok(ids) => self.pipeline.push_labels(LabelInput {
+                stamp,
+                width: msg.width,
+                height: msg.height,
+                ids: ids.into_iter().map(u32::from).collect(),
+            }),
+            Err(e) => self.pipeline.skip(SkipReason::BadLabelImage, Some(stamp), &e.to_string()),
+        }
+    }
+
+    /// A CameraInfo.
+    pub fn on_camera_info(&mut self, msg: &sensor_msgs::CameraInfo) {
+        match intrinsics_from_camera_info(msg) {
+            Ok(k) => self.pipeline.set_intrinsics(k),
+            Err(e) => self.pipeline.skip(SkipReason::BadCameraInfo, None, &e.to_string()),
+        }
+    }
+
+    /// An odometry message.
+    pub fn on_odometry(&mut self, msg: &nav_msgs::Odometry) {
+        match pose_from_odometry(msg) {
+            Ok((stamp, pose)) => self.pipeline.push_odometry(stamp, pose),
+            Err(e) => self.pipeline.skip(SkipReason::BadOdometry, None, &e.to_string()),
+        }
+    }
+
+    /// Static transforms: sets the extrinsics once the chain to the camera is complete.
+    pub fn on_tf_static(&mut self, msg: &tf2_msgs::TFMessage) {
+        if self.extrinsics != ExtrinsicsSource::TfStatic {
+            return;
+        }
+        self.tf.insert(msg);
+        if let Some(iso) = self.tf.chain(&self.base_frame, &self.camera_frame) {
+            if !self.have_tf {
+                let t = iso.translation.vector;
+                info!(x_m = t.x, y_m = t.y, z_m = t.z, base = %self.base_frame, camera = %self.camera_frame,
+                      "camera extrinsics from /tf_static");
+            }
+            self.have_tf = true;
+            self.pipeline.set_base_from_camera(iso);
+        }
+    }
+}
+
+/// The label names of `/vln/sim/label_names` (a JSON array indexed by id) as an id table.
+pub fn label_names_from_json(text: &str) -> Result<BTreeMap<u32, String>> {
+    let names: Vec<String> =
+        serde_json::from_str(text).context("label names must be a JSON array of strings")?;
+    Ok(names.into_iter().enumerate().filter(|(_, n)| !n.is_empty()).map(|(i, n)| (i as u32, n)).collect())
+}
+
+/// The configured encoder and the text encoder behind the labels.
+pub struct Encoders {
+    /// The text encoder (absent for `encoder: none`).
+    pub text: Option<OnnxTextEncoder>,
+    /// The visual encoder; for ground truth it exists once the label names are known.
+    pub visual: Option<Box<dyn VisualEncoder>>,
+    /// Embeddings of `default_labels`, K x C row-major.
+    pub default_label_embeddings: Vec<f32>,
+    kind: EncoderKind,
+    ground_truth: GroundTruthSemanticsConfig,
+    dim: usize,
+}
+
+impl Encoders {
+    /// Loads what the config asks for (clear errors when a model is missing).
+    pub fn load(config: &MapperNodeConfig) -> Result<Self> {
+        let mut text = match config.encoder {
+            EncoderKind::None => None,
+            _ => Some(OnnxTextEncoder::load(&config.text_encoder).context("loading the text encoder")?),
+        };
+        let visual: Option<Box<dyn VisualEncoder>> = match config.encoder {
+            EncoderKind::Onnx => Some(Box::new(
+                OnnxVisualEncoder::load(&config.visual_encoder).context("loading the visual encoder")?,
+            )),
+            _ => None,
+        };
+        let dim = match (&visual, &text) {
+            (Some(v), Some(t)) if v.feature_dim() != t.dim() => {
+                bail!("visual encoder C = {} but text encoder C = {}", v.feature_dim(), t.dim())
+            }
+            (_, Some(t)) => t.dim(),
+            _ => config.map.feature_dim,
+        };
+        let mut default_label_embeddings = Vec::new();
+        if let Some(t) = text.as_mut() {
+            if !config.default_labels.is_empty() {
+                let labels: Vec<&str> = config.default_labels.iter().map(String::as_str).collect();
+                let e = t.encode(&labels).context("embedding the default labels")?;
+                for i in 0..e.len() {
+                    default_label_embeddings.extend_from_slice(e.row(i).unwrap_or(&[]));
+                }
+            }
+        }
+        Ok(Self {
+            text,
+            visual,
+            default_label_embeddings,
+            kind: config.encoder,
+            ground_truth: config.ground_truth.clone(),
+            dim,
+        })
+    }
+
+    /// Channels C of the features.
+    pub fn feature_dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Whether frames should be handed to the encoder at all.
+    pub fn wants_frames(&self) -> bool {
+        self.kind != EncoderKind::None
+    }
+
+    /// Builds the ground-truth encoder from the simulator's label names.
+    pub fn set_label_names(&mut self, names: &BTreeMap<u32, String>) -> Result<()> {
+        if self.kind != EncoderKind::GroundTruth {
+            return Ok(());
+        }
+        let Some(text) = self.text.as_mut() else { return Ok(()) };
+        let gt = GroundTruthSemanticEncoder::new(self.ground_truth.clone(), names, text)
+            .context("building the ground-truth semantics encoder")?;
+        info!(labels = names.len(), "ground-truth semantics encoder ready");
+        self.visual = Some(Box::new(gt));
+        Ok(())
+    }
+
+    /// Encodes a job's frame.
+    pub fn encode(&mut self, job: &EncodeJob) -> Result<vln_models::FeatureImage> {
+        let Some(visual) = self.visual.as_mut() else {
+            bail!("the ground-truth encoder has no label names yet ({} not received)", "label_names");
+        };
+        let frame = CameraFrame {
+            width: job.color.width,
+            height: job.color.height,
+            rgb: &job.color.rgb,
+            object_ids: job.object_ids.as_deref(),
+        };
+        Ok(visual.encode(&frame)?)
+    }
+}
+
+/// Runs the encoder on a job and fuses the result (or counts the failure).
+pub fn encode_and_fuse(pipeline: &mut FramePipeline, encoders: &mut Encoders, job: &EncodeJob) {
+    match encoders.encode(job) {
+        Ok(f) => {
+            let view = FeatureImage { channels: f.c, height: f.h, width: f.w, data: &f.data };
+            pipeline.fuse(job, &view);
+        }
+        Err(e) => pipeline.encoder_failed(job, &format!("{e:#}")),
+    }
+}
+
+/// The occupancy layer as a nav_msgs/OccupancyGrid in the odometry frame: the map window with its
+/// rows flipped (ROS grids grow along +y = left, map rows grow down = right), origin at the
+/// window's bottom-left corner in odom metres; 0 free, 100 obstacle, -1 unknown.
+pub fn occupancy_msg(grid: &OccupancyGrid, frame_id: &str, stamp: Stamp) -> nav_msgs::OccupancyGrid {
+    let res = grid.frame.resolution_m;
+    let o = grid.frame.origin_cell();
+    let (w, h) = (grid.width as usize, grid.height as usize);
+    let bottom_row = grid.origin.row + grid.height as i32 - 1;
+    let mut data = vec![-1i8; w * h];
+    for j in 0..h {
+        let row = bottom_row - j as i32;
+        for i in 0..w {
+            let cell = Cell { col: grid.origin.col + i as i32, row };
+            data[j * w + i] = match grid.get(cell) {
+                Some(Occupancy::Free) => 0,
+                Some(Occupancy::Obstacle) => 100,
+                _ => -1,
+            };
+        }
+    }
+    let header = images::header(stamp, frame_id);
+    let origin = vln_msgs::geometry_msgs::Pose {
+        position: vln_msgs::geometry_msgs::Point {
+            x: (f64::from(grid.origin.col - o.col) - 0.5) * res,
+            y: (f64::from(o.row - bottom_row) - 0.5) * res,
+            z: 0.0,
+        },
+        orientation: vln_msgs::geometry_msgs::Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
+    };
+    nav_msgs::OccupancyGrid {
+        info: nav_msgs::MapMetaData {
+            map_load_time: header.stamp,
+            resolution: res as f32,
+            width: grid.width,
+            height: grid.height,
+            origin,
+        },
+        header,
+        data,
+    }
+}
+
+/// The semantic layer as an rgb8 image (row 0 = the window's top map row, as seen from above with
+/// the robot's start heading to the right).
+pub fn semantic_msg(image: &SemanticImage, frame_id: &str, stamp: Stamp) -> Result<sensor_msgs::Image> {
+    let rgb: Vec<u8> = image.data.iter().flatten().copied().collect();
+    Ok(images::encode_rgb8(images::header(stamp, frame_id), image.width, image.height, &rgb)?)
+}
+
+/// Answers a QueryMap request from the map.
+pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
+    let frame = map.frame();
+    let mut res = vm::QueryMapRes {
+        feature_dim: map.feature_dim() as u32,
+        resolution_m: frame.resolution_m,
+        frame_width_cells: frame.width_cells,
+        frame_height_cells: frame.height_cells,
+        ..Default::default()
+    };
+    match map.query(&req.text_embeddings, req.num_labels as usize) {
+        Ok(grid) => {
+            res.success = true;
+            res.origin_col = grid.origin.col;
+            res.origin_row = grid.origin.row;
+            res.width = grid.width;
+            res.height = grid.height;
+            res.best_label = grid.data.iter().map(|l| l.map_or(-1, |l| l.label as i16)).collect();
+            res.score = grid.data.iter().map(|l| l.map_or(0.0, |l| l.score)).collect();
+        }
+        Err(e) => {
+            warn!(error = %e, "map query refused");
+            res.message = e.to_string();
+        }
+    }
+    res
+}
+
+/// The saved-map path of the config, `None` when saving is off.
+pub fn save_path(config: &MapperNodeConfig) -> Option<PathBuf> {
+    (!config.save_path.is_empty()).then(|| PathBuf::from(&config.save_path))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use vln_core::MapFrame;
+    use vln_msgs::geometry_msgs;
+
+    #[test]
+    fn tf_chain_composes_parents() {
+        let t = |parent: &str, child: &str, x: f64, q: [f64; 4]| geometry_msgs::TransformStamped {
+            header: vln_msgs::std_msgs::Header { frame_id: parent.into(), ..Default::default() },
+            child_frame_id: child.into(),
+            transform: geometry_msgs::Transform {
+                translation: geometry_msgs::Vector3 { x, y: 0.0, z: 0.5 },
+                rotation: geometry_msgs::Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] },
+            },
+        };
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        let mut tree = TfTree::default();
+        tree.insert(&tf2_msgs::TFMessage {
+            transforms: vec![t("camera_link", "/optical", 0.1, [0.0, 0.0, s, s])],
+        });
+        assert!(tree.chain("base_footprint", "optical").is_none());
+        tree.insert(&tf2_msgs::TFMessage {
+            transforms: vec![t("base_footprint", "camera_link", 1.0, [0.0, 0.0, 0.0, 1.0])],
+        });
+        let iso = tree.chain("base_footprint", "optical").unwrap();
+        let p = iso * nalgebra::Point3::new(1.0, 0.0, 0.0);
+        // optical x (rotated 90 deg about z) is +y of camera_link; translations add up.
+        assert!((p.x - 1.1).abs() < 1e-9 && (p.y - 1.0).abs() < 1e-9 && (p.z - 1.0).abs() < 1e-9, "{p:?}");
+    }
+
+    #[test]
+    fn occupancy_message_puts_cells_at_their_odom_position() {
+        let frame = MapFrame::new(0.05, 20.0, 20.0).unwrap();
+        let o = frame.origin_cell();
+        let mut grid =
+            OccupancyGrid::filled(frame, Cell { col: o.col - 2, row: o.row - 3 }, 10, 8, Occupancy::Free);
+        // The cell 1 m ahead and 0.1 m to the left of the start (left = up = smaller row).
+        let cell = frame.cell_of([0.2, 0.1]);
+        *grid.get_mut(cell).unwrap() = Occupancy::Obstacle;
+        let msg = occupancy_msg(&grid, "odom", Stamp::default());
+        let idx = msg.data.iter().position(|&v| v == 100).unwrap();
+        let (i, j) = (idx % 10, idx / 10);
+        let res = f64::from(msg.info.resolution);
+        let x = msg.info.origin.position.x + (i as f64 + 0.5) * res;
+        let y = msg.info.origin.position.y + (j as f64 + 0.5) * res;
+        let centre = frame.cell_centre_in_odom(cell);
+        assert!((x - centre[0]).abs() < 1e-6 && (y - centre[1]).abs() < 1e-6, "({x}, {y}) vs {centre:?}");
+        assert_eq!(msg.data.iter().filter(|&&v| v == 0).count(), 79);
+    }
+
+    #[test]
+    fn config_file_holds_exactly_the_defaults() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/vln_mapper.yaml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let config: MapperNodeConfig = serde_yaml::from_str(&text).unwrap();
+        assert_eq!(config, MapperNodeConfig::default());
+        assert!(serde_yaml::from_str::<MapperNodeConfig>("encoder: lseg\n").is_err());
+        assert!(serde_yaml::from_str::<MapperNodeConfig>("publish_hz: 2\n").is_err());
+    }
+
+    #[test]
+    fn label_names_skip_empty_entries() {
+        let names = label_names_from_json(r#"["", "floor", "wall", "green chair"]"#).unwrap();
+        assert_eq!(names.len(), 3);
+        assert_eq!(names[&3], "green chair");
+        assert!(label_names_from_json("{}").is_err());
+    }
+}
