@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod instruct;
+mod map;
 mod parse;
 
 #[derive(Debug, Parser)]
@@ -22,6 +23,8 @@ enum Command {
     Parse(parse::ParseArgs),
     /// Give a running vln-ros graph an instruction and follow the episode until it ends.
     Instruct(instruct::InstructArgs),
+    /// Build the map offline from a bag; prints a JSON summary.
+    Map(map::MapArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +34,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Parse(args) => parse::run(args),
         Command::Instruct(args) => instruct::run(args),
+        Command::Map(args) => map::run(args),
     };
     match result {
         Ok(code) => code,
