@@ -1,0 +1,63 @@
+# Local controller (vln_controller node): point goal -> one discrete action per completed step.
+# Every field is optional; these are the defaults. Unknown fields are errors.
+
+# Goals in this frame are used as given; others are placed from rho / phi and the current pose.
+odom_frame: odom
+# How often the node checks whether it can decide, Hz.
+poll_rate_hz: 50.0
+# After each action, wait for a frame stamped after its completion (the occupancy grid for the
+# planner, the depth image for the policy) before deciding again...
+wait_for_newer_frame: true
+# ...but decide on the newest one after this long, seconds (logged).
+frame_wait_timeout_s: 3.0
+# Stop (with the reason) when the bridge has not reported an action within this, seconds.
+action_done_timeout_s: 30.0
+# A goal that moves farther than this is a new goal (step count and policy state reset), metres.
+new_goal_distance_m: 0.5
+# Heading-only goals (turns, face) are reached within this, degrees (>= steps.turn_deg / 2).
+heading_tolerance_deg: 8.0
+
+controller:
+  # The step sizes of the whole chain: the bridge executes what the action message asks.
+  steps:
+    forward_m: 0.25
+    turn_deg: 15.0
+  # Stop with "step limit" after this many moving actions for one goal (the paper's timeout).
+  max_steps: 500
+  # Stop with "goal reached" within this distance, metres.
+  goal_radius_m: 0.2
+  planner:
+    robot_radius_m: 0.18
+    inflation_margin_m: 0.06
+    clearance_radius_m: 0.5
+    clearance_cost: 3.0
+    allow_unknown: true
+    unknown_cost: 3.0
+    lookahead_m: 0.5
+    heading_tolerance_deg: 10.0
+    # Never drive forward with an obstacle cell this close ahead of the footprint, metres.
+    forward_clearance_m: 0.25
+    goal_snap_radius_m: 1.0
+    border_m: 1.0
+    max_plan_cells: 4000000
+
+# The DD-PPO policy decides instead of the map planner when this section is present
+# (models/export_ddppo.py makes the file; turn_angle_deg / forward_step_m come from
+# controller.steps):
+# policy:
+#   model_path: models/ddppo_gibson_resnet50.onnx
+#   runtime: {execution_provider: cpu, device_id: 0, intra_threads: 0}
+#   action_selection: argmax      # or sample
+#   seed: 0
+#   min_depth_m: 0.0
+#   max_depth_m: 10.0
+
+topics:
+  goal: /vln/goal
+  depth: /camera/aligned_depth_to_color/image_raw
+  occupancy: /vln/vlmap/occupancy
+  odom: /odom
+  action_done: /vln/action_done
+  action: /vln/action
+  # std_msgs/String, latched: the last decision's reason.
+  status: ~status

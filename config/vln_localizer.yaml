@@ -1,0 +1,64 @@
+# Language localizer (vln_localizer node): plan in, one grounded point goal per step out.
+# Every field is optional; these are the defaults. Unknown fields are errors.
+
+# Goals, markers and where-is answers are given in this frame.
+odom_frame: odom
+# Executor updates per second (each /vln/action_done also updates).
+update_rate_hz: 2.0
+# A map query that has not answered within this fails, seconds.
+query_timeout_s: 5.0
+# Consecutive failed map queries before the plan fails with the reason in /vln/status.
+max_query_failures: 5
+# Longest plan accepted, steps.
+max_plan_steps: 32
+
+# CLIP text encoder; its embedding size must equal the mapper's feature size. The BPE
+# vocabulary compiled into vln_models is used unless vocab_path is given.
+text_encoder:
+  model_path: models/clip_text_vit_b32.onnx
+  runtime: {execution_provider: cpu, device_id: 0, intra_threads: 0}
+  max_batch: 64
+
+localizer:
+  labels:
+    # Labels that compete with the landmark for every cell (Matterport's 40 categories).
+    default_labels: ["wall","floor","chair","door","table","picture","cabinet","cushion","window","sofa","bed","curtain","chest of drawers","plant","sink","stairs","ceiling","toilet","stool","towel","mirror","tv monitor","shower","column","bathtub","counter","fireplace","lighting","beam","railing","shelving","blinds","gym equipment","seating","board panel","furniture","appliances","clothes","objects","misc"]
+    other_label: other
+  clustering:
+    eps_m: 0.12
+    min_points: 4
+    min_cluster_cells: 20
+    min_score: -1.0
+  choice:
+    # The nearest cluster inside this cone in front of the robot wins; else the nearest overall.
+    front_cone_half_angle_deg: 45.0
+    track_radius_m: 1.0
+  goals:
+    move_to_standoff_m: 0.35
+    side_clearance_m: 0.5
+    front_distance_m: 0.75
+    back_distance_m: 0.5
+    obstacle_clearance_m: 0.2
+    free_search_radius_m: 2.0
+    snap_unknown: false
+  executor:
+    position_tolerance_m: 0.25
+    heading_tolerance_deg: 10.0
+    max_updates_per_step: 300
+    step_timeout_s: 300.0
+    # A landmark not on the map: turn by this per look (positive = left), fail after the looks.
+    search_turn_deg: 30.0
+    search_max_turns: 12
+
+topics:
+  plan: /vln/plan
+  odom: /odom
+  occupancy: /vln/vlmap/occupancy
+  action_done: /vln/action_done
+  goal: /vln/goal
+  # vln_msgs/EpisodeStatus, latched.
+  status: /vln/status
+  markers: /vln/markers
+  query_service: /vln/vlmap/query
+  # vln_msgs/WhereIs: "where is X?" at any time.
+  where_is_service: ~where_is
