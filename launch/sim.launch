@@ -15,7 +15,12 @@
   <arg name="sim_config" default="$(find vln)/config/vln_sim.yaml"/>
   <arg name="rviz" default="false"/>
   <arg name="mapper_host" default=""/>
-  <arg name="mapper_config" default="$(find vln)/config/vln_mapper_sim.yaml"/>
+  <!-- Ground-truth semantics and the generated bag-of-words text encoder by default (no real
+       model weights needed); encoder:=onnx with visual_encoder:= / text_encoder:= for real ones. -->
+  <arg name="encoder" default="ground_truth"/>
+  <arg name="visual_encoder" default="$(find vln)/../../models/generated/visual_encoder.onnx"/>
+  <arg name="text_encoder" default="$(find vln)/../../models/generated/text_encoder.onnx"/>
+  <arg name="policy" default=""/>
 
   <param name="/use_sim_time" value="true"/>
 
@@ -31,7 +36,10 @@
 
   <include file="$(find vln)/launch/vln_nodes.launch">
     <arg name="mapper_host" value="$(arg mapper_host)"/>
-    <arg name="mapper_config" value="$(arg mapper_config)"/>
+    <arg name="encoder" value="$(arg encoder)"/>
+    <arg name="visual_encoder" value="$(arg visual_encoder)"/>
+    <arg name="text_encoder" value="$(arg text_encoder)"/>
+    <arg name="policy" value="$(arg policy)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find vln)/config/vln.rviz"/>

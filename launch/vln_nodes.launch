@@ -1,45 +1,51 @@
-<!-- The robot-independent vln-ros nodes: parser, mapper, localizer, controller and driver bridge.
-     Included by sim.launch (simulated LoCoBot) and locobot.launch (the real robot). Each node loads
-     config/<node>.yaml into its private namespace; pass another file with <node>_config:=PATH.
+<!-- The robot-independent vln-ros nodes: parser, mapper, and (navigation.launch) localizer,
+     controller and driver bridge. Included by sim.launch (simulated LoCoBot) and locobot.launch
+     (the real robot). Each node loads config/<node>.yaml into its private namespace; pass another
+     file with <node>_config:=PATH. Model paths are made absolute here because roslaunch starts
+     nodes in ROS_HOME.
 
      Scaling out: the mapper (with its visual encoder) is the heavy node. Set mapper_host:=HOST to
-     run it on a GPU workstation; that machine needs this repository built and an env loader script
-     (default: scripts/env_loader.sh of the same checkout path on that host), and the robot's
-     ROS_MASTER_URI/ROS_HOSTNAME must be reachable from it. Everything else stays on the robot. -->
+     run it on a GPU workstation; that machine needs this repository built at the same path (or
+     mapper_env_loader:=its scripts/env_loader.sh) and must reach the robot's ROS master
+     (ROS_MASTER_URI, and ROS_HOSTNAME/ROS_IP set to addresses both machines resolve). -->
 <launch>
   <arg name="parser_config" default="$(find vln)/config/vln_parser.yaml"/>
   <arg name="mapper_config" default="$(find vln)/config/vln_mapper.yaml"/>
   <arg name="localizer_config" default="$(find vln)/config/vln_localizer.yaml"/>
   <arg name="controller_config" default="$(find vln)/config/vln_controller.yaml"/>
   <arg name="bridge_config" default="$(find vln)/config/vln_bridge.yaml"/>
+  <!-- The mapper's encoder: onnx (LSeg-style visual encoder) or ground_truth (simulator only). -->
+  <arg name="encoder" default="onnx"/>
+  <arg name="visual_encoder" default="$(find vln)/../../models/lseg_vit_l16_480.onnx"/>
+  <!-- The CLIP text tower shared by mapper and localizer (sizes must match the visual encoder). -->
+  <arg name="text_encoder" default="$(find vln)/../../models/clip_text_vit_b32.onnx"/>
+  <!-- Empty: the map planner decides. A path: the DD-PPO policy (models/export_ddppo.py). -->
+  <arg name="policy" default=""/>
   <!-- Where the mapper runs: empty = this machine. -->
   <arg name="mapper_host" default=""/>
   <arg name="mapper_env_loader" default="$(find vln)/../../scripts/env_loader.sh"/>
   <arg name="mapper_user" default="$(optenv USER root)"/>
 
-  <machine if="$(eval arg('mapper_host') != '')" name="mapper_host" address="$(arg mapper_host)"
+  <machine if="$(eval mapper_host != '')" name="mapper_host" address="$(arg mapper_host)"
            env-loader="$(arg mapper_env_loader)" user="$(arg mapper_user)" default="never"/>
 
   <node pkg="vln" type="vln_parser" name="vln_parser" output="screen" required="true">
     <rosparam file="$(arg parser_config)" command="load"/>
   </node>
 
-  <node if="$(eval arg('mapper_host') == '')" pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" required="true">
+  <node pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" required="true"
+        machine="$(eval 'mapper_host' if mapper_host != '' else '')">
     <rosparam file="$(arg mapper_config)" command="load"/>
-  </node>
-  <node unless="$(eval arg('mapper_host') == '')" machine="mapper_host" pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" required="true">
-    <rosparam file="$(arg mapper_config)" command="load"/>
-  </node>
-
-  <node pkg="vln" type="vln_localizer" name="vln_localizer" output="screen" required="true">
-    <rosparam file="$(arg localizer_config)" command="load"/>
+    <param name="encoder" value="$(arg encoder)"/>
+    <param name="visual_encoder/model_path" value="$(arg visual_encoder)"/>
+    <param name="text_encoder/model_path" value="$(arg text_encoder)"/>
   </node>
 
-  <node pkg="vln" type="vln_controller" name="vln_controller" output="screen" required="true">
-    <rosparam file="$(arg controller_config)" command="load"/>
-  </node>
-
-  <node pkg="vln" type="vln_bridge" name="vln_bridge" output="screen" required="true">
-    <rosparam file="$(arg bridge_config)" command="load"/>
-  </node>
+  <include file="$(find vln)/launch/navigation.launch">
+    <arg name="localizer_config" value="$(arg localizer_config)"/>
+    <arg name="controller_config" value="$(arg controller_config)"/>
+    <arg name="bridge_config" value="$(arg bridge_config)"/>
+    <arg name="text_encoder" value="$(arg text_encoder)"/>
+    <arg name="policy" value="$(arg policy)"/>
+  </include>
 </launch>
