@@ -3,3 +3,4 @@
 //! from its private namespace, build the core, wire topics, spin.
 
 pub mod plan;
+pub mod sim_node;

@@ -1,0 +1,15 @@
+//! `vln_sim` node: the simulated LoCoBot and its D435. Publishes the camera topics, /odom, /tf,
+//! /tf_static, /clock (simulated time), ground truth and labels; follows
+//! /mobile_base/commands/velocity or a script of discrete actions. Config: `config/vln_sim.yaml`;
+//! topics and parameters: `crates/vln_nodes/src/sim_node.rs` and docs/vln_sim.md.
+
+use anyhow::Result;
+use vln_nodes::sim_node::{self, SimNodeConfig};
+
+fn main() -> Result<()> {
+    let ros = vln_ros::start_node("vln_sim")?;
+    let config: SimNodeConfig = vln_ros::load_config(&ros)?;
+    sim_node::run(&ros, config)?;
+    ros.shutdown_sender().shutdown();
+    Ok(())
+}

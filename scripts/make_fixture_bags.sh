@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Records the fixture bags of the simulated lab (rosbag v2.0, lz4) with launch/record.launch:
+# vln_sim runs a script of discrete actions in simulated time and Debian's `rosbag record --lz4`
+# writes every topic. Same seed and script, same messages (tests/data/bags/README.md).
+#   scripts/make_fixture_bags.sh [OUT_DIR]            the small committed set (default tests/data/bags)
+#   scripts/make_fixture_bags.sh --large OUT_DIR      a bigger set for heavier mapper tests
+# Needs the debug vln_sim binary (cargo build -p vln_nodes --bin vln_sim) and scripts/setup.sh.
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+LARGE=0
+if [[ "${1:-}" == "--large" ]]; then LARGE=1; shift; fi
+OUT="${1:-$REPO/tests/data/bags}"
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+# shellcheck source=env.sh
+source "$REPO/scripts/env.sh"
+PORT="$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+export ROS_MASTER_URI="http://localhost:$PORT"
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$(mktemp -d)}"
+
+repeat() { local n=$1 a=$2 out=""; for ((i = 0; i < n; i++)); do out+="${out:+, }$a"; done; printf '%s' "$out"; }
+
+# record NAME ARGS...: one bag, NAME.bag in OUT. roslaunch starts (and ends) its own master.
+record() {
+  local name=$1; shift
+  rm -f "$OUT/$name.bag" "$OUT/$name.bag.active"
+  echo "[fixtures] recording $name.bag" >&2
+  roslaunch -p "$PORT" vln record.launch bag:="$OUT/$name.bag" sim_config:="$SIM_CONFIG" "$@" >"$ROS_LOG_DIR/$name.log" 2>&1 || {
+    tail -40 "$ROS_LOG_DIR/$name.log" >&2; exit 1; }
+  rosbag info "$OUT/$name.bag" | grep -E '^(duration|size|compression|messages)' | sed "s/^/[fixtures] $name: /" >&2
+}
+
+# Noise-free depth keeps the images compressible (see tests/data/bags/fixture_sim.yaml).
+SIM_CONFIG="$REPO/tests/data/bags/fixture_sim.yaml"
+TURNS="$(repeat 24 turn_left)"           # 24 x 15 deg: a full circle
+if ((LARGE == 0)); then
+  # A full circle at the lab centre, 2 frames per simulated second.
+  record lab_spin actions:="[$TURNS]" camera_rate_hz:=2.0 pause_s:=0.25 seed:=1
+  # A full circle, four steps east (1 m) towards the chairs, another full circle.
+  record lab_two_spins actions:="[$TURNS, $(repeat 4 move_forward), $TURNS]" camera_rate_hz:=1.0 pause_s:=0.25 seed:=2 \
+    start_x:=3.0 start_y:=2.6 start_yaw_deg:=0.0
+else
+  SIM_CONFIG="$REPO/config/vln_sim.yaml"    # with the D435 depth noise
+  record lab_spin_large actions:="[$TURNS]" camera_rate_hz:=10.0 seed:=1
+  record lab_walk_large actions:="[$TURNS, $(repeat 4 move_forward), $TURNS, $(repeat 6 turn_left), $(repeat 4 move_forward), $TURNS]" \
+    camera_rate_hz:=5.0 seed:=2 start_x:=3.0 start_y:=2.6 start_yaw_deg:=0.0
+fi
