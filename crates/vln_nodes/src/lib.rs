@@ -4,3 +4,4 @@
 
 pub mod mapper_node;
 pub mod plan;
+pub mod sim_node;
