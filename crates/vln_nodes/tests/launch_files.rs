@@ -70,7 +70,7 @@ fn locobot_launch_without_drivers_runs_the_five_nodes() {
 
 #[test]
 fn replay_launch_plays_a_bag_into_the_mapper_and_localizer() {
-    let bag = repo_root().join("tests/data/bags/lab_scan.bag");
+    let bag = repo_root().join("tests/data/bags/lab_spin.bag");
     let bag_arg = format!("bag:={}", bag.display());
     let nodes = nodes_of(&["vln", "replay.launch", &bag_arg]);
     assert_eq!(nodes, ["/rosbag_play", "/vln_localizer", "/vln_mapper", "/vln_parser"]);

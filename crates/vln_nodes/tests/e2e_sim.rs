@@ -1,0 +1,47 @@
+//! End to end on a real roscore: `roslaunch vln sim.launch` starts the simulated LoCoBot in the
+//! lab and the five nodes (parser, mapper with ground-truth semantics, localizer, controller with
+//! the map planner, bridge driving the simulator through Twist), `vln instruct` gives a short
+//! landmark instruction, and the robot must report success and stop, by the simulator's ground
+//! truth, next to the landmark.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers panic on purpose
+
+use std::time::Duration;
+
+use vln_testkit::{workspace_binary, RosMaster};
+
+#[test]
+fn the_robot_goes_to_the_box_through_all_five_nodes() {
+    let master = RosMaster::start().unwrap();
+    let mut launch = master
+        .spawn("/usr/bin/roslaunch", &["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"])
+        .unwrap();
+    let out_dir = tempfile::tempdir().unwrap();
+    let vln = workspace_binary("vln").unwrap();
+    let run = master
+        .run_tool(
+            vln.to_str().unwrap(),
+            &["instruct", "--timeout-s", "600", "--out", out_dir.path().to_str().unwrap(), "Go to the box."],
+            Duration::from_secs(700),
+        )
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    let launch_log = if launch.is_running() { String::new() } else { format!("{:?}", launch.wait_output(Duration::from_secs(5))) };
+    assert_eq!(run.status.code(), Some(0), "vln instruct:\n{stdout}\n{}\nlaunch: {launch_log}", String::from_utf8_lossy(&run.stderr));
+    assert!(stdout.contains("plan (rules): move_to(box)"), "{stdout}");
+    assert!(stdout.contains("succeeded"), "{stdout}");
+
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.path().join("summary.json")).unwrap()).unwrap();
+    let trajectory = summary["trajectory_in_world"].as_array().expect("ground-truth trajectory");
+    assert!(trajectory.len() > 5, "the robot hardly moved: {trajectory:?}");
+    let last = trajectory.last().unwrap();
+    let (x, y) = (last[0].as_f64().unwrap(), last[1].as_f64().unwrap());
+    // The box (config/worlds/lab.yaml) is centred at (5.6, 1.9), 0.5 m x 0.4 m: the robot stands
+    // beside it, not in it and not far from it.
+    let from_box_m = (x - 5.6).hypot(y - 1.9);
+    assert!(from_box_m < 1.0 && from_box_m > 0.3, "stopped at ({x:.2}, {y:.2}), {from_box_m:.2} m from the box centre");
+    for file in ["map.png", "trajectory.png", "summary.json"] {
+        assert!(out_dir.path().join(file).is_file(), "{file} not written");
+    }
+    let _ = launch.interrupt(Duration::from_secs(20));
+}
