@@ -20,6 +20,26 @@ export ROS_LOG_DIR="${ROS_LOG_DIR:-$(mktemp -d)}"
 
 repeat() { local n=$1 a=$2 out=""; for ((i = 0; i < n; i++)); do out+="${out:+, }$a"; done; printf '%s' "$out"; }
 
+# restamp BAG: sets each message's record time to its header stamp (python3-rosbag), so that
+# `rosbag play` publishes at the simulated instants instead of in the bursts in which the recorder
+# happened to receive them (a burst of more than 8 messages overflows a rosrust subscriber).
+restamp() {
+  /usr/bin/python3 - "$1" <<'PYEOF'
+import os, sys, rosbag
+path = sys.argv[1]
+tmp = path + ".restamp"
+with rosbag.Bag(path) as inbag, rosbag.Bag(tmp, "w", compression="lz4") as outbag:
+    for topic, msg, t, conn in inbag.read_messages(return_connection_header=True):
+        stamp = None
+        if hasattr(msg, "header"):
+            stamp = msg.header.stamp
+        elif topic == "/tf" and msg.transforms:
+            stamp = msg.transforms[0].header.stamp
+        outbag.write(topic, msg, stamp if stamp is not None and not stamp.is_zero() else t, connection_header=conn)
+os.replace(tmp, path)
+PYEOF
+}
+
 # record NAME ARGS...: one bag, NAME.bag in OUT. roslaunch starts (and ends) its own master.
 record() {
   local name=$1; shift
@@ -27,6 +47,7 @@ record() {
   echo "[fixtures] recording $name.bag" >&2
   roslaunch -p "$PORT" vln record.launch bag:="$OUT/$name.bag" sim_config:="$SIM_CONFIG" "$@" >"$ROS_LOG_DIR/$name.log" 2>&1 || {
     tail -40 "$ROS_LOG_DIR/$name.log" >&2; exit 1; }
+  restamp "$OUT/$name.bag"
   rosbag info "$OUT/$name.bag" | grep -E '^(duration|size|compression|messages)' | sed "s/^/[fixtures] $name: /" >&2
 }
 

@@ -630,6 +630,7 @@ pub fn run(ros: &Arc<Ros>, config: SimNodeConfig) -> Result<()> {
     let label_names = label_names_json(&world);
     let mount = config.sim.camera.mount;
     let rtf = config.real_time_factor;
+    let odom_rate_hz = config.odom_rate_hz;
     let script = config.script.clone();
     let publish_labels = config.publish_labels;
     let mut sim_loop = SimLoop::new(world, config)?;
@@ -709,8 +710,9 @@ pub fn run(ros: &Arc<Ros>, config: SimNodeConfig) -> Result<()> {
         let wall_now = Instant::now();
         if due > wall_now {
             std::thread::sleep(due - wall_now);
-        } else if wall_now - due > Duration::from_millis(500) {
-            // Far behind (rendering is the limit): do not burst to catch up.
+        } else if wall_now - due > Duration::from_secs_f64(2.0 / (odom_rate_hz * rtf)) {
+            // Behind (rendering is the limit): slow simulated time down instead of bursting to
+            // catch up, since a burst overflows rosrust subscribers' 8-message connection buffers.
             anchor = wall_now;
             anchor_sim = out.stamp;
         }
