@@ -229,14 +229,10 @@ fn rosbag_play_delivers_every_message_to_a_rosrust_subscriber() {
             }));
         }
     }
-    // -d: wait after each advertise so the subscriber is connected before the first message; at
-    // the recorded rate, with a deep outgoing queue (a 100-message queue drops odometry while
-    // the images are written).
+    // -d: wait after each advertise so the subscriber is connected before the first message;
+    // a deep outgoing queue so that nothing is dropped on the sending side.
     let mut play = master
-        .spawn(
-            "/usr/bin/rosbag",
-            &["play", "-q", "-d", "1", "-r", "0.5", "--queue", "2000", path.to_str().unwrap()],
-        )
+        .spawn("/usr/bin/rosbag", &["play", "-q", "-d", "1", "--queue", "2000", path.to_str().unwrap()])
         .unwrap();
     let out = play.wait_output(LONG).unwrap();
     assert!(out.status.success(), "rosbag play: {}", String::from_utf8_lossy(&out.stderr));
