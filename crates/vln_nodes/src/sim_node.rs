@@ -23,6 +23,9 @@ use vln_ros::convert::{camera_info_from_intrinsics, quaternion_from_yaw, time_fr
 use vln_ros::images::{encode_depth_mm, encode_mono16, encode_rgb8, header};
 use vln_sim::{Frame, Obstacle, SimConfig, Simulator, World};
 
+/// Most odometry steps published back to back when catching up after a slow render.
+const MAX_CATCH_UP_STEPS: f64 = 5.0;
+
 /// The world frame of world files (ground truth only).
 pub const WORLD_FRAME: &str = "world";
 /// The odometry frame (kobuki's name).
@@ -710,9 +713,9 @@ pub fn run(ros: &Arc<Ros>, config: SimNodeConfig) -> Result<()> {
         let wall_now = Instant::now();
         if due > wall_now {
             std::thread::sleep(due - wall_now);
-        } else if wall_now - due > Duration::from_secs_f64(2.0 / (odom_rate_hz * rtf)) {
-            // Behind (rendering is the limit): slow simulated time down instead of bursting to
-            // catch up, since a burst overflows rosrust subscribers' 8-message connection buffers.
+        } else if wall_now - due > Duration::from_secs_f64(MAX_CATCH_UP_STEPS / (odom_rate_hz * rtf)) {
+            // Far behind (rendering is the limit): slow simulated time down rather than catch up
+            // in a burst longer than a rosrust subscriber's 8-message connection buffer.
             anchor = wall_now;
             anchor_sim = out.stamp;
         }
