@@ -48,6 +48,16 @@ pub enum Reason {
         /// Bearing of the look-ahead point, radians.
         heading_error_rad: f64,
     },
+    /// Turning in place towards a heading goal (turns, `face`, look-around).
+    TurnToHeading {
+        /// Signed rotation still to do, radians, positive to the left.
+        heading_error_rad: f64,
+    },
+    /// A heading goal is reached: another turn step would not bring the heading closer.
+    HeadingReached {
+        /// Remaining signed rotation, radians.
+        heading_error_rad: f64,
+    },
     /// The point-goal policy chose this action.
     Policy,
     /// The point-goal policy chose to stop.
@@ -63,6 +73,7 @@ impl Reason {
             self,
             Reason::GoalReached { .. }
                 | Reason::NearestFreeReached { .. }
+                | Reason::HeadingReached { .. }
                 | Reason::GoalInObstacle
                 | Reason::Unreachable
                 | Reason::StepLimit { .. }
@@ -72,7 +83,13 @@ impl Reason {
 
     /// Whether the goal (or the nearest free cell to it) was reached.
     pub fn is_success(&self) -> bool {
-        matches!(self, Reason::GoalReached { .. } | Reason::NearestFreeReached { .. } | Reason::PolicyStop)
+        matches!(
+            self,
+            Reason::GoalReached { .. }
+                | Reason::NearestFreeReached { .. }
+                | Reason::HeadingReached { .. }
+                | Reason::PolicyStop
+        )
     }
 }
 
@@ -97,6 +114,12 @@ impl std::fmt::Display for Reason {
             }
             Reason::ForwardBlocked { heading_error_rad } => {
                 write!(f, "obstacle ahead, turning ({:.1} deg to the path)", heading_error_rad.to_degrees())
+            }
+            Reason::TurnToHeading { heading_error_rad } => {
+                write!(f, "turning in place ({:.1} deg to go)", heading_error_rad.to_degrees())
+            }
+            Reason::HeadingReached { heading_error_rad } => {
+                write!(f, "heading reached ({:.1} deg off)", heading_error_rad.to_degrees())
             }
             Reason::Policy => f.write_str("policy action"),
             Reason::PolicyStop => f.write_str("policy chose to stop"),
@@ -142,6 +165,25 @@ pub trait LocalController {
     fn decide(&mut self, observation: &Observation<'_>) -> Result<Decision, ControllerError>;
     /// Moving actions issued since the last reset.
     fn steps_taken(&self) -> u32;
+}
+
+/// One decision towards a heading goal (`heading_rad` in the odometry frame): turn the shorter
+/// way while a turn of `turn_deg` brings the heading closer, then stop. Rotations need no map and
+/// no policy: point-goal controllers only drive to positions, so both controllers' nodes and the
+/// evaluation call this for goals that carry a heading.
+pub fn turn_to_heading(pose: Pose2, heading_rad: f64, turn_deg: f64) -> Result<Decision, ControllerError> {
+    if !(pose.yaw_rad.is_finite() && heading_rad.is_finite()) {
+        return Err(ControllerError::InvalidInput(format!(
+            "non-finite heading {heading_rad} or yaw {}",
+            pose.yaw_rad
+        )));
+    }
+    let heading_error_rad = vln_core::wrap_angle(heading_rad - pose.yaw_rad);
+    if heading_error_rad.abs() <= (turn_deg / 2.0).to_radians() {
+        return Ok(Decision::stop(Reason::HeadingReached { heading_error_rad }));
+    }
+    let action = if heading_error_rad > 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
+    Ok(Decision { action, reason: Reason::TurnToHeading { heading_error_rad } })
 }
 
 pub(crate) fn check_finite(pose: Pose2, goal_in_odom: [f64; 2]) -> Result<(), ControllerError> {
@@ -280,5 +322,24 @@ mod tests {
         assert!(Reason::GoalReached { distance_m: 0.1 }.is_success());
         assert!(!Reason::FollowPath { path_length_m: 1.0 }.is_terminal());
         assert!(Reason::StepLimit { steps: 3 }.to_string().contains("3 steps"));
+        assert!(Reason::HeadingReached { heading_error_rad: 0.0 }.is_success());
+    }
+
+    #[test]
+    fn heading_goals_turn_the_shorter_way_and_stop_within_half_a_step() {
+        let pose = Pose2::new(1.0, 2.0, 170f64.to_radians());
+        // -170 deg is 20 deg to the left of 170 deg, across the wrap.
+        let d = turn_to_heading(pose, (-170f64).to_radians(), 15.0).unwrap();
+        assert_eq!(d.action, DiscreteAction::TurnLeft);
+        let d = turn_to_heading(pose, 150f64.to_radians(), 15.0).unwrap();
+        assert_eq!(d.action, DiscreteAction::TurnRight);
+        let d = turn_to_heading(pose, 177f64.to_radians(), 15.0).unwrap();
+        assert_eq!(d.action, DiscreteAction::Stop);
+        assert!(matches!(d.reason, Reason::HeadingReached { .. }));
+        let d = turn_to_heading(pose, 179f64.to_radians(), 15.0).unwrap();
+        assert!(d.reason.is_terminal());
+        let d = turn_to_heading(pose, 180f64.to_radians() + 8f64.to_radians(), 15.0).unwrap();
+        assert_eq!(d.action, DiscreteAction::TurnLeft);
+        assert!(turn_to_heading(pose, f64::NAN, 15.0).is_err());
     }
 }

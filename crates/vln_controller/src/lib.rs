@@ -36,7 +36,7 @@ pub mod policy;
 
 pub use action::{ActionSteps, DiscreteAction};
 pub use config::{ControllerConfig, PlannerConfig};
-pub use controller::{Decision, LocalController, MapController, Observation, Reason};
+pub use controller::{turn_to_heading, Decision, LocalController, MapController, Observation, Reason};
 pub use costmap::{forward_sweep_hit, CellClass, Costmap};
 pub use planner::{plan, Path, PlanFailure};
 pub use policy::{DepthView, PointGoalPolicy, PolicyController, PolicyInput};

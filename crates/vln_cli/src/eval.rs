@@ -1,0 +1,132 @@
+//! `vln eval`: runs a task file closed-loop in the simulated LoCoBot (all cores in this process,
+//! lockstep and seeded), prints one JSON object per task on stdout and then the summary table,
+//! shows a progress bar on stderr, and writes per task the final map and the trajectory (PNG) and
+//! `summary.json` into `--out`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use vln_eval::{summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
+use vln_models::PolicyConfig;
+use vln_sim::World;
+
+/// Arguments of `vln eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The task file (DESIGN.md "World and task files").
+    #[arg(long)]
+    tasks: PathBuf,
+    /// The world file; defaults to the task file's `world:`.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Folder for the maps, trajectories and summary.json (created if missing).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Evaluation config (YAML: mapper, localizer, controller, semantics, text_encoder, policy).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// A DD-PPO policy (ONNX) to drive instead of the map planner.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// The text encoder model (ONNX); overrides the config.
+    #[arg(long)]
+    text_model: Option<PathBuf>,
+    /// Run only the tasks whose id contains this.
+    #[arg(long)]
+    only: Option<String>,
+}
+
+/// Runs `vln eval`.
+pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
+    let tasks = TaskFile::from_path(&args.tasks)?;
+    let world_path = match (&args.world, &tasks.world) {
+        (Some(p), _) => p.clone(),
+        (None, Some(name)) => TaskFile::resolve_world(name, args.tasks.parent())?,
+        (None, None) => bail!("no world: give --world or set `world:` in {}", args.tasks.display()),
+    };
+    let world = World::from_path(&world_path)?;
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_yaml::from_str::<EvalConfig>(&text).with_context(|| format!("eval config {}", path.display()))?
+        }
+        None => EvalConfig::default(),
+    };
+    if let Some(policy) = &args.policy {
+        config.policy = Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
+    }
+    if let Some(model) = &args.text_model {
+        config.text_encoder.model_path = model.clone();
+    }
+    let mut runner = Runner::new(config).context("setting up the evaluation")?;
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    }
+    let selected: Vec<usize> = (0..tasks.tasks.len())
+        .filter(|&i| args.only.as_deref().is_none_or(|s| tasks.tasks[i].id.contains(s)))
+        .collect();
+    if selected.is_empty() {
+        bail!("no task id contains {:?}", args.only.as_deref().unwrap_or_default());
+    }
+    let bar = ProgressBar::new(selected.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg}")
+            .context("progress bar template")?
+            .progress_chars("=> "),
+    );
+    let mut results = Vec::with_capacity(selected.len());
+    let mut stdout = std::io::stdout().lock();
+    for &i in &selected {
+        let task = &tasks.tasks[i];
+        bar.set_message(task.id.clone());
+        let started = std::time::Instant::now();
+        let (result, record) = runner
+            .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), tasks.success_radius_m)
+            .with_context(|| format!("task {}", task.id))?;
+        let mut line = serde_json::to_value(&result)?;
+        line["seconds"] = serde_json::json!((started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0);
+        bar.suspend(|| writeln!(stdout, "{line}"))?;
+        if let Some(out) = &args.out {
+            let stem = file_stem(&task.id);
+            write_map_png(&out.join(format!("{stem}_map.png")), &record)?;
+            write_trajectory_png(
+                &out.join(format!("{stem}_trajectory.png")),
+                &world,
+                &record,
+                task.goal,
+                tasks.success_radius_m,
+            )?;
+        }
+        results.push(line);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let typed: Vec<vln_eval::TaskResult> =
+        results.iter().map(|v| serde_json::from_value(v.clone())).collect::<Result<_, _>>()?;
+    let summary = summarise(&typed);
+    write!(stdout, "{}", summary.table())?;
+    if let Some(out) = &args.out {
+        let doc = serde_json::json!({
+            "tasks_file": args.tasks.display().to_string(),
+            "world": world_path.display().to_string(),
+            "summary": summary,
+            "results": results,
+        });
+        write_json(&out.join("summary.json"), &doc)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A task id as a file name: anything but letters, digits, `-` and `_` becomes `_`.
+fn file_stem(id: &str) -> String {
+    id.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+fn write_json(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,64 @@
+//! `vln eval` as users run it: JSON per task on stdout, the summary table after, and the images
+//! and summary.json in --out; a bad task file exits non-zero naming the field.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const VLN: &str = env!("CARGO_BIN_EXE_vln");
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn text_model() -> PathBuf {
+    std::env::var_os("VLN_TEST_MODELS_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("models/generated"))
+        .join("text_encoder.onnx")
+}
+
+#[test]
+fn vln_eval_runs_the_smoke_tasks() {
+    let out = tempfile::tempdir().unwrap();
+    let run = Command::new(VLN)
+        .arg("eval")
+        .arg("--tasks")
+        .arg(repo().join("tests/tasks/smoke.yaml"))
+        .arg("--out")
+        .arg(out.path())
+        .arg("--text-model")
+        .arg(text_model())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&run.stderr));
+    let lines: Vec<serde_json::Value> =
+        stdout.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2, "{stdout}");
+    for line in &lines {
+        assert_eq!(line["success"], true, "{line}");
+        assert!(line["dist_to_goal_m"].as_f64().unwrap() < 1.0);
+        assert!(line["steps"].as_u64().unwrap() > 0);
+        let id = line["task"].as_str().unwrap();
+        assert!(out.path().join(format!("{id}_map.png")).is_file());
+        assert!(out.path().join(format!("{id}_trajectory.png")).is_file());
+    }
+    assert!(stdout.contains("SR@1.0m"), "no summary table: {stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["summary"]["overall"]["success_rate"], 1.0);
+    assert_eq!(summary["results"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn vln_eval_refuses_a_bad_task_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = dir.path().join("tasks.yaml");
+    std::fs::write(&tasks, "world: lab\ntasks:\n  - {id: a, instruction: go, strat: [1, 1, 0], goal: [2, 2]}\n")
+        .unwrap();
+    let run = Command::new(VLN).arg("eval").arg("--tasks").arg(&tasks).output().unwrap();
+    assert_ne!(run.status.code(), Some(0));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("strat"), "{stderr}");
+}

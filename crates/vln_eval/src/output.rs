@@ -1,0 +1,281 @@
+//! Outputs of an evaluation: the summary per experiment group (the columns of the paper's Tables
+//! I to III: success rate within 1.0 m and 0.5 m, distance to goal, steps), its text table, and
+//! the per-task images.
+
+use std::path::Path;
+
+use image::{imageops, Rgb, RgbImage};
+use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut, draw_polygon_mut};
+use imageproc::point::Point;
+use serde::{Deserialize, Serialize};
+use vln_core::Occupancy;
+use vln_mapper::{semantic_image, UNOBSERVED_COLOUR};
+use vln_sim::{Shape, World};
+
+use crate::runner::{EpisodeRecord, TaskResult};
+use crate::EvalError;
+
+/// The results of one experiment group.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroupSummary {
+    /// The group.
+    pub group: String,
+    /// Tasks in it.
+    pub tasks: usize,
+    /// Fraction within each task's success radius (1.0 m by default).
+    pub success_rate: f64,
+    /// Fraction within 0.5 m.
+    pub success_rate_0_5m: f64,
+    /// Mean distance from the final position to the goal, metres.
+    pub mean_dist_m: f64,
+    /// Its standard deviation (population), metres.
+    pub std_dist_m: f64,
+    /// Largest distance, metres.
+    pub max_dist_m: f64,
+    /// Mean moving actions.
+    pub mean_steps: f64,
+}
+
+/// Every group and all tasks together.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Per group, in order of first appearance.
+    pub groups: Vec<GroupSummary>,
+    /// All tasks.
+    pub overall: GroupSummary,
+}
+
+fn group_summary(group: &str, results: &[&TaskResult]) -> GroupSummary {
+    let n = results.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&TaskResult) -> f64| results.iter().map(|r| f(r)).sum::<f64>() / n;
+    let mean_dist = mean(&|r| r.dist_to_goal_m);
+    let var = mean(&|r| (r.dist_to_goal_m - mean_dist).powi(2));
+    GroupSummary {
+        group: group.to_owned(),
+        tasks: results.len(),
+        success_rate: mean(&|r| f64::from(u8::from(r.success))),
+        success_rate_0_5m: mean(&|r| f64::from(u8::from(r.success_0_5m))),
+        mean_dist_m: mean_dist,
+        std_dist_m: var.sqrt(),
+        max_dist_m: results.iter().map(|r| r.dist_to_goal_m).fold(0.0, f64::max),
+        mean_steps: mean(&|r| f64::from(r.steps)),
+    }
+}
+
+/// Summarises results per group (in order of first appearance) and overall.
+pub fn summarise(results: &[TaskResult]) -> Summary {
+    let mut order: Vec<&str> = Vec::new();
+    for r in results {
+        if !order.contains(&r.group.as_str()) {
+            order.push(&r.group);
+        }
+    }
+    let groups = order
+        .iter()
+        .map(|g| {
+            let members: Vec<&TaskResult> = results.iter().filter(|r| r.group == *g).collect();
+            group_summary(g, &members)
+        })
+        .collect();
+    let all: Vec<&TaskResult> = results.iter().collect();
+    Summary { groups, overall: group_summary("all", &all) }
+}
+
+impl Summary {
+    /// The summary as a text table.
+    pub fn table(&self) -> String {
+        let mut out = format!(
+            "{:<28} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>7}\n",
+            "group", "tasks", "SR@1.0m", "SR@0.5m", "dist_m", "std_m", "max_m", "steps"
+        );
+        for g in self.groups.iter().chain(std::iter::once(&self.overall)) {
+            out.push_str(&format!(
+                "{:<28} {:>5} {:>7.0}% {:>7.0}% {:>10.3} {:>9.3} {:>9.3} {:>7.1}\n",
+                g.group,
+                g.tasks,
+                100.0 * g.success_rate,
+                100.0 * g.success_rate_0_5m,
+                g.mean_dist_m,
+                g.std_dist_m,
+                g.max_dist_m,
+                g.mean_steps
+            ));
+        }
+        out
+    }
+}
+
+fn save(image: &RgbImage, path: &Path) -> Result<(), EvalError> {
+    image.save(path).map_err(|source| EvalError::Image { path: path.display().to_string(), source })
+}
+
+/// Pixels per cell of the map image.
+const MAP_SCALE: u32 = 3;
+
+/// The final map: occupancy (grey unknown, white free, black obstacle) on the left, the semantic
+/// labels of the plan's query (label colours, black unobserved) on the right, the trajectory in red
+/// on both; one cell is 3 x 3 pixels, rows down, as the map frame has them.
+pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalError> {
+    let occ = &record.occupancy;
+    let (w, h) = (occ.width.max(1), occ.height.max(1));
+    let mut left = RgbImage::from_pixel(w, h, Rgb([128, 128, 128]));
+    for (i, v) in occ.data.iter().enumerate() {
+        let (x, y) = (i as u32 % occ.width.max(1), i as u32 / occ.width.max(1));
+        let c = match v {
+            Occupancy::Unknown => [128, 128, 128],
+            Occupancy::Free => [255, 255, 255],
+            Occupancy::Obstacle => [0, 0, 0],
+        };
+        left.put_pixel(x, y, Rgb(c));
+    }
+    let mut right = RgbImage::from_pixel(w, h, Rgb(UNOBSERVED_COLOUR));
+    if let Some(labels) = &record.labels {
+        let sem = semantic_image(labels);
+        for (cell, colour) in sem.iter() {
+            let (x, y) = (cell.col - occ.origin.col, cell.row - occ.origin.row);
+            if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
+                right.put_pixel(x as u32, y as u32, Rgb(*colour));
+            }
+        }
+    }
+    let scale = |img: &RgbImage| imageops::resize(img, w * MAP_SCALE, h * MAP_SCALE, imageops::FilterType::Nearest);
+    let (mut left, mut right) = (scale(&left), scale(&right));
+    let odom_from_world = record.world_from_odom.inverse();
+    let to_px = |p: vln_core::Pose2| {
+        let in_odom = odom_from_world.compose(p);
+        let cell_f = occ.frame.map_from_odom([in_odom.x_m, in_odom.y_m]);
+        let res = occ.frame.resolution_m;
+        let s = MAP_SCALE as f32;
+        (
+            (cell_f[0] / res - f64::from(occ.origin.col)) as f32 * s,
+            (cell_f[1] / res - f64::from(occ.origin.row)) as f32 * s,
+        )
+    };
+    for img in [&mut left, &mut right] {
+        for pair in record.trajectory_in_world.windows(2) {
+            draw_line_segment_mut(img, to_px(pair[0]), to_px(pair[1]), Rgb([220, 30, 30]));
+        }
+    }
+    let mut out = RgbImage::from_pixel(left.width() * 2 + 4, left.height(), Rgb([40, 40, 40]));
+    imageops::replace(&mut out, &left, 0, 0);
+    imageops::replace(&mut out, &right, i64::from(left.width()) + 4, 0);
+    save(&out, path)
+}
+
+/// Pixels per metre of the trajectory image.
+const WORLD_PX_PER_M: f64 = 60.0;
+
+/// The world seen from above (floor, walls, objects in their colours; north up) with the true
+/// trajectory (red), the start (green), the goal and its success radius (blue) and the final
+/// position (black).
+pub fn write_trajectory_png(
+    path: &Path,
+    world: &World,
+    record: &EpisodeRecord,
+    goal: [f64; 2],
+    success_radius_m: f64,
+) -> Result<(), EvalError> {
+    let w = (world.size_m[0] * WORLD_PX_PER_M).ceil() as u32;
+    let h = (world.size_m[1] * WORLD_PX_PER_M).ceil() as u32;
+    let mut img = RgbImage::from_pixel(w.max(1), h.max(1), Rgb(world.floor_colour));
+    let px = |p: [f64; 2]| ((p[0] * WORLD_PX_PER_M) as f32, ((world.size_m[1] - p[1]) * WORLD_PX_PER_M) as f32);
+    let ipx = |p: [f64; 2]| {
+        let (x, y) = px(p);
+        Point::new(x.round() as i32, y.round() as i32)
+    };
+    let mut boxes: Vec<([f64; 2], [f64; 2], f64, [u8; 3])> = world
+        .walls
+        .iter()
+        .map(|wall| {
+            let (c, size, yaw) = wall.as_box(world.wall_height_m);
+            (c, [size[0], size[1]], yaw, wall.colour)
+        })
+        .collect();
+    for object in &world.objects {
+        match object.shape {
+            Shape::Box { size_m, yaw_rad } => boxes.push((object.centre_m, [size_m[0], size_m[1]], yaw_rad, object.colour)),
+            Shape::Cylinder { radius_m, .. } => {
+                let (x, y) = px(object.centre_m);
+                let r = (radius_m * WORLD_PX_PER_M).round() as i32;
+                draw_filled_circle_mut(&mut img, (x.round() as i32, y.round() as i32), r, Rgb(object.colour));
+            }
+        }
+    }
+    for (c, size, yaw, colour) in boxes {
+        let (s, co) = yaw.sin_cos();
+        let (hx, hy) = (size[0] / 2.0, size[1] / 2.0);
+        let mut corners: Vec<Point<i32>> = [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)]
+            .iter()
+            .map(|&(x, y)| ipx([c[0] + co * x - s * y, c[1] + s * x + co * y]))
+            .collect();
+        corners.dedup();
+        if corners.len() >= 3 && corners.first() != corners.last() {
+            draw_polygon_mut(&mut img, &corners, Rgb(colour));
+        }
+    }
+    let border = Rgb(world.wall_colour);
+    let (wf, hf) = (w as f32 - 1.0, h as f32 - 1.0);
+    for (a, b) in [((0.0, 0.0), (wf, 0.0)), ((wf, 0.0), (wf, hf)), ((wf, hf), (0.0, hf)), ((0.0, hf), (0.0, 0.0))] {
+        draw_line_segment_mut(&mut img, a, b, border);
+    }
+    let (gx, gy) = px(goal);
+    let goal_px = (gx.round() as i32, gy.round() as i32);
+    draw_hollow_circle_mut(&mut img, goal_px, (success_radius_m * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
+    draw_hollow_circle_mut(&mut img, goal_px, (0.5 * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
+    draw_filled_circle_mut(&mut img, goal_px, 4, Rgb([30, 60, 220]));
+    for pair in record.trajectory_in_world.windows(2) {
+        draw_line_segment_mut(
+            &mut img,
+            px([pair[0].x_m, pair[0].y_m]),
+            px([pair[1].x_m, pair[1].y_m]),
+            Rgb([220, 30, 30]),
+        );
+    }
+    if let (Some(first), Some(last)) = (record.trajectory_in_world.first(), record.trajectory_in_world.last()) {
+        let (sx, sy) = px([first.x_m, first.y_m]);
+        draw_filled_circle_mut(&mut img, (sx.round() as i32, sy.round() as i32), 5, Rgb([30, 170, 30]));
+        let (fx, fy) = px([last.x_m, last.y_m]);
+        draw_filled_circle_mut(&mut img, (fx.round() as i32, fy.round() as i32), 4, Rgb([0, 0, 0]));
+    }
+    save(&img, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(group: &str, dist: f64, steps: u32) -> TaskResult {
+        TaskResult {
+            task: format!("{group}-{dist}"),
+            group: group.to_owned(),
+            instruction: String::new(),
+            success: dist <= 1.0,
+            success_0_5m: dist <= 0.5,
+            dist_to_goal_m: dist,
+            steps,
+            success_radius_m: 1.0,
+            final_pose: [0.0; 3],
+            goal: [0.0; 2],
+            outcome: "succeeded".into(),
+            reason: String::new(),
+            plan: serde_json::Value::Null,
+            collisions: 0,
+            seed: 0,
+        }
+    }
+
+    #[test]
+    fn groups_keep_their_order_and_rates_count_successes() {
+        let results = vec![result("b", 0.2, 10), result("a", 0.8, 20), result("b", 1.4, 30)];
+        let s = summarise(&results);
+        assert_eq!(s.groups.iter().map(|g| g.group.as_str()).collect::<Vec<_>>(), ["b", "a"]);
+        let b = &s.groups[0];
+        assert_eq!(b.tasks, 2);
+        assert!((b.success_rate - 0.5).abs() < 1e-12);
+        assert!((b.mean_dist_m - 0.8).abs() < 1e-12);
+        assert!((b.std_dist_m - 0.6).abs() < 1e-12);
+        assert!((b.mean_steps - 20.0).abs() < 1e-12);
+        assert!((s.overall.success_rate_0_5m - 1.0 / 3.0).abs() < 1e-12);
+        assert!(s.table().lines().count() == 4 && s.table().contains("SR@0.5m"));
+    }
+}
