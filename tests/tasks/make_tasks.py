@@ -181,8 +181,8 @@ def other_rooms():
         task("office-left-of-desk-1", "landmark", "Go to the left side of the desk", s1, relation_goal(office, "left", "desk", s1), 300),
         task("office-front-of-printer-1", "landmark", "Turn around and go to the front of the printer",
              [3.5, 3.2, 0], relation_goal(office, "front", "printer", [3.5, 3.2, 180]), 300),
-        task("office-between-1", "landmark", "Navigate in between the office chair and the desk", s2,
-             between_goal(office, "office chair", "desk"), 300),
+        task("office-between-1", "landmark", "Navigate in between the filing cabinet and the trash can", [4.0, 2.0, -60],
+             between_goal(office, "filing cabinet", "trash can"), 300),
     ]
     write("office.yaml", "# A few tasks in the office world (not the lab: nothing may depend on its layout).\n",
           "office", tasks)

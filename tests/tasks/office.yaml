@@ -24,7 +24,7 @@ tasks:
   max_steps: 300
 - id: office-between-1
   group: landmark
-  instruction: Navigate in between the office chair and the desk
-  start: [2.0, 3.0, -20]
-  goal: [1.4, 0.875]
+  instruction: Navigate in between the filing cabinet and the trash can
+  start: [4.0, 2.0, -60]
+  goal: [4.55, 0.35]
   max_steps: 300

@@ -86,7 +86,9 @@ pub struct GoalConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExecutorConfig {
-    /// A position goal is reached within this distance, metres.
+    /// A position goal is reached within this distance, metres. Keep it below half the
+    /// controller's forward step (0.25 m): above that, a pure motion of n steps finishes one step
+    /// short (the eval measured 0.25 m errors on "move forward 1 m" with 0.25).
     pub position_tolerance_m: f64,
     /// A heading goal (turns, face) is reached within this angle, degrees. Keep it above half the
     /// controller's turn increment (15 deg) or turns can never finish by tolerance alone.
@@ -140,7 +142,7 @@ impl Default for GoalConfig {
 impl Default for ExecutorConfig {
     fn default() -> Self {
         Self {
-            position_tolerance_m: 0.25,
+            position_tolerance_m: 0.12,
             heading_tolerance_deg: 10.0,
             max_updates_per_step: 300,
             step_timeout_s: 300.0,

@@ -315,3 +315,26 @@ fn bad_plans_are_rejected_and_the_running_one_is_kept() {
     assert_eq!(u.status.state, ExecutionState::Idle);
     assert!(u.goal.is_none());
 }
+
+/// Found by `vln eval`: with a tolerance above half the 0.25 m forward step, "move forward 1 m"
+/// finished after three steps, 0.25 m short. A whole number of steps must finish on the spot.
+#[test]
+fn a_pure_motion_of_whole_steps_is_not_cut_one_step_short() {
+    let mut exec = PlanExecutor::new(LocalizerConfig::default()).unwrap();
+    exec.start(vec![MacroAction::MoveForward { dist: 1.0 }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[]));
+    let mut pose = Pose2::new(0.0, 0.0, 0.0);
+    let now = Stamp::from_secs_f64(1.0);
+    let mut forward_steps = 0;
+    for _ in 0..10 {
+        let input = ExecutorInput { now, pose, controller_stopped: false, occupancy: None };
+        let update = exec.update(&input, &mut q).unwrap();
+        if update.status.state == ExecutionState::Succeeded {
+            break;
+        }
+        pose = pose.compose(Pose2::new(0.25, 0.0, 0.0));
+        forward_steps += 1;
+    }
+    assert_eq!(exec.status().state, ExecutionState::Succeeded);
+    assert_eq!(forward_steps, 4, "stopped at x = {}", pose.x_m);
+}
