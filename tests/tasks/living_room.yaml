@@ -13,8 +13,8 @@ tasks:
 - id: living-right-of-armchair-1
   group: landmark
   instruction: Go to the right of the armchair
-  start: [3.5, 2.0, -30]
-  goal: [4.617, -0.027]
+  start: [6.0, 3.5, -110]
+  goal: [4.182, 1.102]
   max_steps: 300
 - id: living-front-of-sofa-1
   group: landmark

@@ -190,8 +190,8 @@ def other_rooms():
     s1, s2 = [3.5, 2.5, 0], [4.5, 2.0, 180]
     tasks = [
         task("living-forward-1", "pure_motion", "Move forward 1 meter", s1, forward_goal(s1, 1.0), 60),
-        task("living-right-of-armchair-1", "landmark", "Go to the right of the armchair", [3.5, 2.0, -30],
-             relation_goal(living, "right", "armchair", [3.5, 2.0, -30]), 300),
+        task("living-right-of-armchair-1", "landmark", "Go to the right of the armchair", [6.0, 3.5, -110],
+             relation_goal(living, "right", "armchair", [6.0, 3.5, -110]), 300),
         task("living-front-of-sofa-1", "landmark", "Move to the front of the sofa", s2,
              relation_goal(living, "front", "sofa", s2), 300),
         task("living-between-1", "landmark", "Go in between the armchair and the tv stand", s1,

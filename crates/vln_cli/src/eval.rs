@@ -51,13 +51,16 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let world = World::from_path(&world_path)?;
     let mut config = match &args.config {
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            serde_yaml::from_str::<EvalConfig>(&text).with_context(|| format!("eval config {}", path.display()))?
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_yaml::from_str::<EvalConfig>(&text)
+                .with_context(|| format!("eval config {}", path.display()))?
         }
         None => EvalConfig::default(),
     };
     if let Some(policy) = &args.policy {
-        config.policy = Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
+        config.policy =
+            Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
     }
     if let Some(model) = &args.text_model {
         config.text_encoder.model_path = model.clone();
@@ -85,7 +88,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         bar.set_message(task.id.clone());
         let started = std::time::Instant::now();
         let (result, record) = runner
-            .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), tasks.success_radius_m)
+            .run_task(
+                &world,
+                &tasks.sim,
+                task,
+                tasks.seed_of(i),
+                tasks.max_steps_of(i),
+                tasks.success_radius_m,
+            )
             .with_context(|| format!("task {}", task.id))?;
         let mut line = serde_json::to_value(&result)?;
         line["seconds"] = serde_json::json!((started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0);

@@ -55,8 +55,11 @@ fn vln_eval_runs_the_smoke_tasks() {
 fn vln_eval_refuses_a_bad_task_file() {
     let dir = tempfile::tempdir().unwrap();
     let tasks = dir.path().join("tasks.yaml");
-    std::fs::write(&tasks, "world: lab\ntasks:\n  - {id: a, instruction: go, strat: [1, 1, 0], goal: [2, 2]}\n")
-        .unwrap();
+    std::fs::write(
+        &tasks,
+        "world: lab\ntasks:\n  - {id: a, instruction: go, strat: [1, 1, 0], goal: [2, 2]}\n",
+    )
+    .unwrap();
     let run = Command::new(VLN).arg("eval").arg("--tasks").arg(&tasks).output().unwrap();
     assert_ne!(run.status.code(), Some(0));
     let stderr = String::from_utf8_lossy(&run.stderr);

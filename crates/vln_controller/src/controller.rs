@@ -336,7 +336,7 @@ mod tests {
         let d = turn_to_heading(pose, 177f64.to_radians(), 15.0).unwrap();
         assert_eq!(d.action, DiscreteAction::Stop);
         assert!(matches!(d.reason, Reason::HeadingReached { .. }));
-        let d = turn_to_heading(pose, 179f64.to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, 163f64.to_radians(), 15.0).unwrap();
         assert!(d.reason.is_terminal());
         let d = turn_to_heading(pose, 180f64.to_radians() + 8f64.to_radians(), 15.0).unwrap();
         assert_eq!(d.action, DiscreteAction::TurnLeft);

@@ -5,7 +5,9 @@
 use std::path::Path;
 
 use image::{imageops, Rgb, RgbImage};
-use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut, draw_polygon_mut};
+use imageproc::drawing::{
+    draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut, draw_polygon_mut,
+};
 use imageproc::point::Point;
 use serde::{Deserialize, Serialize};
 use vln_core::Occupancy;
@@ -138,7 +140,8 @@ pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalErro
             }
         }
     }
-    let scale = |img: &RgbImage| imageops::resize(img, w * MAP_SCALE, h * MAP_SCALE, imageops::FilterType::Nearest);
+    let scale =
+        |img: &RgbImage| imageops::resize(img, w * MAP_SCALE, h * MAP_SCALE, imageops::FilterType::Nearest);
     let (mut left, mut right) = (scale(&left), scale(&right));
     let odom_from_world = record.world_from_odom.inverse();
     let to_px = |p: vln_core::Pose2| {
@@ -178,7 +181,8 @@ pub fn write_trajectory_png(
     let w = (world.size_m[0] * WORLD_PX_PER_M).ceil() as u32;
     let h = (world.size_m[1] * WORLD_PX_PER_M).ceil() as u32;
     let mut img = RgbImage::from_pixel(w.max(1), h.max(1), Rgb(world.floor_colour));
-    let px = |p: [f64; 2]| ((p[0] * WORLD_PX_PER_M) as f32, ((world.size_m[1] - p[1]) * WORLD_PX_PER_M) as f32);
+    let px =
+        |p: [f64; 2]| ((p[0] * WORLD_PX_PER_M) as f32, ((world.size_m[1] - p[1]) * WORLD_PX_PER_M) as f32);
     let ipx = |p: [f64; 2]| {
         let (x, y) = px(p);
         Point::new(x.round() as i32, y.round() as i32)
@@ -193,7 +197,9 @@ pub fn write_trajectory_png(
         .collect();
     for object in &world.objects {
         match object.shape {
-            Shape::Box { size_m, yaw_rad } => boxes.push((object.centre_m, [size_m[0], size_m[1]], yaw_rad, object.colour)),
+            Shape::Box { size_m, yaw_rad } => {
+                boxes.push((object.centre_m, [size_m[0], size_m[1]], yaw_rad, object.colour))
+            }
             Shape::Cylinder { radius_m, .. } => {
                 let (x, y) = px(object.centre_m);
                 let r = (radius_m * WORLD_PX_PER_M).round() as i32;
@@ -215,12 +221,19 @@ pub fn write_trajectory_png(
     }
     let border = Rgb(world.wall_colour);
     let (wf, hf) = (w as f32 - 1.0, h as f32 - 1.0);
-    for (a, b) in [((0.0, 0.0), (wf, 0.0)), ((wf, 0.0), (wf, hf)), ((wf, hf), (0.0, hf)), ((0.0, hf), (0.0, 0.0))] {
+    for (a, b) in
+        [((0.0, 0.0), (wf, 0.0)), ((wf, 0.0), (wf, hf)), ((wf, hf), (0.0, hf)), ((0.0, hf), (0.0, 0.0))]
+    {
         draw_line_segment_mut(&mut img, a, b, border);
     }
     let (gx, gy) = px(goal);
     let goal_px = (gx.round() as i32, gy.round() as i32);
-    draw_hollow_circle_mut(&mut img, goal_px, (success_radius_m * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
+    draw_hollow_circle_mut(
+        &mut img,
+        goal_px,
+        (success_radius_m * WORLD_PX_PER_M).round() as i32,
+        Rgb([30, 60, 220]),
+    );
     draw_hollow_circle_mut(&mut img, goal_px, (0.5 * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
     draw_filled_circle_mut(&mut img, goal_px, 4, Rgb([30, 60, 220]));
     for pair in record.trajectory_in_world.windows(2) {
@@ -231,7 +244,8 @@ pub fn write_trajectory_png(
             Rgb([220, 30, 30]),
         );
     }
-    if let (Some(first), Some(last)) = (record.trajectory_in_world.first(), record.trajectory_in_world.last()) {
+    if let (Some(first), Some(last)) = (record.trajectory_in_world.first(), record.trajectory_in_world.last())
+    {
         let (sx, sy) = px([first.x_m, first.y_m]);
         draw_filled_circle_mut(&mut img, (sx.round() as i32, sy.round() as i32), 5, Rgb([30, 170, 30]));
         let (fx, fy) = px([last.x_m, last.y_m]);

@@ -319,8 +319,12 @@ impl Runner {
                         object_ids: Some(&ids),
                     };
                     let features = semantics.encode(&camera)?;
-                    let view =
-                        FeatureImage { channels: features.c, height: features.h, width: features.w, data: &features.data };
+                    let view = FeatureImage {
+                        channels: features.c,
+                        height: features.h,
+                        width: features.w,
+                        data: &features.data,
+                    };
                     if let Err(e) = map.fuse_features(&depth_frame, &view) {
                         tracing::debug!(error = %e, "features skipped");
                     }
@@ -342,7 +346,8 @@ impl Runner {
                 Ok(u) => u,
                 Err(e) => {
                     tracing::warn!(error = %e, "map query failed; waiting");
-                    sim.advance(0.1).map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
+                    sim.advance(0.1)
+                        .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
                     continue;
                 }
             };
@@ -357,7 +362,8 @@ impl Runner {
             }
             let Some(goal) = update.goal else {
                 controller_stopped = false;
-                sim.advance(0.1).map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
+                sim.advance(0.1)
+                    .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
                 continue;
             };
             let key = (goal.action_index, goal.searching);
@@ -385,7 +391,8 @@ impl Runner {
                 index = goal.action_index, "decision");
             controller_stopped = decision.action == DiscreteAction::Stop;
             if controller_stopped {
-                sim.advance(0.1).map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
+                sim.advance(0.1)
+                    .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
                 continue;
             }
             let outcome = sim.step(decision.action);

@@ -167,7 +167,8 @@ impl TaskFile {
 mod tests {
     use super::*;
 
-    const MINIMAL: &str = "tasks:\n  - {id: a-1, instruction: go forward 1 m, start: [1, 1, 0], goal: [2, 1]}\n";
+    const MINIMAL: &str =
+        "tasks:\n  - {id: a-1, instruction: go forward 1 m, start: [1, 1, 0], goal: [2, 1]}\n";
 
     #[test]
     fn defaults_fill_in_and_groups_come_from_ids() {

@@ -37,7 +37,14 @@ fn smoke_tasks_succeed_and_write_their_images() {
     let mut results = Vec::new();
     for (i, task) in tasks.tasks.iter().enumerate() {
         let (result, record) = runner
-            .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), tasks.success_radius_m)
+            .run_task(
+                &world,
+                &tasks.sim,
+                task,
+                tasks.seed_of(i),
+                tasks.max_steps_of(i),
+                tasks.success_radius_m,
+            )
             .unwrap();
         assert_eq!(result.outcome, "succeeded", "{result:?}");
         assert!(result.success && result.dist_to_goal_m < 0.5, "{result:?}");
@@ -62,7 +69,9 @@ fn same_seed_same_episode_other_seed_other_noise() {
     let mut runner = runner();
     let task = &tasks.tasks[0];
     let run = |runner: &mut Runner, seed| {
-        runner.run_task(&world, &tasks.sim, task, seed, tasks.max_steps_of(0), tasks.success_radius_m).unwrap()
+        runner
+            .run_task(&world, &tasks.sim, task, seed, tasks.max_steps_of(0), tasks.success_radius_m)
+            .unwrap()
     };
     let (a, ra) = run(&mut runner, 7);
     let (b, rb) = run(&mut runner, 7);
@@ -76,7 +85,8 @@ fn same_seed_same_episode_other_seed_other_noise() {
 fn task_file_errors_name_the_file_and_field() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.yaml");
-    std::fs::write(&path, "world: lab\ntasks:\n  - {id: a, instruction: go, start: [1, 1], goal: [2, 2]}\n").unwrap();
+    std::fs::write(&path, "world: lab\ntasks:\n  - {id: a, instruction: go, start: [1, 1], goal: [2, 2]}\n")
+        .unwrap();
     let err = TaskFile::from_path(&path).unwrap_err().to_string();
     assert!(err.contains("bad.yaml") && err.contains("line 3"), "{err}");
     let err = TaskFile::resolve_world("no_such_world", Some(dir.path())).unwrap_err().to_string();
