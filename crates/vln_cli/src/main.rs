@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod instruct;
 mod map;
+mod eval;
 mod parse;
 
 #[derive(Debug, Parser)]
@@ -25,6 +26,8 @@ enum Command {
     Instruct(instruct::InstructArgs),
     /// Build the map offline from a bag; prints a JSON summary.
     Map(map::MapArgs),
+    /// Run a task file closed-loop in the simulated LoCoBot; prints JSON per task and a summary.
+    Eval(eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +38,7 @@ fn main() -> ExitCode {
         Command::Parse(args) => parse::run(args),
         Command::Instruct(args) => instruct::run(args),
         Command::Map(args) => map::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(code) => code,
