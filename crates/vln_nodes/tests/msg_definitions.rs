@@ -64,4 +64,24 @@ fn every_message_and_service_is_known_to_the_ros_tools() {
     assert_eq!(md5("MacroAction"), vm::MacroAction::md5sum());
     assert_eq!(md5("QueryMap"), vm::QueryMap::md5sum());
     assert_eq!(md5("ParseInstruction"), vm::ParseInstruction::md5sum());
+    assert_eq!(md5("WhereIs"), vm::WhereIs::md5sum());
+}
+
+/// The vendored Kobuki events keep the upstream MD5 sums (the real kobuki driver's publishers
+/// would refuse a subscriber of a different definition), in Rust and in the genpy bindings.
+#[test]
+fn vendored_kobuki_events_match_the_upstream_md5_sums() {
+    use rosrust::Message;
+    use vln_msgs::kobuki_msgs as km;
+    const BUMPER: &str = "ffe360cd50f14f9251d9844083e72ac5";
+    const CLIFF: &str = "c5b106efbb1427a94f517c5e05f06295";
+    assert_eq!(km::BumperEvent::md5sum(), BUMPER);
+    assert_eq!(km::CliffEvent::md5sum(), CLIFF);
+    let printed = tool(
+        "/usr/bin/python3",
+        &["-c", "import kobuki_msgs.msg as k\nprint(k.BumperEvent._md5sum, k.CliffEvent._md5sum)"],
+    );
+    assert_eq!(printed.split_whitespace().collect::<Vec<_>>(), [BUMPER, CLIFF]);
+    let shown = tool("/usr/bin/rosmsg", &["show", "kobuki_msgs/CliffEvent"]);
+    assert!(shown.contains("uint16 bottom"), "{shown}");
 }

@@ -6,6 +6,7 @@
 pub mod convert;
 pub mod images;
 pub mod node;
+pub mod occupancy;
 
 pub use node::{load_config, start_node, RosClock};
 

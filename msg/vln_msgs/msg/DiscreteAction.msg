@@ -11,3 +11,4 @@ float64 forward_m           # asked (action) or achieved (action_done) forward m
 float64 turn_rad            # asked or achieved rotation, radians, positive = left
 bool success                # action_done only: the motion finished within tolerance
 string reason               # why it stopped (action) or failed (action_done); empty when fine
+uint32 action_index         # the plan step (PointGoal.action_index) the action serves; echoed

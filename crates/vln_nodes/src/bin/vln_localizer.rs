@@ -1,0 +1,123 @@
+//! `vln_localizer` node: `/vln/plan`, `/odom`, `/vln/vlmap/occupancy` and `/vln/action_done` in;
+//! `/vln/goal`, `/vln/status` (latched) and `/vln/markers` out; the map asked through the mapper's
+//! `/vln/vlmap/query` service; `~where_is` answers "where is X?". Config:
+//! `config/vln_localizer.yaml` (see `vln_nodes::localizer::LocalizerNodeConfig`).
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{anyhow, Context, Result};
+use tracing::{info, warn};
+use vln_core::Clock;
+use vln_msgs::{nav_msgs, visualization_msgs as viz, vln_msgs as vm};
+use vln_nodes::localizer::{
+    load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, RosQueryTransport, ServiceMapQuery,
+};
+use vln_nodes::WarnOnce;
+use vln_ros::RosClock;
+
+struct Io {
+    goal: rosrust::Publisher<vm::PointGoal>,
+    status: rosrust::Publisher<vm::EpisodeStatus>,
+    markers: rosrust::Publisher<viz::MarkerArray>,
+}
+
+impl Io {
+    fn send(&self, out: LocalizerOut) {
+        let results = [
+            out.goal.map(|m| self.goal.send(m)),
+            out.status.map(|m| self.status.send(m)),
+            out.markers.map(|m| self.markers.send(m)),
+        ];
+        for e in results.into_iter().flatten().filter_map(Result::err) {
+            warn!(error = %e, "could not publish");
+        }
+    }
+}
+
+type Node = LocalizerNode<ServiceMapQuery<RosQueryTransport>>;
+
+fn main() -> Result<()> {
+    let ros = vln_ros::start_node("vln_localizer")?;
+    let config: LocalizerNodeConfig = vln_ros::load_config(&ros)?;
+    let topics = config.topics.clone();
+    let encoder = load_text_encoder(&config.text_encoder)
+        .map_err(|e| anyhow!(e))
+        .context("loading the text encoder")?;
+    let transport = RosQueryTransport::new(&ros, &topics.query_service, config.query_timeout_s)
+        .map_err(|e| anyhow!(e))?;
+    let period = Duration::from_secs_f64(1.0 / config.update_rate_hz);
+    let node: Node = LocalizerNode::new(config, ServiceMapQuery::new(encoder, transport))
+        .map_err(|e| anyhow!(e))
+        .context("localizer config")?;
+    let node = Arc::new(Mutex::new(node));
+    let clock = RosClock::new(Arc::clone(&ros));
+    let mut status = ros.publish(&topics.status, 10).map_err(ros_err)?;
+    status.set_latching(true);
+    let io = Arc::new(Io {
+        goal: ros.publish(&topics.goal, 10).map_err(ros_err)?,
+        status,
+        markers: ros.publish(&topics.markers, 2).map_err(ros_err)?,
+    });
+    let warn = Arc::new(WarnOnce::default());
+
+    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
+    let _odom =
+        ros.subscribe(&topics.odom, 50, move |msg: nav_msgs::Odometry| {
+            match vln_ros::convert::pose_from_odometry(&msg) {
+                Ok((_, pose)) => {
+                    if let Ok(mut n) = n.lock() {
+                        n.on_odometry(pose);
+                    }
+                }
+                Err(e) => w.warn("odometry", &e.to_string()),
+            }
+        })
+        .map_err(ros_err)?;
+    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
+    let _occupancy = ros
+        .subscribe(&topics.occupancy, 2, move |msg: nav_msgs::OccupancyGrid| {
+            match vln_ros::occupancy::occupancy_from_msg(&msg) {
+                Ok(grid) => {
+                    if let Ok(mut n) = n.lock() {
+                        n.on_occupancy(grid);
+                    }
+                }
+                Err(e) => w.warn("occupancy", &e.to_string()),
+            }
+        })
+        .map_err(ros_err)?;
+    let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
+    let _plan = ros
+        .subscribe(&topics.plan, 10, move |msg: vm::Plan| {
+            let Ok(mut n) = n.lock() else { return };
+            o.send(n.on_plan(&msg, c.now()));
+        })
+        .map_err(ros_err)?;
+    let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
+    let _done = ros
+        .subscribe(&topics.action_done, 10, move |msg: vm::DiscreteAction| {
+            let Ok(mut n) = n.lock() else { return };
+            o.send(n.on_action_done(&msg, c.now()));
+        })
+        .map_err(ros_err)?;
+    let n = Arc::clone(&node);
+    let _where_is = ros
+        .service::<vm::WhereIs, _>(&topics.where_is_service, move |req| {
+            let mut n = n.lock().map_err(|_| "localizer state poisoned".to_string())?;
+            Ok(n.where_is(&req.label))
+        })
+        .map_err(ros_err)?;
+    info!(query = %topics.query_service, "localizer ready");
+
+    while ros.is_ok() {
+        std::thread::sleep(period);
+        let Ok(mut n) = node.lock() else { break };
+        io.send(n.update(clock.now()));
+    }
+    Ok(())
+}
+
+fn ros_err(e: rosrust::error::Error) -> anyhow::Error {
+    anyhow!("ROS: {e}")
+}

@@ -1,0 +1,554 @@
+//! Glue of the `vln_controller` node: the localizer's `/vln/goal` (vln_msgs/PointGoal), odometry,
+//! the mapper's occupancy grid and the depth camera in, one `/vln/action` (vln_msgs/DiscreteAction)
+//! per completed step out. After each action it waits for the bridge's `/vln/action_done` and for a
+//! frame newer than that completion before deciding again, so every decision sees the robot where
+//! it stopped. The map planner ([`vln_controller::MapController`]) decides by default; the DD-PPO
+//! policy ([`vln_models::PointGoalPolicy`]) when `policy` is configured. Heading-only goals (turns,
+//! `face`) are turned in place here. Every stop carries its reason in the action message.
+
+use serde::{Deserialize, Serialize};
+use vln_controller::{
+    ControllerConfig, Decision, DepthView, DiscreteAction, LocalController, MapController, Observation,
+    PointGoalPolicy as PolicySeam, PolicyController, PolicyInput,
+};
+use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
+use vln_models::{DepthImage, ModelError, PointGoalPolicy, PolicyConfig};
+use vln_msgs::vln_msgs as vm;
+
+/// Topic names of the controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerTopics {
+    /// Point goals in (vln_msgs/PointGoal).
+    pub goal: String,
+    /// Depth images in (sensor_msgs/Image, 16UC1 mm or 32FC1 m).
+    pub depth: String,
+    /// The mapper's occupancy grid in (nav_msgs/OccupancyGrid).
+    pub occupancy: String,
+    /// Odometry in (nav_msgs/Odometry).
+    pub odom: String,
+    /// The bridge's completions in (vln_msgs/DiscreteAction).
+    pub action_done: String,
+    /// Actions out (vln_msgs/DiscreteAction).
+    pub action: String,
+    /// The last decision and its reason, latched (std_msgs/String).
+    pub status: String,
+}
+
+impl Default for ControllerTopics {
+    fn default() -> Self {
+        Self {
+            goal: "/vln/goal".into(),
+            depth: "/camera/aligned_depth_to_color/image_raw".into(),
+            occupancy: "/vln/vlmap/occupancy".into(),
+            odom: "/odom".into(),
+            action_done: "/vln/action_done".into(),
+            action: "/vln/action".into(),
+            status: "~status".into(),
+        }
+    }
+}
+
+/// The `vln_controller` node's configuration (`config/vln_controller.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerNodeConfig {
+    /// The controller core: step sizes (`steps.turn_deg` is the turn angle of the whole chain),
+    /// the step limit, the goal radius and the map planner.
+    pub controller: ControllerConfig,
+    /// The DD-PPO policy; when this section is present the policy decides instead of the map
+    /// planner. Its `turn_angle_deg` / `forward_step_m` are taken from `controller.steps`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub policy: Option<PolicyConfig>,
+    /// Topic names.
+    pub topics: ControllerTopics,
+    /// The frame of `/vln/goal` targets that are used as given; goals in another frame are placed
+    /// from their rho / phi and the current pose.
+    pub odom_frame: String,
+    /// How often the node checks whether it can decide, Hz.
+    pub poll_rate_hz: f64,
+    /// After an action is done, wait for a frame (occupancy grid for the planner, depth image for
+    /// the policy) stamped after the completion before deciding again.
+    pub wait_for_newer_frame: bool,
+    /// Decide anyway (with the newest frame, logged) when no newer frame came within this, seconds.
+    pub frame_wait_timeout_s: f64,
+    /// Stop with a reason when the bridge has not reported an action within this, seconds.
+    pub action_done_timeout_s: f64,
+    /// A goal whose target moves farther than this from the current one is a new goal (step count
+    /// and recurrent state reset), metres; smaller moves just update the target.
+    pub new_goal_distance_m: f64,
+    /// Heading-only goals are reached within this, degrees (at least half the turn step).
+    pub heading_tolerance_deg: f64,
+}
+
+impl Default for ControllerNodeConfig {
+    fn default() -> Self {
+        Self {
+            controller: ControllerConfig::default(),
+            policy: None,
+            topics: ControllerTopics::default(),
+            odom_frame: "odom".into(),
+            poll_rate_hz: 50.0,
+            wait_for_newer_frame: true,
+            frame_wait_timeout_s: 3.0,
+            action_done_timeout_s: 30.0,
+            new_goal_distance_m: 0.5,
+            heading_tolerance_deg: 8.0,
+        }
+    }
+}
+
+impl ControllerNodeConfig {
+    /// Checks the node's own fields (the core checks its config when it is built).
+    pub fn validate(&self) -> Result<(), String> {
+        self.controller.validate().map_err(|e| e.to_string())?;
+        let positive = [
+            ("poll_rate_hz", self.poll_rate_hz),
+            ("frame_wait_timeout_s", self.frame_wait_timeout_s),
+            ("action_done_timeout_s", self.action_done_timeout_s),
+            ("new_goal_distance_m", self.new_goal_distance_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be positive and finite, got {v}"));
+            }
+        }
+        let half = self.controller.steps.turn_deg / 2.0;
+        if !(self.heading_tolerance_deg.is_finite()
+            && self.heading_tolerance_deg >= half
+            && self.heading_tolerance_deg < 90.0)
+        {
+            return Err(format!(
+                "heading_tolerance_deg must be in [turn_deg / 2 = {half}, 90), got {}",
+                self.heading_tolerance_deg
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The DD-PPO wrapper behind the controller core's policy seam.
+#[derive(Debug)]
+pub struct DdppoPolicy(pub PointGoalPolicy);
+
+impl PolicySeam for DdppoPolicy {
+    type Error = ModelError;
+    fn act(&mut self, input: &PolicyInput<'_>) -> Result<DiscreteAction, ModelError> {
+        let depth =
+            DepthImage { width: input.depth.width, height: input.depth.height, depth_m: input.depth.depth_m };
+        Ok(self.0.step_after(&depth, input.goal, input.prev_action)?.action)
+    }
+}
+
+/// Builds the configured decision core: the DD-PPO policy when `policy` is set, else the planner.
+pub fn build_core(config: &ControllerNodeConfig) -> Result<Box<dyn LocalController + Send>, String> {
+    match &config.policy {
+        Some(policy) => {
+            let mut policy = policy.clone();
+            let steps = config.controller.steps;
+            if policy.turn_angle_deg != steps.turn_deg || policy.forward_step_m != steps.forward_m {
+                tracing::info!(
+                    turn_deg = steps.turn_deg,
+                    forward_m = steps.forward_m,
+                    "policy step sizes taken from controller.steps"
+                );
+            }
+            policy.turn_angle_deg = steps.turn_deg;
+            policy.forward_step_m = steps.forward_m;
+            let loaded = PointGoalPolicy::load(&policy).map_err(|e| e.to_string())?;
+            tracing::info!(model = %policy.model_path.display(), "DD-PPO policy loaded");
+            let core = PolicyController::new(DdppoPolicy(loaded), config.controller.clone())
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(core))
+        }
+        None => Ok(Box::new(MapController::new(config.controller.clone()).map_err(|e| e.to_string())?)),
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Goal {
+    action_index: u32,
+    target_in_odom: [f64; 2],
+    heading_rad: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Phase {
+    /// A new goal: decide as soon as the inputs are there.
+    Ready,
+    /// An action is out; waiting for its completion.
+    Waiting { step: u32, sent: Stamp },
+    /// The action is done; waiting for a newer frame.
+    Settling { done_at: Stamp },
+    /// Stopped for this goal (reason in `last_reason`).
+    Stopped,
+}
+
+/// A depth frame in metres.
+#[derive(Debug, Clone)]
+pub struct DepthFrame {
+    /// When it was taken.
+    pub stamp: Stamp,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `width * height` depths, metres (0 = no reading).
+    pub depth_m: Vec<f32>,
+}
+
+/// The controller's state between callbacks.
+pub struct ControllerNode {
+    config: ControllerNodeConfig,
+    core: Box<dyn LocalController + Send>,
+    uses_policy: bool,
+    pose: Option<Pose2>,
+    occupancy: Option<(Stamp, OccupancyGrid)>,
+    depth: Option<DepthFrame>,
+    goal: Option<Goal>,
+    phase: Phase,
+    step: u32,
+    heading_steps: u32,
+    last_reason: String,
+    waited_warned: bool,
+}
+
+impl std::fmt::Debug for ControllerNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControllerNode")
+            .field("phase", &self.phase)
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ControllerNode {
+    /// A controller node around a decision core (see [`build_core`]).
+    pub fn new(config: ControllerNodeConfig, core: Box<dyn LocalController + Send>) -> Result<Self, String> {
+        config.validate()?;
+        let uses_policy = config.policy.is_some();
+        Ok(Self {
+            config,
+            core,
+            uses_policy,
+            pose: None,
+            occupancy: None,
+            depth: None,
+            goal: None,
+            phase: Phase::Stopped,
+            step: 0,
+            heading_steps: 0,
+            last_reason: "no goal yet".into(),
+            waited_warned: false,
+        })
+    }
+
+    /// The config in force.
+    pub fn config(&self) -> &ControllerNodeConfig {
+        &self.config
+    }
+
+    /// The reason of the last decision (or of the stop), for `~status`.
+    pub fn last_reason(&self) -> &str {
+        &self.last_reason
+    }
+
+    /// Whether the DD-PPO policy decides (the node then subscribes to depth).
+    pub fn uses_policy(&self) -> bool {
+        self.uses_policy
+    }
+
+    /// The newest odometry pose.
+    pub fn on_odometry(&mut self, pose: Pose2) {
+        self.pose = Some(pose);
+    }
+
+    /// The newest occupancy grid and its stamp.
+    pub fn on_occupancy(&mut self, stamp: Stamp, grid: OccupancyGrid) {
+        self.occupancy = Some((stamp, grid));
+    }
+
+    /// The newest depth frame.
+    pub fn on_depth(&mut self, frame: DepthFrame) {
+        self.depth = Some(frame);
+    }
+
+    /// A goal from the localizer (re-sent every update; only a real change starts a new goal).
+    pub fn on_goal(&mut self, msg: &vm::PointGoal) -> Result<(), String> {
+        let target_in_odom = if msg.header.frame_id == self.config.odom_frame {
+            [msg.target.x, msg.target.y]
+        } else {
+            let pose = self.pose.ok_or("a goal outside the odometry frame needs odometry first")?;
+            let polar = vln_core::PolarGoal { rho_m: msg.rho_m, phi_rad: msg.phi_rad };
+            pose.point_from_base(polar.point_in_base())
+        };
+        if !(target_in_odom[0].is_finite() && target_in_odom[1].is_finite()) {
+            return Err(format!("goal target {target_in_odom:?} is not finite"));
+        }
+        let heading_rad = if msg.heading_only {
+            if !msg.target_yaw_rad.is_finite() {
+                return Err("a heading-only goal needs a finite target_yaw_rad".into());
+            }
+            Some(msg.target_yaw_rad)
+        } else {
+            None
+        };
+        let goal = Goal { action_index: msg.action_index, target_in_odom, heading_rad };
+        let is_new = match &self.goal {
+            None => true,
+            Some(old) => {
+                old.action_index != goal.action_index
+                    || old.heading_rad.is_some() != goal.heading_rad.is_some()
+                    || (old.target_in_odom[0] - target_in_odom[0])
+                        .hypot(old.target_in_odom[1] - target_in_odom[1])
+                        > self.config.new_goal_distance_m
+                    || match (old.heading_rad, goal.heading_rad) {
+                        (Some(a), Some(b)) => wrap_angle(a - b).abs() > 1e-3,
+                        _ => false,
+                    }
+            }
+        };
+        if is_new {
+            tracing::info!(action_index = goal.action_index, x = target_in_odom[0], y = target_in_odom[1], heading = ?heading_rad, "new goal");
+            self.core.reset();
+            self.heading_steps = 0;
+            if matches!(self.phase, Phase::Stopped) {
+                self.phase = Phase::Ready;
+            }
+        }
+        self.goal = Some(goal);
+        Ok(())
+    }
+
+    /// The bridge finished an action. A failed motion stops the controller for this goal; the
+    /// returned stop action tells the bridge and the localizer why.
+    pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> Option<vm::DiscreteAction> {
+        let Phase::Waiting { step, .. } = self.phase else { return None };
+        if msg.step != step {
+            return None;
+        }
+        if msg.success {
+            self.phase = Phase::Settling { done_at: now };
+            self.waited_warned = false;
+            None
+        } else {
+            Some(self.stop(now, false, format!("action {step} failed: {}", msg.reason)))
+        }
+    }
+
+    fn stop(&mut self, now: Stamp, success: bool, reason: String) -> vm::DiscreteAction {
+        tracing::info!(success, %reason, "controller stopped");
+        self.phase = Phase::Stopped;
+        self.step += 1;
+        self.last_reason = reason.clone();
+        let index = self.goal.as_ref().map_or(0, |g| g.action_index);
+        action_msg(self.step, index, DiscreteAction::Stop, 0.0, 0.0, success, reason, now)
+    }
+
+    /// Decides when it is time to: returns the action to publish, if any.
+    pub fn poll(&mut self, now: Stamp) -> Option<vm::DiscreteAction> {
+        self.goal.as_ref()?;
+        match self.phase {
+            Phase::Stopped => return None,
+            Phase::Waiting { step, sent } => {
+                if now.secs_since(sent) > self.config.action_done_timeout_s {
+                    let reason = format!(
+                        "no action_done for step {step} within {} s (is the bridge running?)",
+                        self.config.action_done_timeout_s
+                    );
+                    return Some(self.stop(now, false, reason));
+                }
+                return None;
+            }
+            Phase::Settling { done_at } if self.config.wait_for_newer_frame => {
+                let newest = if self.uses_policy {
+                    self.depth.as_ref().map(|d| d.stamp)
+                } else {
+                    self.occupancy.as_ref().map(|o| o.0)
+                };
+                if newest.is_none_or(|s| s <= done_at) {
+                    if now.secs_since(done_at) <= self.config.frame_wait_timeout_s {
+                        return None;
+                    }
+                    if !self.waited_warned {
+                        tracing::warn!(
+                            waited_s = now.secs_since(done_at),
+                            "no frame newer than the last action: deciding on the newest one"
+                        );
+                        self.waited_warned = true;
+                    }
+                }
+            }
+            Phase::Settling { .. } | Phase::Ready => {}
+        }
+        self.decide(now)
+    }
+
+    fn decide(&mut self, now: Stamp) -> Option<vm::DiscreteAction> {
+        let goal = self.goal.clone()?;
+        let pose = self.pose?;
+        let (steps, max_steps) = (self.config.controller.steps, self.config.controller.max_steps);
+        let decision = if let Some(heading) = goal.heading_rad {
+            let error = wrap_angle(heading - pose.yaw_rad);
+            if error.abs() <= self.config.heading_tolerance_deg.to_radians() {
+                return Some(self.stop(
+                    now,
+                    true,
+                    format!("heading reached ({:.1} deg off)", error.to_degrees()),
+                ));
+            }
+            if self.heading_steps >= max_steps {
+                return Some(self.stop(
+                    now,
+                    false,
+                    format!("step limit reached after {} steps", self.heading_steps),
+                ));
+            }
+            self.heading_steps += 1;
+            let action = if error > 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
+            Decision { action, reason: vln_controller::Reason::TurnToPath { heading_error_rad: error } }
+        } else {
+            let depth = match &self.depth {
+                Some(d) => Some(DepthView::new(d.width, d.height, &d.depth_m).ok()?),
+                None => None,
+            };
+            if (self.uses_policy && depth.is_none()) || (!self.uses_policy && self.occupancy.is_none()) {
+                return None; // inputs not there yet
+            }
+            let obs = Observation {
+                pose,
+                goal_in_odom: goal.target_in_odom,
+                occupancy: self.occupancy.as_ref().map(|o| &o.1),
+                depth,
+            };
+            match self.core.decide(&obs) {
+                Ok(d) => d,
+                Err(e) => return Some(self.stop(now, false, format!("controller error: {e}"))),
+            }
+        };
+        if decision.action == DiscreteAction::Stop {
+            return Some(self.stop(now, decision.reason.is_success(), decision.reason.to_string()));
+        }
+        let (forward_m, turn_rad) = decision.action.nominal_motion(&steps);
+        self.step += 1;
+        self.last_reason = decision.reason.to_string();
+        self.phase = Phase::Waiting { step: self.step, sent: now };
+        tracing::debug!(step = self.step, action = %decision.action, reason = %decision.reason, "decision");
+        let reason = decision.reason.to_string();
+        Some(action_msg(
+            self.step,
+            goal.action_index,
+            decision.action,
+            forward_m,
+            turn_rad,
+            true,
+            reason,
+            now,
+        ))
+    }
+}
+
+#[allow(clippy::too_many_arguments)] // one message, field by field
+fn action_msg(
+    step: u32,
+    action_index: u32,
+    action: DiscreteAction,
+    forward_m: f64,
+    turn_rad: f64,
+    success: bool,
+    reason: String,
+    now: Stamp,
+) -> vm::DiscreteAction {
+    let mut msg = vm::DiscreteAction {
+        step,
+        action_index,
+        action: action.index(),
+        forward_m,
+        turn_rad,
+        success,
+        reason,
+        ..Default::default()
+    };
+    msg.header.stamp = vln_ros::convert::time_from_stamp(now);
+    msg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vln_core::{Cell, MapFrame, Occupancy};
+
+    fn node() -> ControllerNode {
+        let cfg = ControllerNodeConfig::default();
+        let core = build_core(&cfg).unwrap();
+        ControllerNode::new(cfg, core).unwrap()
+    }
+
+    fn free_grid() -> OccupancyGrid {
+        let frame = MapFrame::new(0.05, 10.0, 10.0).unwrap();
+        OccupancyGrid::filled(frame, Cell { col: 0, row: 0 }, 200, 200, Occupancy::Free)
+    }
+
+    fn goal(x: f64, y: f64, index: u32) -> vm::PointGoal {
+        let mut g = vm::PointGoal { action_index: index, target_yaw_rad: f64::NAN, ..Default::default() };
+        g.header.frame_id = "odom".into();
+        g.target.x = x;
+        g.target.y = y;
+        g
+    }
+
+    #[test]
+    fn one_action_per_completed_step_and_a_newer_frame() {
+        let mut n = node();
+        let t = |s: f64| Stamp::from_secs_f64(s);
+        n.on_odometry(Pose2::default());
+        n.on_goal(&goal(2.0, 0.0, 0)).unwrap();
+        assert!(n.poll(t(1.0)).is_none(), "no map yet: no decision");
+        n.on_occupancy(t(1.0), free_grid());
+        let a = n.poll(t(1.1)).unwrap();
+        assert_eq!((a.action, a.step), (1, 1));
+        assert!((a.forward_m - 0.25).abs() < 1e-12);
+        assert!(n.poll(t(1.2)).is_none(), "waits for action_done");
+        let done = vm::DiscreteAction { step: 1, action: 1, success: true, ..Default::default() };
+        assert!(n.on_action_done(&done, t(2.0)).is_none());
+        assert!(n.poll(t(2.1)).is_none(), "waits for a frame newer than the completion");
+        n.on_occupancy(t(2.2), free_grid());
+        assert_eq!(n.poll(t(2.3)).unwrap().step, 2);
+        // A failed motion stops with the bridge's reason.
+        let failed = vm::DiscreteAction {
+            step: 2,
+            action: 1,
+            success: false,
+            reason: "safety stop: Bumper".into(),
+            ..Default::default()
+        };
+        let stop = n.on_action_done(&failed, t(3.0)).unwrap();
+        assert_eq!(stop.action, 0);
+        assert!(!stop.success && stop.reason.contains("Bumper"), "{stop:?}");
+        assert!(n.poll(t(3.5)).is_none(), "stays stopped for this goal");
+        // A new step of the plan starts again.
+        n.on_goal(&goal(0.0, 2.0, 1)).unwrap();
+        assert_eq!(n.poll(t(4.0)).unwrap().action, 2, "goal to the left: turn left");
+    }
+
+    #[test]
+    fn heading_goals_turn_in_place_and_silence_from_the_bridge_stops() {
+        let mut n = node();
+        let t = |s: f64| Stamp::from_secs_f64(s);
+        n.on_odometry(Pose2::default());
+        let mut g = goal(0.0, 0.0, 0);
+        g.heading_only = true;
+        g.target_yaw_rad = -0.5;
+        n.on_goal(&g).unwrap();
+        let a = n.poll(t(1.0)).unwrap();
+        assert_eq!(a.action, 3, "heading to the right: turn right");
+        assert!((a.turn_rad + 15f64.to_radians()).abs() < 1e-12);
+        let stop = n.poll(t(40.0)).unwrap();
+        assert!(stop.action == 0 && stop.reason.contains("no action_done"), "{stop:?}");
+        n.on_odometry(Pose2::new(0.0, 0.0, -0.45));
+        g.target_yaw_rad = -0.46;
+        n.on_goal(&g).unwrap();
+        let stop = n.poll(t(41.0)).unwrap();
+        assert!(stop.action == 0 && stop.success && stop.reason.contains("heading reached"), "{stop:?}");
+    }
+}

@@ -1,0 +1,591 @@
+//! Glue of the `vln_localizer` node around the pure [`vln_localizer::PlanExecutor`]: plans in
+//! (`/vln/plan`, a new plan replaces the running one), odometry, the mapper's occupancy grid and
+//! the bridge's completions in; `/vln/goal`, the latched `/vln/status` and rviz markers out; the
+//! map is asked through the mapper's `/vln/vlmap/query` service with text embeddings from the ONNX
+//! CLIP text encoder (cached per label). A map service that does not answer is retried at every
+//! update with the reason in the status, and fails the plan after a configured number of tries.
+
+use serde::{Deserialize, Serialize};
+use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, OccupancyGrid, Pose2, Stamp};
+use vln_localizer::{
+    ExecutionState, ExecutionStatus, ExecutorInput, LandmarkFix, LocalizerConfig, LocalizerError, MapQuery,
+    PlanExecutor, Update,
+};
+use vln_models::{TextEncoder, TextEncoderConfig};
+use vln_msgs::{geometry_msgs, std_msgs, visualization_msgs as viz, vln_msgs as vm};
+use vln_ros::convert::{quaternion_from_yaw, time_from_stamp};
+
+/// Topic and service names of the localizer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalizerTopics {
+    /// Plans in (vln_msgs/Plan).
+    pub plan: String,
+    /// Odometry in (nav_msgs/Odometry).
+    pub odom: String,
+    /// The mapper's occupancy grid in (nav_msgs/OccupancyGrid).
+    pub occupancy: String,
+    /// The bridge's completions in (vln_msgs/DiscreteAction).
+    pub action_done: String,
+    /// Point goals out (vln_msgs/PointGoal).
+    pub goal: String,
+    /// Progress out, latched (vln_msgs/EpisodeStatus).
+    pub status: String,
+    /// rviz markers out (visualization_msgs/MarkerArray).
+    pub markers: String,
+    /// The mapper's query service (vln_msgs/QueryMap).
+    pub query_service: String,
+    /// The "where is X?" service offered (vln_msgs/WhereIs).
+    pub where_is_service: String,
+}
+
+impl Default for LocalizerTopics {
+    fn default() -> Self {
+        Self {
+            plan: "/vln/plan".into(),
+            odom: "/odom".into(),
+            occupancy: "/vln/vlmap/occupancy".into(),
+            action_done: "/vln/action_done".into(),
+            goal: "/vln/goal".into(),
+            status: "/vln/status".into(),
+            markers: "/vln/markers".into(),
+            query_service: "/vln/vlmap/query".into(),
+            where_is_service: "~where_is".into(),
+        }
+    }
+}
+
+/// The `vln_localizer` node's configuration (`config/vln_localizer.yaml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalizerNodeConfig {
+    /// The localizer core: labels, clustering, choice, spatial goals, plan execution.
+    pub localizer: LocalizerConfig,
+    /// The CLIP text encoder (its C must equal the mapper's feature dimension).
+    pub text_encoder: TextEncoderConfig,
+    /// Topic and service names.
+    pub topics: LocalizerTopics,
+    /// The odometry frame: goals and markers are given in it.
+    pub odom_frame: String,
+    /// Updates per second on the timer (each `/vln/action_done` also updates).
+    pub update_rate_hz: f64,
+    /// A map query that has not answered within this fails, seconds.
+    pub query_timeout_s: f64,
+    /// Consecutive failed map queries before the plan fails.
+    pub max_query_failures: u32,
+    /// Longest plan accepted, steps.
+    pub max_plan_steps: usize,
+}
+
+impl Default for LocalizerNodeConfig {
+    fn default() -> Self {
+        Self {
+            localizer: LocalizerConfig::default(),
+            text_encoder: TextEncoderConfig::default(),
+            topics: LocalizerTopics::default(),
+            odom_frame: "odom".into(),
+            update_rate_hz: 2.0,
+            query_timeout_s: 5.0,
+            max_query_failures: 5,
+            max_plan_steps: 32,
+        }
+    }
+}
+
+impl LocalizerNodeConfig {
+    /// Checks the node's own fields (the core checks its config when it is built).
+    pub fn validate(&self) -> Result<(), String> {
+        self.localizer.validate().map_err(|e| e.to_string())?;
+        for (name, v) in [("update_rate_hz", self.update_rate_hz), ("query_timeout_s", self.query_timeout_s)]
+        {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be positive and finite, got {v}"));
+            }
+        }
+        if self.max_query_failures == 0 || self.max_plan_steps == 0 {
+            return Err("max_query_failures and max_plan_steps must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// How a query request reaches the mapper (the ROS service in the node, anything in tests).
+pub trait QueryTransport: Send {
+    /// One request; `Err` says why there is no answer.
+    fn call(&self, request: vm::QueryMapReq) -> Result<vm::QueryMapRes, String>;
+}
+
+/// [`MapQuery`] through the mapper's service: labels -> text embeddings (cached per label by the
+/// encoder) -> `QueryMap` request -> per-cell best labels.
+pub struct ServiceMapQuery<T> {
+    encoder: Box<dyn TextEncoder>,
+    transport: T,
+}
+
+impl<T: QueryTransport> ServiceMapQuery<T> {
+    /// A query over `transport` with `encoder`'s embeddings.
+    pub fn new(encoder: Box<dyn TextEncoder>, transport: T) -> Self {
+        Self { encoder, transport }
+    }
+}
+
+impl<T: QueryTransport> MapQuery for ServiceMapQuery<T> {
+    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+        let texts: Vec<&str> = labels.iter().map(String::as_str).collect();
+        let embeddings =
+            self.encoder.encode(&texts).map_err(|e| LocalizerError::Query(format!("text encoder: {e}")))?;
+        let request = vm::QueryMapReq { num_labels: labels.len() as u32, text_embeddings: embeddings.data };
+        let response = self.transport.call(request).map_err(LocalizerError::Query)?;
+        label_grid_from_response(&response, labels.len())
+    }
+}
+
+/// The mapper's answer as a label grid, every size and index checked.
+pub fn label_grid_from_response(
+    res: &vm::QueryMapRes,
+    num_labels: usize,
+) -> Result<LabelGrid, LocalizerError> {
+    let bad = |m: String| LocalizerError::Query(m);
+    if !res.success {
+        return Err(bad(format!("the mapper refused the query: {}", res.message)));
+    }
+    if !(res.resolution_m.is_finite() && res.resolution_m > 0.0) {
+        return Err(bad(format!("answer with resolution {} m", res.resolution_m)));
+    }
+    let n = res.width as usize * res.height as usize;
+    if res.best_label.len() != n || res.score.len() != n {
+        return Err(bad(format!(
+            "answer of {}x{} cells holds {} labels and {} scores",
+            res.width,
+            res.height,
+            res.best_label.len(),
+            res.score.len()
+        )));
+    }
+    let frame = MapFrame {
+        resolution_m: res.resolution_m,
+        width_cells: res.frame_width_cells,
+        height_cells: res.frame_height_cells,
+    };
+    let mut data = Vec::with_capacity(n);
+    for (&label, &score) in res.best_label.iter().zip(&res.score) {
+        data.push(match label {
+            l if l < 0 => None,
+            l if (l as usize) < num_labels => Some(LabelScore { label: l as u16, score }),
+            l => return Err(bad(format!("answer names label {l} of {num_labels}"))),
+        });
+    }
+    Ok(LabelGrid {
+        frame,
+        origin: Cell { col: res.origin_col, row: res.origin_row },
+        width: res.width,
+        height: res.height,
+        data,
+    })
+}
+
+/// What one update (or plan) asks the node to publish.
+#[derive(Debug, Clone, Default)]
+pub struct LocalizerOut {
+    /// The goal for the controller.
+    pub goal: Option<vm::PointGoal>,
+    /// The status, when it changed.
+    pub status: Option<vm::EpisodeStatus>,
+    /// Markers, when there is a goal.
+    pub markers: Option<viz::MarkerArray>,
+}
+
+/// The localizer's state between callbacks.
+pub struct LocalizerNode<Q> {
+    config: LocalizerNodeConfig,
+    executor: PlanExecutor,
+    query: Q,
+    pose: Option<Pose2>,
+    occupancy: Option<OccupancyGrid>,
+    controller_stopped: bool,
+    instruction: String,
+    /// A failure the executor cannot know of (the controller gave up, the map service is gone).
+    failure: Option<(usize, String)>,
+    query_failures: u32,
+    last_status: Option<(u8, u32, String)>,
+}
+
+impl<Q: MapQuery> LocalizerNode<Q> {
+    /// A node around `query` with a checked config.
+    pub fn new(config: LocalizerNodeConfig, query: Q) -> Result<Self, String> {
+        config.validate()?;
+        let executor = PlanExecutor::new(config.localizer.clone()).map_err(|e| e.to_string())?;
+        Ok(Self {
+            config,
+            executor,
+            query,
+            pose: None,
+            occupancy: None,
+            controller_stopped: false,
+            instruction: String::new(),
+            failure: None,
+            query_failures: 0,
+            last_status: None,
+        })
+    }
+
+    /// The config in force.
+    pub fn config(&self) -> &LocalizerNodeConfig {
+        &self.config
+    }
+
+    /// The newest odometry pose.
+    pub fn on_odometry(&mut self, pose: Pose2) {
+        self.pose = Some(pose);
+    }
+
+    /// The newest occupancy grid.
+    pub fn on_occupancy(&mut self, grid: OccupancyGrid) {
+        self.occupancy = Some(grid);
+    }
+
+    /// A new plan replaces the running one; a plan that does not validate is refused with the
+    /// reason (in the status when nothing runs) and the running one goes on.
+    pub fn on_plan(&mut self, msg: &vm::Plan, now: Stamp) -> LocalizerOut {
+        let started = crate::plan::plan_from_msg(msg, self.config.max_plan_steps)
+            .map_err(|e| format!("{e:#}"))
+            .and_then(|plan| self.executor.start(plan.actions().to_vec()).map_err(|e| e.to_string()));
+        match started {
+            Ok(()) => {
+                tracing::info!(instruction = %msg.instruction, steps = msg.actions.len(), "plan started");
+                self.instruction = msg.instruction.clone();
+                self.failure = None;
+                self.query_failures = 0;
+                self.controller_stopped = false;
+                self.last_status = None;
+                self.update(now)
+            }
+            Err(reason) => {
+                tracing::warn!(%reason, "plan refused");
+                let running = matches!(
+                    self.executor.status().state,
+                    ExecutionState::Running | ExecutionState::Searching
+                ) && self.failure.is_none();
+                if running {
+                    return LocalizerOut::default();
+                }
+                let mut status = self.status_msg(&self.executor.status(), now);
+                status.state = vm::EpisodeStatus::FAILED;
+                status.instruction = msg.instruction.clone();
+                status.reason = format!("plan refused: {reason}");
+                self.last_status = None;
+                LocalizerOut { status: Some(status), ..LocalizerOut::default() }
+            }
+        }
+    }
+
+    /// A completion from the bridge. A stop for the current step tells the executor that the
+    /// controller is done with it; a stop that reports a failure (unreachable goal, goal inside an
+    /// obstacle, step limit, a failed motion) fails the plan with that reason.
+    pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> LocalizerOut {
+        let status = self.executor.status();
+        let active = matches!(status.state, ExecutionState::Running | ExecutionState::Searching);
+        if msg.action == vm::DiscreteAction::STOP
+            && active
+            && msg.action_index as usize == status.action_index
+        {
+            if msg.success {
+                self.controller_stopped = true;
+            } else if status.state == ExecutionState::Running {
+                let reason = format!(
+                    "step {} ({}): the robot stopped: {}",
+                    status.action_index + 1,
+                    status.action.as_ref().map_or("?", |a| a.name()),
+                    msg.reason
+                );
+                tracing::warn!(%reason, "plan failed");
+                self.failure = Some((status.action_index, reason));
+            }
+        }
+        self.update(now)
+    }
+
+    /// One update of the executor; returns what to publish.
+    pub fn update(&mut self, now: Stamp) -> LocalizerOut {
+        if self.failure.is_some() {
+            let status = self.status_msg(&self.executor.status(), now);
+            return LocalizerOut { status: self.changed(status), ..LocalizerOut::default() };
+        }
+        let Some(pose) = self.pose else {
+            let mut status = self.status_msg(&self.executor.status(), now);
+            if status.state == vm::EpisodeStatus::RUNNING {
+                status.reason = format!("{}: waiting for odometry", status.reason);
+            }
+            return LocalizerOut { status: self.changed(status), ..LocalizerOut::default() };
+        };
+        let input = ExecutorInput {
+            now,
+            pose,
+            controller_stopped: std::mem::take(&mut self.controller_stopped),
+            occupancy: self.occupancy.as_ref(),
+        };
+        let result = self.executor.update(&input, &mut self.query);
+        let (update, query_error): (Option<Update>, Option<LocalizerError>) = match result {
+            Ok(mut u) => {
+                let e = u.query_error.take();
+                (Some(u), e)
+            }
+            Err(e) => (None, Some(e)),
+        };
+        let mut out = LocalizerOut::default();
+        let mut status = match &update {
+            Some(u) => self.status_msg(&u.status, now),
+            None => self.status_msg(&self.executor.status(), now),
+        };
+        match query_error {
+            Some(e) => {
+                self.query_failures += 1;
+                let n = self.query_failures;
+                let max = self.config.max_query_failures;
+                if n >= max {
+                    let reason = format!("map query failed {n} times in a row, giving up: {e}");
+                    tracing::warn!(%reason, "plan failed");
+                    self.failure = Some((status.action_index as usize, reason));
+                    status = self.status_msg(&self.executor.status(), now);
+                } else {
+                    status.reason =
+                        format!("{}: map query failed ({n} of {max}), retrying: {e}", status.reason);
+                }
+            }
+            None if update.is_some() => self.query_failures = 0,
+            None => {}
+        }
+        if let Some(u) = update.filter(|_| self.failure.is_none()) {
+            if let Some(goal) = &u.goal {
+                let mut msg = vm::PointGoal {
+                    rho_m: goal.polar.rho_m,
+                    phi_rad: goal.polar.phi_rad,
+                    target_yaw_rad: goal.heading_rad.unwrap_or(f64::NAN),
+                    heading_only: goal.heading_rad.is_some(),
+                    action_index: goal.action_index as u32,
+                    step: u.status.updates as u32,
+                    ..Default::default()
+                };
+                msg.header.frame_id = self.config.odom_frame.clone();
+                msg.header.stamp = time_from_stamp(now);
+                msg.target.x = goal.target_in_odom[0];
+                msg.target.y = goal.target_in_odom[1];
+                out.markers = Some(markers(&self.config.odom_frame, now, &u.landmarks, goal.target_in_odom));
+                out.goal = Some(msg);
+            }
+        }
+        out.status = self.changed(status);
+        out
+    }
+
+    /// "Where is X?": every cluster of `label`, nearest first.
+    pub fn where_is(&mut self, label: &str) -> vm::WhereIsRes {
+        let mut res = vm::WhereIsRes { frame_id: self.config.odom_frame.clone(), ..Default::default() };
+        let pose = self.pose.unwrap_or_default();
+        match self.executor.localizer().where_is(label, pose, &mut self.query) {
+            Ok(clusters) => {
+                res.success = true;
+                res.message = match clusters.first() {
+                    None => format!("'{label}' is not on the map"),
+                    Some(c) => format!(
+                        "{} instance(s) of '{label}'; nearest at ({:.2}, {:.2}), {:.2} m away",
+                        clusters.len(),
+                        c.centre_in_odom[0],
+                        c.centre_in_odom[1],
+                        c.distance_from(pose)
+                    ),
+                };
+                for c in &clusters {
+                    res.centres.push(geometry_msgs::Point {
+                        x: c.centre_in_odom[0],
+                        y: c.centre_in_odom[1],
+                        z: 0.0,
+                    });
+                    res.radii_m.push(c.radius_m);
+                    res.sizes_cells.push(c.size_cells as u32);
+                    res.distances_m.push(c.distance_from(pose));
+                    res.bearings_rad.push(c.bearing_from(pose));
+                }
+            }
+            Err(e) => res.message = e.to_string(),
+        }
+        res
+    }
+
+    fn changed(&mut self, status: vm::EpisodeStatus) -> Option<vm::EpisodeStatus> {
+        let key = (status.state, status.action_index, status.reason.clone());
+        if self.last_status.as_ref() == Some(&key) {
+            return None;
+        }
+        self.last_status = Some(key);
+        Some(status)
+    }
+
+    fn status_msg(&self, s: &ExecutionStatus, now: Stamp) -> vm::EpisodeStatus {
+        let mut msg = vm::EpisodeStatus {
+            state: match s.state {
+                ExecutionState::Idle => vm::EpisodeStatus::IDLE,
+                ExecutionState::Running => vm::EpisodeStatus::RUNNING,
+                ExecutionState::Searching => vm::EpisodeStatus::SEARCHING,
+                ExecutionState::Succeeded => vm::EpisodeStatus::SUCCEEDED,
+                ExecutionState::Failed => vm::EpisodeStatus::FAILED,
+            },
+            instruction: self.instruction.clone(),
+            action_index: s.action_index as u32,
+            num_actions: s.num_actions as u32,
+            action: s.action.as_ref().and_then(|a| serde_json::to_string(a).ok()).unwrap_or_default(),
+            step: s.updates as u32,
+            reason: s.reason.clone(),
+            ..Default::default()
+        };
+        if let Some((index, reason)) = &self.failure {
+            msg.state = vm::EpisodeStatus::FAILED;
+            msg.action_index = *index as u32;
+            msg.action = self
+                .executor
+                .plan()
+                .get(*index)
+                .and_then(|a| serde_json::to_string(a).ok())
+                .unwrap_or_default();
+            msg.reason = reason.clone();
+        }
+        msg.header.stamp = time_from_stamp(now);
+        msg
+    }
+}
+
+fn colour(r: f32, g: f32, b: f32, a: f32) -> std_msgs::ColorRGBA {
+    std_msgs::ColorRGBA { r, g, b, a }
+}
+
+/// rviz markers: every cluster of every landmark (the chosen one green, others grey) with its
+/// label, and the waypoint as a red sphere. The first marker deletes the previous set.
+pub fn markers(
+    frame_id: &str,
+    now: Stamp,
+    landmarks: &[LandmarkFix],
+    waypoint_in_odom: [f64; 2],
+) -> viz::MarkerArray {
+    let mut header = std_msgs::Header { frame_id: frame_id.into(), ..Default::default() };
+    header.stamp = time_from_stamp(now);
+    let base = |id: i32, ns: &str, kind: u8, at: [f64; 2], z: f64| {
+        let mut m = viz::Marker {
+            header: header.clone(),
+            ns: ns.into(),
+            id,
+            type_: i32::from(kind),
+            action: i32::from(viz::Marker::ADD),
+            ..Default::default()
+        };
+        m.pose.position = geometry_msgs::Point { x: at[0], y: at[1], z };
+        m.pose.orientation = quaternion_from_yaw(0.0);
+        m
+    };
+    let mut clear = viz::Marker {
+        header: header.clone(),
+        action: i32::from(viz::Marker::DELETEALL),
+        ..Default::default()
+    };
+    clear.pose.orientation = quaternion_from_yaw(0.0);
+    let mut out = vec![clear];
+    let mut id = 0;
+    for fix in landmarks {
+        for (i, c) in fix.clusters.iter().enumerate() {
+            let chosen = i == fix.chosen;
+            let mut m = base(id, "clusters", viz::Marker::CYLINDER, c.centre_in_odom, 0.05);
+            let d = (2.0 * c.radius_m).max(0.1);
+            m.scale = geometry_msgs::Vector3 { x: d, y: d, z: 0.1 };
+            m.color = if chosen { colour(0.1, 0.8, 0.2, 0.6) } else { colour(0.6, 0.6, 0.6, 0.4) };
+            out.push(m);
+            id += 1;
+            let mut t = base(id, "labels", viz::Marker::TEXT_VIEW_FACING, c.centre_in_odom, 0.5);
+            t.scale.z = 0.2;
+            t.color = colour(1.0, 1.0, 1.0, 1.0);
+            t.text = if chosen { format!("{} (chosen)", fix.landmark) } else { fix.landmark.clone() };
+            out.push(t);
+            id += 1;
+        }
+    }
+    let mut w = base(id, "waypoint", viz::Marker::SPHERE, waypoint_in_odom, 0.1);
+    w.scale = geometry_msgs::Vector3 { x: 0.2, y: 0.2, z: 0.2 };
+    w.color = colour(0.9, 0.1, 0.1, 0.9);
+    out.push(w);
+    viz::MarkerArray { markers: out }
+}
+
+/// The text encoder of the config, boxed for [`ServiceMapQuery`].
+pub fn load_text_encoder(config: &TextEncoderConfig) -> Result<Box<dyn TextEncoder>, String> {
+    let encoder = vln_models::OnnxTextEncoder::load(config).map_err(|e| e.to_string())?;
+    Ok(Box::new(encoder))
+}
+
+/// The mapper's query service through rosrust, with a time limit: a probe first (an absent
+/// service fails at once instead of through rosrust's connection retries), then the call on a
+/// helper thread so a mapper that hangs cannot stall the localizer.
+pub struct RosQueryTransport {
+    client: std::sync::Arc<rosrust::Client<vm::QueryMap>>,
+    service: String,
+    timeout: std::time::Duration,
+}
+
+impl RosQueryTransport {
+    /// A client of `service` on the node `ros`.
+    pub fn new(ros: &rosrust::api::Ros, service: &str, timeout_s: f64) -> Result<Self, String> {
+        let client = ros.client::<vm::QueryMap>(service).map_err(|e| format!("ROS: {e}"))?;
+        Ok(Self {
+            client: std::sync::Arc::new(client),
+            service: service.into(),
+            timeout: std::time::Duration::from_secs_f64(timeout_s),
+        })
+    }
+}
+
+impl QueryTransport for RosQueryTransport {
+    fn call(&self, request: vm::QueryMapReq) -> Result<vm::QueryMapRes, String> {
+        let service = &self.service;
+        self.client
+            .probe(self.timeout)
+            .map_err(|e| format!("map service {service} is not available: {e}"))?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let client = std::sync::Arc::clone(&self.client);
+        std::thread::spawn(move || {
+            let _ = tx.send(client.req(&request).map_err(|e| e.to_string()));
+        });
+        match rx.recv_timeout(self.timeout) {
+            Ok(Ok(Ok(res))) => Ok(res),
+            Ok(Ok(Err(message))) => Err(format!("map service {service} failed: {message}")),
+            Ok(Err(e)) => Err(format!("calling map service {service}: {e}")),
+            Err(_) => Err(format!("map service {service} did not answer within {:?}", self.timeout)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn broken_answers_are_refused_with_a_reason() {
+        let mut res = vm::QueryMapRes {
+            success: true,
+            resolution_m: 0.05,
+            frame_width_cells: 10,
+            frame_height_cells: 10,
+            width: 2,
+            height: 1,
+            best_label: vec![0, -1],
+            score: vec![0.9, 0.0],
+            ..Default::default()
+        };
+        let grid = label_grid_from_response(&res, 3).unwrap();
+        assert_eq!(grid.data[0], Some(LabelScore { label: 0, score: 0.9 }));
+        assert_eq!(grid.data[1], None);
+        res.best_label[1] = 3;
+        assert!(label_grid_from_response(&res, 3).unwrap_err().to_string().contains("label 3 of 3"));
+        res.best_label.pop();
+        assert!(label_grid_from_response(&res, 3).unwrap_err().to_string().contains("holds 1 labels"));
+        res.success = false;
+        res.message = "C does not match".into();
+        assert!(label_grid_from_response(&res, 3).unwrap_err().to_string().contains("C does not match"));
+    }
+}
