@@ -6,9 +6,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod eval;
 mod instruct;
 mod map;
-mod eval;
 mod parse;
 
 #[derive(Debug, Parser)]

@@ -13,7 +13,18 @@ use vln_testkit::{workspace_binary, RosMaster};
 fn the_robot_goes_to_the_box_through_all_five_nodes() {
     let master = RosMaster::start().unwrap();
     let mut launch = master
-        .spawn("/usr/bin/roslaunch", &["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"])
+        .spawn(
+            "/usr/bin/roslaunch",
+            &[
+                "vln",
+                "sim.launch",
+                "world:=lab",
+                "seed:=3",
+                "start_x:=4.0",
+                "start_y:=3.0",
+                "start_yaw_deg:=0",
+            ],
+        )
         .unwrap();
     let out_dir = tempfile::tempdir().unwrap();
     let vln = workspace_binary("vln").unwrap();
@@ -25,8 +36,17 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
         )
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    let launch_log = if launch.is_running() { String::new() } else { format!("{:?}", launch.wait_output(Duration::from_secs(5))) };
-    assert_eq!(run.status.code(), Some(0), "vln instruct:\n{stdout}\n{}\nlaunch: {launch_log}", String::from_utf8_lossy(&run.stderr));
+    let launch_log = if launch.is_running() {
+        String::new()
+    } else {
+        format!("{:?}", launch.wait_output(Duration::from_secs(5)))
+    };
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "vln instruct:\n{stdout}\n{}\nlaunch: {launch_log}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     assert!(stdout.contains("plan (rules): move_to(box)"), "{stdout}");
     assert!(stdout.contains("succeeded"), "{stdout}");
 
@@ -39,7 +59,10 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
     // The box (config/worlds/lab.yaml) is centred at (5.6, 1.9), 0.5 m x 0.4 m: the robot stands
     // beside it, not in it and not far from it.
     let from_box_m = (x - 5.6).hypot(y - 1.9);
-    assert!(from_box_m < 1.0 && from_box_m > 0.3, "stopped at ({x:.2}, {y:.2}), {from_box_m:.2} m from the box centre");
+    assert!(
+        from_box_m < 1.0 && from_box_m > 0.3,
+        "stopped at ({x:.2}, {y:.2}), {from_box_m:.2} m from the box centre"
+    );
     for file in ["map.png", "trajectory.png", "summary.json"] {
         assert!(out_dir.path().join(file).is_file(), "{file} not written");
     }

@@ -27,7 +27,8 @@ fn roslaunch(args: &[&str]) -> String {
 fn nodes_of(args: &[&str]) -> Vec<String> {
     let mut full = vec!["--nodes"];
     full.extend_from_slice(args);
-    let mut nodes: Vec<String> = roslaunch(&full).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect();
+    let mut nodes: Vec<String> =
+        roslaunch(&full).lines().map(|l| l.trim().to_string()).filter(|l| !l.is_empty()).collect();
     nodes.sort();
     nodes
 }
@@ -53,7 +54,8 @@ fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
     assert_eq!(params["/use_sim_time"], true);
     assert_eq!(params["/vln_sim/sim/seed"], 42);
     for node in ["vln_sim", "vln_mapper", "vln_localizer", "vln_controller", "vln_bridge", "vln_parser"] {
-        let loaded = params.as_object().unwrap().keys().filter(|k| k.starts_with(&format!("/{node}/"))).count();
+        let loaded =
+            params.as_object().unwrap().keys().filter(|k| k.starts_with(&format!("/{node}/"))).count();
         assert!(loaded > 0, "no parameters loaded for {node}");
     }
     let with_rviz = nodes_of(&["vln", "sim.launch", "rviz:=true"]);
