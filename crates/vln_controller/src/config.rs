@@ -15,9 +15,10 @@ pub struct ControllerConfig {
     pub planner: PlannerConfig,
     /// Stop (reason: step limit) after this many decisions for one goal: the paper's "timeout".
     pub max_steps: u32,
-    /// Stop (reason: goal reached) once the robot is this close to the goal, metres. `vln eval` on
-    /// the paper's tasks: 0.15 gave 0.18 m mean error beside landmarks (0.2: 0.26 m) for the same
-    /// steps; keep it above the localizer's position tolerance (0.12 m).
+    /// Stop (reason: goal reached) once the robot is this close to the goal, metres; keep it above
+    /// the localizer's position tolerance (0.12 m). 0.15 gave 0.18 m instead of 0.26 m beside
+    /// landmarks in `vln eval`, but then the robot circles a goal snapped to the nearest free cell
+    /// (tests/closed_loop.rs): not adopted until that stop is fixed.
     pub goal_radius_m: f64,
 }
 
@@ -27,7 +28,7 @@ impl Default for ControllerConfig {
             steps: ActionSteps::default(),
             planner: PlannerConfig::default(),
             max_steps: 500,
-            goal_radius_m: 0.15,
+            goal_radius_m: 0.2,
         }
     }
 }
