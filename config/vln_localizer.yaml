@@ -42,7 +42,7 @@ localizer:
     free_search_radius_m: 2.0
     snap_unknown: false
   executor:
-    position_tolerance_m: 0.25
+    position_tolerance_m: 0.12
     heading_tolerance_deg: 10.0
     max_updates_per_step: 300
     step_timeout_s: 300.0

@@ -974,6 +974,11 @@ fn parse_motion(verb: &str, rest: &[&str], depth: usize) -> Result<Vec<MacroActi
         {
             return Err("moving backwards is not a macro-action (turn around, then move forward)".to_owned());
         }
+        // "forward by 2 metres": "by" before a quantity is not "by the door".
+        if w == "by" && parse_quantity(&rest[i + 1..]).is_some() {
+            i += 1;
+            continue;
+        }
         // "start to go up the stairs", "go right to wait at the door", "stop once you are inside"
         let next_is_verb = rest.get(i + 1).is_some_and(|n| is_verb(n));
         if (w == "to" && next_is_verb)
