@@ -1,7 +1,7 @@
 //! `vln map --bag FILE --out DIR`: builds the map offline from a recorded bag with the mapper
 //! node's own pipeline (`vln_nodes::mapper_node`), as fast as it can, every frame encoded; writes
 //! `map.vlmap` (FORMAT.md), `occupancy.png`, `semantic.png` (with an encoder) and `summary.json` to
-//! DIR and prints the summary on stdout.
+//! DIR and prints the summary on stdout. `--where-is LABEL` adds where each landmark was found.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -12,7 +12,9 @@ use anyhow::{Context, Result};
 use rosbag::{ChunkRecord, MessageRecord, RosBag};
 use rosrust::RosMsg;
 use serde_json::json;
-use vln_core::Occupancy;
+use vln_core::{Occupancy, Pose2};
+use vln_eval::InProcessQuery;
+use vln_localizer::{Localizer, LocalizerConfig};
 use vln_mapper::{SkipReason, VlMap};
 use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, tf2_msgs};
 use vln_nodes::mapper_node::{
@@ -38,6 +40,10 @@ pub struct MapArgs {
     /// simulator's /vln/sim/ground_truth, to map in the world frame without drift).
     #[arg(long)]
     pub pose_topic: Option<String>,
+    /// After building, report where this landmark is on the map (every cluster, nearest to the
+    /// start first), as the localizer node's where-is service does; repeatable.
+    #[arg(long = "where-is", value_name = "LABEL")]
+    pub where_is: Vec<String>,
 }
 
 /// Runs `vln map`.
@@ -59,13 +65,19 @@ pub fn run(args: &MapArgs) -> Result<ExitCode> {
         config.topics.odom = topic.clone();
     }
     config.map.validate().context("config map")?;
-    let summary = build(&config, &args.bag, &args.out)?;
+    let summary = build(&config, &args.bag, &args.out, &args.where_is)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(ExitCode::SUCCESS)
 }
 
-/// Replays the bag through the pipeline and writes DIR; returns the summary.
-pub fn build(config: &MapperNodeConfig, bag_path: &Path, out: &Path) -> Result<serde_json::Value> {
+/// Replays the bag through the pipeline and writes DIR; returns the summary, with the clusters
+/// of each `where_is` label found on the final map.
+pub fn build(
+    config: &MapperNodeConfig,
+    bag_path: &Path,
+    out: &Path,
+    where_is: &[String],
+) -> Result<serde_json::Value> {
     let mut encoders = Encoders::load(config)?;
     let queue = if encoders.wants_frames() { usize::MAX } else { 0 };
     let mut core = MapperCore::new(config, encoders.feature_dim(), queue)?;
@@ -127,7 +139,9 @@ pub fn build(config: &MapperNodeConfig, bag_path: &Path, out: &Path) -> Result<s
     let memory = map.memory();
     let skipped: BTreeMap<&str, u64> =
         stats.skipped.iter().map(|(r, n)| (SkipReason::as_str(*r), *n)).collect();
+    let landmarks = find_landmarks(map, &mut encoders, where_is)?;
     let summary = json!({
+        "landmarks": landmarks,
         "bag": bag_path.display().to_string(),
         "out": out.display().to_string(),
         "encoder": config.encoder,
@@ -150,6 +164,38 @@ pub fn build(config: &MapperNodeConfig, bag_path: &Path, out: &Path) -> Result<s
     std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)?)
         .context("writing summary.json")?;
     Ok(summary)
+}
+
+/// Every cluster of each label on the map, nearest to the start (the odometry origin) first, by
+/// the localizer's own grounding (labels competing with its default list, DBSCAN).
+fn find_landmarks(map: &VlMap, encoders: &mut Encoders, labels: &[String]) -> Result<serde_json::Value> {
+    if labels.is_empty() {
+        return Ok(json!({}));
+    }
+    let Some(text) = encoders.text.as_mut() else {
+        anyhow::bail!("--where-is needs a text encoder: use --encoder onnx or ground_truth");
+    };
+    let localizer = Localizer::new(LocalizerConfig::default())?;
+    let mut query = InProcessQuery { map, text };
+    let mut found = serde_json::Map::new();
+    for label in labels {
+        let clusters = localizer
+            .where_is(label, Pose2::new(0.0, 0.0, 0.0), &mut query)
+            .with_context(|| format!("where is {label:?}"))?;
+        let list: Vec<serde_json::Value> = clusters
+            .iter()
+            .map(|c| {
+                json!({
+                    "centre_in_odom_m": c.centre_in_odom,
+                    "radius_m": c.radius_m,
+                    "size_cells": c.size_cells,
+                    "mean_score": c.mean_score,
+                })
+            })
+            .collect();
+        found.insert(label.clone(), serde_json::Value::Array(list));
+    }
+    Ok(serde_json::Value::Object(found))
 }
 
 /// Decodes one bag message of a topic the mapper reads and hands it to the core.

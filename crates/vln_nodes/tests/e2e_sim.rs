@@ -7,26 +7,17 @@
 
 use std::time::Duration;
 
-use vln_testkit::{workspace_binary, RosMaster};
+use vln_testkit::{repo_root, workspace_binary, RosMaster};
 
 #[test]
 fn the_robot_goes_to_the_box_through_all_five_nodes() {
     let master = RosMaster::start().unwrap();
-    let mut launch = master
-        .spawn(
-            "/usr/bin/roslaunch",
-            &[
-                "vln",
-                "sim.launch",
-                "world:=lab",
-                "seed:=3",
-                "start_x:=4.0",
-                "start_y:=3.0",
-                "start_yaw_deg:=0",
-            ],
-        )
-        .unwrap();
     let out_dir = tempfile::tempdir().unwrap();
+    // The graph logs to the screen: into a file (a pipe nobody reads would stall the nodes).
+    let log = repo_root().join("out/ci/e2e_roslaunch.log");
+    std::fs::create_dir_all(log.parent().unwrap()).unwrap();
+    let args = ["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"];
+    let mut launch = master.spawn_logged("/usr/bin/roslaunch", &args, &log).unwrap();
     let vln = workspace_binary("vln").unwrap();
     let run = master
         .run_tool(
@@ -36,16 +27,13 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
         )
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    let launch_log = if launch.is_running() {
-        String::new()
-    } else {
-        format!("{:?}", launch.wait_output(Duration::from_secs(5)))
-    };
+    assert!(launch.is_running(), "roslaunch ended early; see {}", log.display());
     assert_eq!(
         run.status.code(),
         Some(0),
-        "vln instruct:\n{stdout}\n{}\nlaunch: {launch_log}",
-        String::from_utf8_lossy(&run.stderr)
+        "vln instruct:\n{stdout}\n{}\nroslaunch log: {}",
+        String::from_utf8_lossy(&run.stderr),
+        log.display()
     );
     assert!(stdout.contains("plan (rules): move_to(box)"), "{stdout}");
     assert!(stdout.contains("succeeded"), "{stdout}");

@@ -147,6 +147,24 @@ impl RosMaster {
         Ok(NodeProcess::from_child(&name, child))
     }
 
+    /// Like [`RosMaster::spawn`], but stdout and stderr go to `log` (a file), for chatty
+    /// children such as `roslaunch` of a whole graph: a pipe nobody reads would fill up and stall
+    /// every node that logs to the screen.
+    pub fn spawn_logged(
+        &self,
+        program: impl AsRef<std::ffi::OsStr>,
+        args: &[&str],
+        log: &Path,
+    ) -> Result<NodeProcess> {
+        let name = program.as_ref().to_string_lossy().into_owned();
+        let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+        let mut cmd = self.command(program);
+        cmd.args(args).stdin(Stdio::null()).stdout(file.try_clone()?).stderr(file);
+        set_process_group(&mut cmd);
+        let child = cmd.spawn().with_context(|| format!("starting {name}"))?;
+        Ok(NodeProcess::from_child(&name, child))
+    }
+
     fn kill(&mut self) {
         kill_group(&mut self.child);
     }
