@@ -24,6 +24,7 @@ use vln_testkit::{repo_root, NodeProcess, RosMaster};
 const SIM: &str = env!("CARGO_BIN_EXE_vln_sim");
 const BRIDGE: &str = env!("CARGO_BIN_EXE_vln_bridge");
 const CONTROLLER: &str = env!("CARGO_BIN_EXE_vln_controller");
+const MAPPER: &str = env!("CARGO_BIN_EXE_vln_mapper");
 const LONG: Duration = Duration::from_secs(60);
 /// Simulated seconds per wall second: keeps each run short.
 const RTF: f64 = 3.0;
@@ -36,10 +37,10 @@ fn load_params(master: &RosMaster, ns: &str, yaml: &str) {
     assert!(out.status.success(), "rosparam load: {}", String::from_utf8_lossy(&out.stderr));
 }
 
-fn sim_params(start: Pose2) -> String {
+fn sim_params(start: Pose2, camera_rate_hz: f64) -> String {
     let world = repo_root().join("config/worlds/lab.yaml");
     format!(
-        "world: {}\nstart: {{x_m: {}, y_m: {}, yaw_deg: {}}}\nreal_time_factor: {RTF}\ncamera_rate_hz: 2.0\nodom_rate_hz: 50.0\npublish_labels: false\n\
+        "world: {}\nstart: {{x_m: {}, y_m: {}, yaw_deg: {}}}\nreal_time_factor: {RTF}\ncamera_rate_hz: {camera_rate_hz}\nodom_rate_hz: 50.0\npublish_labels: false\n\
          sim:\n  seed: 5\n",
         world.display(),
         start.x_m,
@@ -73,13 +74,24 @@ impl Rig {
     /// Starts the simulator at `start` (world frame) and the bridge (and the controller when
     /// `controller` holds its parameters).
     fn new(start: Pose2, bridge_yaml: &str, controller: Option<&str>) -> Self {
+        Self::with_mapper(start, bridge_yaml, controller, false)
+    }
+
+    /// As [`Rig::new`], and with `mapper` the real vln_mapper node (geometry only, encoder
+    /// `none`) builds the occupancy grid from the simulated camera.
+    fn with_mapper(start: Pose2, bridge_yaml: &str, controller: Option<&str>, mapper: bool) -> Self {
         let master = RosMaster::start().unwrap();
         let out = master.run_tool("/usr/bin/rosparam", &["set", "/use_sim_time", "true"], LONG).unwrap();
         assert!(out.status.success());
-        load_params(&master, "/vln_sim", &sim_params(start));
+        // The mapper needs frames often enough to see what it drives into.
+        load_params(&master, "/vln_sim", &sim_params(start, if mapper { 4.0 } else { 2.0 }));
         load_params(&master, "/vln_bridge", bridge_yaml);
         let sim = master.spawn(SIM, &[]).unwrap();
         let mut nodes = vec![master.spawn(BRIDGE, &[]).unwrap()];
+        if mapper {
+            load_params(&master, "/vln_mapper", MAPPER_YAML);
+            nodes.push(master.spawn(MAPPER, &[]).unwrap());
+        }
         if let Some(yaml) = controller {
             load_params(&master, "/vln_controller", yaml);
             nodes.push(master.spawn(CONTROLLER, &[]).unwrap());
@@ -224,6 +236,11 @@ fn point_goal(target_in_odom: [f64; 2], action_index: u32) -> vm::PointGoal {
 
 const CONTROLLER_YAML: &str = "controller:\n  max_steps: 120\n";
 
+/// The mapper node with geometry only (no encoder, one feature channel to keep it small), no map
+/// file, publishing twice a second of simulated time.
+const MAPPER_YAML: &str = "encoder: none\nmap:\n  feature_dim: 1\n  initial_size_m: 12.0\n\
+    publish_rate_hz: 2.0\nsave_path: \"\"\nsave_on_shutdown: false\n";
+
 /// Sends goals every 0.5 s of wall time (as the localizer does) until the controller stops.
 fn drive_to(rig: &Rig, goal_world: [f64; 2], timeout: Duration) -> (vm::DiscreteAction, Duration) {
     let publisher = rig.ros.publish::<vm::PointGoal>("/vln/goal", 2).unwrap();
@@ -248,6 +265,12 @@ fn drive_to(rig: &Rig, goal_world: [f64; 2], timeout: Duration) -> (vm::Discrete
 
 fn results_file(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}.json"))
+}
+
+/// Writes the fault runs' stop reasons for the report.
+fn record_stop(name: &str, stop: &vm::DiscreteAction) {
+    let record = serde_json::json!({"success": stop.success, "reason": stop.reason, "step": stop.step});
+    std::fs::write(results_file(&format!("fault_{name}")), record.to_string()).unwrap();
 }
 
 #[test]
@@ -301,9 +324,10 @@ fn bridge_executes_steps_on_the_simulator_within_2_cm_and_1_deg() {
 
 /// One planner run: start, goal (world frame); the controller must report the goal reached,
 /// ground truth must be within 0.25 m of the goal and the bumper never pressed.
-fn planner_run(name: &str, start: Pose2, goal_world: [f64; 2]) -> serde_json::Value {
-    let rig = Rig::new(start, "{}\n", Some(CONTROLLER_YAML));
-    let _map = MapFeed::start(&rig.ros, &ground_truth_grid(start, None));
+fn planner_run(name: &str, start: Pose2, goal_world: [f64; 2], mapper: bool) -> serde_json::Value {
+    let rig = Rig::with_mapper(start, "{}\n", Some(CONTROLLER_YAML), mapper);
+    // Without the mapper, the test feeds the world's ground truth.
+    let _map = (!mapper).then(|| MapFeed::start(&rig.ros, &ground_truth_grid(start, None)));
     let (stop, elapsed) = drive_to(&rig, goal_world, Duration::from_secs(240));
     let truth = rig.truth();
     let miss_m = (truth.x_m - goal_world[0]).hypot(truth.y_m - goal_world[1]);
@@ -316,21 +340,42 @@ fn planner_run(name: &str, start: Pose2, goal_world: [f64; 2]) -> serde_json::Va
         "{name}: a motion failed: {:?}",
         h.dones.iter().find(|d| !d.success)
     );
+    // No collision by ground truth too: the robot's disk (vln_sim's default radius) never
+    // touched a wall or an object anywhere along the trajectory.
+    let world = vln_sim::World::from_path(&repo_root().join("config/worlds/lab.yaml")).unwrap();
+    let collide = CollisionWorld::new(&world, vln_sim::SimConfig::default().robot_radius_m);
+    let min_clearance_m =
+        h.truth.iter().map(|p| collide.clearance_m([p.x_m, p.y_m])).fold(f64::INFINITY, f64::min);
+    assert!(min_clearance_m > 0.0, "{name}: the robot touched an obstacle ({min_clearance_m:.3} m)");
     let moves = h.actions.iter().filter(|a| a.action != vm::DiscreteAction::STOP).count();
-    serde_json::json!({"run": name, "miss_m": miss_m, "actions": moves, "wall_s": elapsed.as_secs_f64()})
+    serde_json::json!({"run": name, "miss_m": miss_m, "actions": moves, "min_clearance_m": min_clearance_m,
+        "wall_s": elapsed.as_secs_f64()})
 }
 
 #[test]
 fn planner_reaches_goals_ahead_behind_a_box_and_across_the_lab() {
     let runs = [
         // 2 m straight ahead from the lab's centre.
-        planner_run("ahead_2m", Pose2::new(4.0, 3.0, 0.0), [6.0, 3.0]),
+        planner_run("ahead_2m", Pose2::new(4.0, 3.0, 0.0), [6.0, 3.0], false),
         // 1.5 m to the robot's left with the box (5.6, 1.9) in between.
-        planner_run("left_behind_box", Pose2::new(5.6, 1.1, 0.0), [5.6, 2.6]),
+        planner_run("left_behind_box", Pose2::new(5.6, 1.1, 0.0), [5.6, 2.6], false),
         // About 3 m across the lab, past the stool and the table.
-        planner_run("across_3m", Pose2::new(1.3, 2.6, 0.0), [4.2, 3.4]),
+        planner_run("across_3m", Pose2::new(1.3, 2.6, 0.0), [4.2, 3.4], false),
     ];
     std::fs::write(results_file("planner_runs"), serde_json::Value::Array(runs.to_vec()).to_string())
+        .unwrap();
+}
+
+#[test]
+fn planner_reaches_goals_on_the_mapper_nodes_occupancy() {
+    // The same goals, on the occupancy grid the real vln_mapper node builds from the simulated
+    // depth camera as the robot goes (unknown cells are allowed at a cost).
+    let runs = [
+        planner_run("ahead_2m_mapped", Pose2::new(4.0, 3.0, 0.0), [6.0, 3.0], true),
+        planner_run("left_behind_box_mapped", Pose2::new(5.6, 1.1, 0.0), [5.6, 2.6], true),
+        planner_run("across_3m_mapped", Pose2::new(1.3, 2.6, 0.0), [4.2, 3.4], true),
+    ];
+    std::fs::write(results_file("planner_runs_mapped"), serde_json::Value::Array(runs.to_vec()).to_string())
         .unwrap();
 }
 
@@ -342,6 +387,7 @@ fn a_goal_inside_an_obstacle_and_an_unreachable_goal_stop_with_a_reason() {
         let _map = MapFeed::start(&rig.ros, &ground_truth_grid(start, None));
         // The box's centre.
         let (stop, _) = drive_to(&rig, [5.6, 1.9], Duration::from_secs(180));
+        record_stop("goal_in_obstacle", &stop);
         assert!(stop.reason.contains("inside an obstacle"), "{stop:?}");
         assert_eq!(rig.heard.lock().unwrap().bumper_presses, 0);
     }
@@ -350,6 +396,7 @@ fn a_goal_inside_an_obstacle_and_an_unreachable_goal_stop_with_a_reason() {
         // A goal 1 m behind the robot, fenced off on the map by a ring of obstacles.
         let _map = MapFeed::start(&rig.ros, &ground_truth_grid(start, Some([3.0, 3.0])));
         let (stop, _) = drive_to(&rig, [3.0, 3.0], Duration::from_secs(60));
+        record_stop("unreachable", &stop);
         assert!(!stop.success && stop.reason.contains("unreachable"), "{stop:?}");
         let truth = rig.truth();
         assert!((truth.x_m - start.x_m).hypot(truth.y_m - start.y_m) < 0.05, "the robot moved: {truth:?}");
@@ -383,6 +430,7 @@ fn a_bumper_press_and_lost_odometry_stop_the_robot_with_a_reason() {
             })
             .unwrap();
         let stop = rig.wait_stop(LONG);
+        record_stop("bumper", &stop);
         assert!(!stop.success && stop.reason.contains("Bumper"), "{stop:?}");
         let h = rig.heard.lock().unwrap();
         assert_eq!(h.twists.last().map(|t| (t.0, t.1)), Some((0.0, 0.0)), "the base was not stopped");
@@ -413,6 +461,7 @@ fn a_bumper_press_and_lost_odometry_stop_the_robot_with_a_reason() {
         assert!(moving.is_some(), "the robot never drove forward");
         cut.store(true, std::sync::atomic::Ordering::SeqCst);
         let stop = rig.wait_stop(LONG);
+        record_stop("odometry_stale", &stop);
         assert!(!stop.success && stop.reason.contains("odometry is stale"), "{stop:?}");
         let h = rig.heard.lock().unwrap();
         assert_eq!(h.twists.last().map(|t| (t.0, t.1)), Some((0.0, 0.0)), "the base was not stopped");
