@@ -1,14 +1,19 @@
 //! Closed loop on a private roscore with simulated time: the `vln_sim` node (Twist in, odometry,
 //! ground truth and bumper out), the `vln_bridge` node and the `vln_controller` node (map
-//! planner). The occupancy grid the controller plans on is the lab world's ground truth rasterised
-//! in the odometry frame by this test (a stand-in for the mapper node, which is not on this branch
-//! yet), republished with fresh stamps so the controller's "newer frame" rule is exercised.
+//! planner), simulated time running at [`RTF`] times wall time ([`BRIDGE_RTF`] for the bridge
+//! accuracy). The occupancy grid the controller
+//! plans on is either the lab world's ground truth rasterised in the odometry frame by this test
+//! (republished with fresh stamps so the controller's "newer frame" rule is exercised) or, in
+//! `planner_reaches_goals_on_the_mapper_nodes_occupancy`, the real `vln_mapper` node's (geometry
+//! only, encoder `none`) built from the simulated depth camera. Each test writes its numbers to
+//! `$CARGO_TARGET_TMPDIR/*.json`.
 //!
 //! Checked: the bridge alone executes 0.25 m and 15 deg within 2 cm / 1 deg of ground truth and
 //! never exceeds its velocity limits; the planner reaches goals 2 m ahead, 1.5 m to the left
-//! behind a box and about 3 m across the lab within 0.25 m with no bumper contact; and the
-//! faults — odometry stopping mid-action, a bumper press, a goal inside an obstacle, an
-//! unreachable goal — each end in a stop whose reason says what happened.
+//! behind a box and about 3 m across the lab within 0.25 m with no bumper contact and, by ground
+//! truth, no overlap of the robot's disk with any obstacle; and the faults — odometry stopping
+//! mid-action, a bumper press, a goal inside an obstacle, an unreachable goal — each end in a stop
+//! whose reason says what happened.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::Write;
@@ -28,6 +33,10 @@ const MAPPER: &str = env!("CARGO_BIN_EXE_vln_mapper");
 const LONG: Duration = Duration::from_secs(60);
 /// Simulated seconds per wall second: keeps each run short.
 const RTF: f64 = 3.0;
+/// The bridge accuracy runs in real time, as on the robot: its control loop ticks on wall time
+/// (50 Hz), i.e. at 50 / RTF Hz of simulated time, and at RTF 3 on a loaded machine a 15 deg turn
+/// overshot by 2.5 deg.
+const BRIDGE_RTF: f64 = 1.0;
 
 fn load_params(master: &RosMaster, ns: &str, yaml: &str) {
     let mut file = tempfile::NamedTempFile::new().unwrap();
@@ -37,10 +46,10 @@ fn load_params(master: &RosMaster, ns: &str, yaml: &str) {
     assert!(out.status.success(), "rosparam load: {}", String::from_utf8_lossy(&out.stderr));
 }
 
-fn sim_params(start: Pose2, camera_rate_hz: f64) -> String {
+fn sim_params(start: Pose2, camera_rate_hz: f64, rtf: f64) -> String {
     let world = repo_root().join("config/worlds/lab.yaml");
     format!(
-        "world: {}\nstart: {{x_m: {}, y_m: {}, yaw_deg: {}}}\nreal_time_factor: {RTF}\ncamera_rate_hz: {camera_rate_hz}\nodom_rate_hz: 50.0\npublish_labels: false\n\
+        "world: {}\nstart: {{x_m: {}, y_m: {}, yaw_deg: {}}}\nreal_time_factor: {rtf}\ncamera_rate_hz: {camera_rate_hz}\nodom_rate_hz: 50.0\npublish_labels: false\n\
          sim:\n  seed: 5\n",
         world.display(),
         start.x_m,
@@ -74,17 +83,23 @@ impl Rig {
     /// Starts the simulator at `start` (world frame) and the bridge (and the controller when
     /// `controller` holds its parameters).
     fn new(start: Pose2, bridge_yaml: &str, controller: Option<&str>) -> Self {
-        Self::with_mapper(start, bridge_yaml, controller, false)
+        Self::with_mapper(start, bridge_yaml, controller, false, RTF)
     }
 
     /// As [`Rig::new`], and with `mapper` the real vln_mapper node (geometry only, encoder
     /// `none`) builds the occupancy grid from the simulated camera.
-    fn with_mapper(start: Pose2, bridge_yaml: &str, controller: Option<&str>, mapper: bool) -> Self {
+    fn with_mapper(
+        start: Pose2,
+        bridge_yaml: &str,
+        controller: Option<&str>,
+        mapper: bool,
+        rtf: f64,
+    ) -> Self {
         let master = RosMaster::start().unwrap();
         let out = master.run_tool("/usr/bin/rosparam", &["set", "/use_sim_time", "true"], LONG).unwrap();
         assert!(out.status.success());
         // The mapper needs frames often enough to see what it drives into.
-        load_params(&master, "/vln_sim", &sim_params(start, if mapper { 4.0 } else { 2.0 }));
+        load_params(&master, "/vln_sim", &sim_params(start, if mapper { 4.0 } else { 2.0 }, rtf));
         load_params(&master, "/vln_bridge", bridge_yaml);
         let sim = master.spawn(SIM, &[]).unwrap();
         let mut nodes = vec![master.spawn(BRIDGE, &[]).unwrap()];
@@ -275,7 +290,7 @@ fn record_stop(name: &str, stop: &vm::DiscreteAction) {
 
 #[test]
 fn bridge_executes_steps_on_the_simulator_within_2_cm_and_1_deg() {
-    let rig = Rig::new(Pose2::new(3.0, 3.0, 0.0), "{}\n", None);
+    let rig = Rig::with_mapper(Pose2::new(3.0, 3.0, 0.0), "{}\n", None, false, BRIDGE_RTF);
     let publisher = rig.ros.publish::<vm::DiscreteAction>("/vln/action", 10).unwrap();
     let connected = vln_testkit::wait_for(LONG, || (publisher.subscriber_count() > 0).then_some(()));
     assert!(connected.is_some(), "the bridge never subscribed");
@@ -325,7 +340,7 @@ fn bridge_executes_steps_on_the_simulator_within_2_cm_and_1_deg() {
 /// One planner run: start, goal (world frame); the controller must report the goal reached,
 /// ground truth must be within 0.25 m of the goal and the bumper never pressed.
 fn planner_run(name: &str, start: Pose2, goal_world: [f64; 2], mapper: bool) -> serde_json::Value {
-    let rig = Rig::with_mapper(start, "{}\n", Some(CONTROLLER_YAML), mapper);
+    let rig = Rig::with_mapper(start, "{}\n", Some(CONTROLLER_YAML), mapper, RTF);
     // Without the mapper, the test feeds the world's ground truth.
     let _map = (!mapper).then(|| MapFeed::start(&rig.ros, &ground_truth_grid(start, None)));
     let (stop, elapsed) = drive_to(&rig, goal_world, Duration::from_secs(240));
