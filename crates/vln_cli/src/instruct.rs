@@ -81,7 +81,10 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
         latest.keep_maps(event);
     }
 
-    let sent_at = ros.now();
+    // Stamps come from the graph's clock (sim time under sim.launch), which this process may not
+    // follow (it may start before /use_sim_time is set): the plan for this instruction, received
+    // after sending, gives the episode's start time in the graph's clock.
+    let mut plan_stamp: Option<rosrust::Time> = None;
     publisher
         .send(std_msgs::String { data: args.text.clone() })
         .map_err(|e| anyhow::anyhow!("cannot publish the instruction: {e}"))?;
@@ -102,7 +105,8 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
             Err(mpsc::RecvTimeoutError::Disconnected) => bail!("lost the ROS subscriptions"),
         };
         match event {
-            Event::Plan(plan) if plan.instruction == args.text && plan.header.stamp >= sent_at => {
+            Event::Plan(plan) if plan.instruction == args.text && plan_stamp.is_none() => {
+                plan_stamp = Some(plan.header.stamp);
                 summary.plan = plan.actions.iter().map(describe_action).collect();
                 println!("plan ({}): {}", plan.backend, summary.plan.join(", "));
             }
@@ -112,7 +116,10 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
                 println!("{status}");
                 break ExitCode::from(2);
             }
-            Event::Status(status) if status.instruction == args.text && status.header.stamp >= sent_at => {
+            Event::Status(status)
+                if status.instruction == args.text
+                    && plan_stamp.is_some_and(|t| status.header.stamp >= t) =>
+            {
                 summary.steps = status.step;
                 let line = status_line(&status);
                 if line != last_line {
