@@ -49,6 +49,11 @@ map:
   max_depth_m: 3.5
   # Metres per unit of 16UC1 depth (0.001: millimetres).
   depth_u16_scale_m: 0.001
+  # Edge-preserving depth smoothing before projection (separable mean over neighbours within
+  # depth_filter_jump_fraction of the pixel's depth), half-width in pixels; 0 turns it off.
+  # Unsmoothed D435 noise puts false obstacles up to 2 cells in front of walls.
+  depth_filter_radius_px: 4
+  depth_filter_jump_fraction: 0.05
   # Points up to this height are floor (free); between it and robot_height_m obstacles.
   floor_margin_m: 0.05
   robot_height_m: 0.65

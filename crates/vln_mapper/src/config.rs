@@ -21,6 +21,14 @@ pub struct MapperConfig {
     pub max_depth_m: f64,
     /// Metres per unit of a 16-bit depth image (0.001: millimetres).
     pub depth_u16_scale_m: f64,
+    /// Half-width, pixels, of the edge-preserving depth smoothing applied before projection (a
+    /// separable mean over same-surface neighbours, like the RealSense spatial filter): D435 depth
+    /// noise grows with the square of the range and, unsmoothed, scatters wall points two cells
+    /// in front of the wall. 0 turns it off.
+    pub depth_filter_radius_px: u32,
+    /// Neighbours whose depth differs from the pixel's by more than this fraction of it are on
+    /// another surface and are left out of the smoothing (keeps depth edges sharp).
+    pub depth_filter_jump_fraction: f64,
     /// Points at most this high above the floor are floor (and make their cell free).
     pub floor_margin_m: f64,
     /// Points above the floor margin and at most this high are obstacles for the robot.
@@ -46,6 +54,8 @@ impl Default for MapperConfig {
             min_depth_m: 0.1,
             max_depth_m: 3.5,
             depth_u16_scale_m: 0.001,
+            depth_filter_radius_px: 4,
+            depth_filter_jump_fraction: 0.05,
             floor_margin_m: 0.05,
             robot_height_m: 0.65,
             ceiling_m: 2.0,
@@ -97,6 +107,12 @@ impl MapperConfig {
         }
         if !pos(self.depth_u16_scale_m) {
             return bad("depth_u16_scale_m must be positive");
+        }
+        if self.depth_filter_radius_px > 64 {
+            return bad("depth_filter_radius_px must be at most 64");
+        }
+        if !(self.depth_filter_jump_fraction.is_finite() && self.depth_filter_jump_fraction >= 0.0) {
+            return bad("depth_filter_jump_fraction must be finite and >= 0");
         }
         if !(self.floor_margin_m.is_finite()
             && self.floor_margin_m < self.robot_height_m

@@ -74,6 +74,8 @@ pub(crate) struct PointRec {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
     points: Vec<PointRec>,
+    depth_m: Vec<f32>,
+    depth_tmp: Vec<f32>,
     floor: Vec<u32>,
     obstacle: Vec<u32>,
     min_z: Vec<f32>,
@@ -140,6 +142,16 @@ impl VlMap {
         let (floor_m, robot_m, ceil_m) = (cfg.floor_margin_m, cfg.robot_height_m, cfg.ceiling_m);
         let scale = cfg.depth_u16_scale_m;
 
+        let radius = cfg.depth_filter_radius_px as usize;
+        let filtered = radius > 0;
+        if filtered {
+            let s = &mut self.scratch;
+            depth_in_metres(&frame.depth, scale, &mut s.depth_m);
+            let jump = cfg.depth_filter_jump_fraction as f32;
+            smooth_depth(&s.depth_m, w, h, radius, jump, true, &mut s.depth_tmp);
+            smooth_depth(&s.depth_tmp, w, h, radius, jump, false, &mut s.depth_m);
+        }
+        let smoothed = &self.scratch.depth_m;
         let points = &mut self.scratch.points;
         // Every pixel's class is written below, and nothing reads the other fields of a point
         // whose class is below FLOOR: no need to clear 16 bytes x pixels each frame.
@@ -155,6 +167,7 @@ impl VlMap {
             for u in 0..w {
                 let idx = v * w + u;
                 let z = match frame.depth {
+                    _ if filtered => f64::from(smoothed[idx]),
                     DepthImage::U16(d) => {
                         let raw = d[idx];
                         if raw == 0 {
@@ -455,6 +468,51 @@ fn coverage_starts(src: usize, dst: usize) -> Vec<usize> {
     starts
 }
 
+/// The depth image in metres, invalid values (0, NaN, negative) as NaN.
+fn depth_in_metres(depth: &DepthImage<'_>, scale: f64, out: &mut Vec<f32>) {
+    out.clear();
+    match depth {
+        DepthImage::U16(d) => {
+            out.extend(d.iter().map(|&raw| if raw == 0 { f32::NAN } else { (f64::from(raw) * scale) as f32 }))
+        }
+        DepthImage::F32M(d) => {
+            out.extend(d.iter().map(|&z| if z.is_finite() && z > 0.0 { z } else { f32::NAN }))
+        }
+    }
+}
+
+/// One pass (along rows or columns) of the edge-preserving mean: each valid pixel becomes the
+/// mean of the valid pixels within `radius` whose depth is within `jump` (a fraction) of its own.
+/// The window is shrunk symmetrically at the image border so a sloped surface (the floor) keeps
+/// its mean unbiased. Invalid pixels stay NaN.
+fn smooth_depth(src: &[f32], w: usize, h: usize, radius: usize, jump: f32, rows: bool, out: &mut Vec<f32>) {
+    reset(out, w * h, f32::NAN);
+    let (len, lines) = if rows { (w, h) } else { (h, w) };
+    let (step, line_step) = if rows { (1, w) } else { (w, 1) };
+    for line in 0..lines {
+        let base = line * line_step;
+        for k in 0..len {
+            let i = base + k * step;
+            let z = src[i];
+            if !(z > 0.0) {
+                continue;
+            }
+            let r = radius.min(k).min(len - 1 - k);
+            let tol = jump * z;
+            let (mut sum, mut n) = (0.0f32, 0u32);
+            for j in k - r..=k + r {
+                let zn = src[base + j * step];
+                // NaN fails the comparison, so invalid neighbours are skipped too.
+                if (zn - z).abs() <= tol {
+                    sum += zn;
+                    n += 1;
+                }
+            }
+            out[i] = sum / n as f32;
+        }
+    }
+}
+
 /// `x.floor() as i32` without the libm call (x86-64's baseline has no SSE4.1 rounding): truncate,
 /// then step down when truncation went up; the same saturation and NaN -> 0 as the cast.
 #[inline]
@@ -561,6 +619,53 @@ mod tests {
             proptest::prop_assert_eq!(floor_i32(x), x.floor() as i32);
             proptest::prop_assert_eq!(floor_i32(y), y.floor() as i32);
         }
+    }
+
+    fn smooth(src: &[f32], w: usize, h: usize, radius: usize) -> Vec<f32> {
+        let (mut tmp, mut out) = (Vec::new(), Vec::new());
+        smooth_depth(src, w, h, radius, 0.05, true, &mut tmp);
+        smooth_depth(&tmp, w, h, radius, 0.05, false, &mut out);
+        out
+    }
+
+    #[test]
+    fn smoothing_keeps_ramps_and_edges_and_reduces_noise() {
+        let (w, h) = (40, 30);
+        // A sloped plane stays where it is, border pixels included (symmetric windows).
+        let ramp: Vec<f32> =
+            (0..w * h).map(|i| 2.0 + 0.001 * (i % w) as f32 + 0.002 * (i / w) as f32).collect();
+        for (a, b) in smooth(&ramp, w, h, 4).iter().zip(&ramp) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        // A step from 1 m to 3 m stays a step; invalid pixels stay invalid.
+        let mut step: Vec<f32> = (0..w * h).map(|i| if i % w < 20 { 1.0 } else { 3.0 }).collect();
+        step[5 * w + 5] = f32::NAN;
+        let out = smooth(&step, w, h, 4);
+        assert!(out[5 * w + 5].is_nan());
+        for (i, (a, b)) in out.iter().zip(&step).enumerate() {
+            if i != 5 * w + 5 {
+                assert_eq!(a, b, "pixel {i}");
+            }
+        }
+        // Independent noise on a flat wall: the spread falls by about the window's (2r + 1).
+        let mut x = 12345u32;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x as f32 / u32::MAX as f32 - 0.5) * 0.04
+        };
+        let noisy: Vec<f32> = (0..w * h).map(|_| 3.0 + noise()).collect();
+        let spread = |v: &[f32]| {
+            let inner: Vec<f32> = (0..w * h)
+                .filter(|i| (4..w - 4).contains(&(i % w)) && (4..h - 4).contains(&(i / w)))
+                .map(|i| v[i])
+                .collect();
+            let m = inner.iter().sum::<f32>() / inner.len() as f32;
+            (inner.iter().map(|z| (z - m) * (z - m)).sum::<f32>() / inner.len() as f32).sqrt()
+        };
+        let (before, after) = (spread(&noisy), spread(&smooth(&noisy, w, h, 4)));
+        assert!(after < before / 6.0, "noise {before} -> {after}");
     }
 
     #[test]

@@ -402,8 +402,8 @@ fn mapper_node_builds_the_lab_through_bad_input_and_vln_map_rebuilds_it() {
     for line in log.lines().filter(|l| l.contains("mapper stopping")) {
         println!("NODE {line}");
     }
-    // The target is 0.8; measured 0.57 (see the report): this floor catches regressions.
-    assert!(iou >= 0.5, "obstacle IoU {iou:.3} below 0.5");
+    // The target (0.57 before depth smoothing: noise put false obstacles in front of walls).
+    assert!(iou >= 0.8, "obstacle IoU {iou:.3} below 0.8");
     assert!(acc.len() >= 6, "only {} objects seen: {acc:?}", acc.len());
     assert!(mean_acc >= 0.8, "mean per-object accuracy {mean_acc:.3}: {acc:?}");
 
