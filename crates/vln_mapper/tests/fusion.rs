@@ -10,7 +10,8 @@ use vln_core::{CameraMount, Cell, Intrinsics, Pose2, Stamp};
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
 
 fn config(dim: usize) -> MapperConfig {
-    MapperConfig { feature_dim: dim, ..MapperConfig::default() }
+    // The per-pixel reference projects raw depth: no smoothing (its own unit test checks it).
+    MapperConfig { feature_dim: dim, depth_filter_radius_px: 0, ..MapperConfig::default() }
 }
 
 /// A feature image with the same C-vector at every pixel.

@@ -47,7 +47,8 @@ fn wall_cells_are_obstacles_at_the_right_distance_and_floor_is_free() {
         let cell = f.cell_of([x, 0.0]);
         assert_eq!(map.occupancy(cell), Occupancy::Free, "floor at {x} m");
         let rec = map.record(cell).unwrap();
-        assert!(rec.floor_points > 0 && rec.max_z_m.abs() < 1e-4, "{rec:?}");
+        // 1 mm: the depth smoothing averages the floor's depth, which is convex in the image row.
+        assert!(rec.floor_points > 0 && rec.max_z_m.abs() < 1e-3, "{rec:?}");
     }
     // Under the camera's blind zone the rays pass over the floor: free without floor points.
     let blind = map.record(f.cell_of([0.3, 0.0])).unwrap();
