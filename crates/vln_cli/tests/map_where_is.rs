@@ -26,15 +26,27 @@ fn vln_map_finds_the_landmarks_of_a_recorded_bag() {
         .arg("--config")
         .arg(&config)
         .args(["--encoder", "ground_truth", "--pose-topic", "/vln/sim/ground_truth"])
-        .args(["--where-is", "green chair", "--where-is", "counter", "--where-is", "piano"])
+        .args([
+            "--where-is",
+            "green chair",
+            "--where-is",
+            "box",
+            "--where-is",
+            "counter",
+            "--where-is",
+            "piano",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "vln map failed: {}", String::from_utf8_lossy(&out.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(summary["frames_used"].as_u64().unwrap() > 30, "{summary}");
-    // config/worlds/lab.yaml: green chair at (5.3, 3.7), counter at (7.6, 3.0) (0.6 m deep; the
-    // camera sees its front face at x = 7.3, so its cluster centre sits in front of its middle).
-    for (label, x, y, tolerance_m) in [("green chair", 5.3, 3.7, 0.3), ("counter", 7.6, 3.0, 0.45)] {
+    // config/worlds/lab.yaml: green chair at (5.3, 3.7), box at (5.6, 1.9), counter at (7.6, 3.0)
+    // (0.6 m deep: the camera sees its front face at x = 7.3, so its cluster centre sits in front
+    // of its middle).
+    for (label, x, y, tolerance_m) in
+        [("green chair", 5.3, 3.7, 0.3), ("box", 5.6, 1.9, 0.3), ("counter", 7.6, 3.0, 0.45)]
+    {
         let nearest = &summary["landmarks"][label][0]["centre_in_odom_m"];
         let (fx, fy) = (nearest[0].as_f64().unwrap(), nearest[1].as_f64().unwrap());
         let error_m = (fx - x).hypot(fy - y);

@@ -16,7 +16,8 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
     // The graph logs to the screen: into a file (a pipe nobody reads would stall the nodes).
     let log = repo_root().join("out/ci/e2e_roslaunch.log");
     std::fs::create_dir_all(log.parent().unwrap()).unwrap();
-    let args = ["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"];
+    let args =
+        ["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"];
     let mut launch = master.spawn_logged("/usr/bin/roslaunch", &args, &log).unwrap();
     let vln = workspace_binary("vln").unwrap();
     let run = master
