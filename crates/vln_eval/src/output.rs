@@ -165,6 +165,9 @@ pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalErro
     save(&out, path)
 }
 
+/// A box seen from above: centre and size (metres), yaw (radians), colour.
+type Footprint = ([f64; 2], [f64; 2], f64, [u8; 3]);
+
 /// Pixels per metre of the trajectory image.
 const WORLD_PX_PER_M: f64 = 60.0;
 
@@ -187,7 +190,7 @@ pub fn write_trajectory_png(
         let (x, y) = px(p);
         Point::new(x.round() as i32, y.round() as i32)
     };
-    let mut boxes: Vec<([f64; 2], [f64; 2], f64, [u8; 3])> = world
+    let mut boxes: Vec<Footprint> = world
         .walls
         .iter()
         .map(|wall| {

@@ -143,7 +143,7 @@ impl vln_controller::PointGoalPolicy for OnnxPolicy {
 }
 
 enum Controller {
-    Map(MapController),
+    Map(Box<MapController>),
     Policy(Box<PolicyController<OnnxPolicy>>),
 }
 
@@ -185,7 +185,7 @@ impl Runner {
 
     fn controller(&self) -> Result<Controller, EvalError> {
         Ok(match &self.config.policy {
-            None => Controller::Map(MapController::new(self.config.controller.clone())?),
+            None => Controller::Map(Box::new(MapController::new(self.config.controller.clone())?)),
             Some(p) => {
                 let policy = PointGoalPolicy::load(p)?;
                 Controller::Policy(Box::new(PolicyController::new(

@@ -494,7 +494,8 @@ fn smooth_depth(src: &[f32], w: usize, h: usize, radius: usize, jump: f32, rows:
         for k in 0..len {
             let i = base + k * step;
             let z = src[i];
-            if !(z > 0.0) {
+            // Invalid depth (0, negative or NaN) stays invalid.
+            if z.is_nan() || z <= 0.0 {
                 continue;
             }
             let r = radius.min(k).min(len - 1 - k);
