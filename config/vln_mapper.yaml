@@ -51,8 +51,10 @@ map:
   depth_u16_scale_m: 0.001
   # Edge-preserving depth smoothing before projection (separable mean over neighbours within
   # depth_filter_jump_fraction of the pixel's depth), half-width in pixels; 0 turns it off.
-  # Unsmoothed D435 noise puts false obstacles up to 2 cells in front of walls.
-  depth_filter_radius_px: 4
+  # Unsmoothed D435 noise puts false obstacles up to 2 cells in front of walls (obstacle IoU 0.58;
+  # 0.85 with radius 4), but smoothing thins objects' faces below the localizer's minimum cluster
+  # size (landmark success 100% -> 60-80% in vln eval): off by default.
+  depth_filter_radius_px: 0
   depth_filter_jump_fraction: 0.05
   # Points up to this height are floor (free); between it and robot_height_m obstacles.
   floor_margin_m: 0.05

@@ -167,7 +167,7 @@ fn mapper_node_builds_the_lab_through_bad_input_and_vln_map_rebuilds_it() {
     let save_path = tmp.path().join("saved.vlmap");
     let params = format!(
         "encoder: ground_truth\ntext_encoder:\n  model_path: {}\nsave_path: {}\npublish_rate_hz: 2.0\n\
-         topics:\n  odom: /vln/sim/ground_truth\n",
+         topics:\n  odom: /vln/sim/ground_truth\nmap:\n  depth_filter_radius_px: 4\n",
         text_model().display(),
         save_path.display()
     );
