@@ -28,6 +28,10 @@ launch_pid=$!
 trap 'kill -INT $launch_pid 2>/dev/null; wait $launch_pid 2>/dev/null || true' EXIT
 
 echo "[demo] roslaunch vln sim.launch (log: $OUT/roslaunch.log)"
+for _ in $(seq 1 120); do
+  rosparam get /run_id >/dev/null 2>&1 && break
+  sleep 0.5
+done
 # vln instruct waits for the parser, prints the plan and each step, and writes the final map
 # (map.png, semantic.png), the trajectory (trajectory.png) and summary.json into $OUT.
 set +e

@@ -22,7 +22,7 @@ pub struct InstructArgs {
     /// Give up after this many seconds of wall-clock time.
     #[arg(long, default_value_t = 900.0)]
     pub timeout_s: f64,
-    /// How long to wait for the parser to subscribe to the instruction topic.
+    /// How long to wait for the ROS master and for the parser to subscribe to the instruction topic.
     #[arg(long, default_value_t = 60.0)]
     pub wait_s: f64,
     /// Write maps, trajectory and a JSON summary here when the episode ends.
@@ -59,15 +59,24 @@ struct Summary {
 /// Runs the command; the exit code says how the episode ended.
 pub fn run(args: &InstructArgs) -> Result<ExitCode> {
     let name = format!("vln_instruct_{}", std::process::id());
-    let ros = rosrust::api::Ros::new(&name).map_err(|e| anyhow::anyhow!("cannot start a ROS node: {e}"))?;
+    let wait = Duration::from_secs_f64(args.wait_s);
+    let started = Instant::now();
+    // The master may still be starting (roslaunch in the background): retry until --wait-s.
+    let ros = loop {
+        match rosrust::api::Ros::new(&name) {
+            Ok(ros) => break ros,
+            Err(e) if started.elapsed() > wait => {
+                bail!("cannot reach the ROS master after {wait:?} (is roscore or roslaunch running?): {e}")
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(500)),
+        }
+    };
     let (tx, rx) = mpsc::channel::<Event>();
     let subscriptions = subscribe_all(&ros, &tx)?;
     let publisher = ros
         .publish::<std_msgs::String>("/vln/instruction", 1)
         .map_err(|e| anyhow::anyhow!("cannot advertise /vln/instruction: {e}"))?;
 
-    let wait = Duration::from_secs_f64(args.wait_s);
-    let started = Instant::now();
     while publisher.subscriber_count() == 0 {
         if started.elapsed() > wait {
             bail!("nothing subscribes to /vln/instruction after {wait:?}: is vln_parser running (roslaunch vln sim.launch)?");
