@@ -49,6 +49,9 @@ localizer:
     # A landmark not on the map: turn by this per look (positive = left), fail after the looks.
     search_turn_deg: 30.0
     search_max_turns: 12
+    # Hold each look this long, seconds, so the map holds what the camera saw before it is
+    # searched again (above the encoder's latency on a real robot).
+    search_settle_s: 1.0
 
 topics:
   plan: /vln/plan

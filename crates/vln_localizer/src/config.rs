@@ -102,6 +102,10 @@ pub struct ExecutorConfig {
     pub search_turn_deg: f64,
     /// Looks before the step fails with "not found".
     pub search_max_turns: u32,
+    /// After each look's heading is reached, the robot holds it this long, seconds, before the
+    /// map is searched again: the mapper (and an encoder slower than the camera) must first fuse
+    /// what the camera sees there. Set it above the encoder's latency on a real robot.
+    pub search_settle_s: f64,
 }
 
 impl Default for LabelConfig {
@@ -148,6 +152,7 @@ impl Default for ExecutorConfig {
             step_timeout_s: 300.0,
             search_turn_deg: 30.0,
             search_max_turns: 12,
+            search_settle_s: 1.0,
         }
     }
 }
@@ -202,6 +207,7 @@ impl LocalizerConfig {
         positive("executor.position_tolerance_m", e.position_tolerance_m)?;
         positive("executor.heading_tolerance_deg", e.heading_tolerance_deg)?;
         positive("executor.step_timeout_s", e.step_timeout_s)?;
+        non_negative("executor.search_settle_s", e.search_settle_s)?;
         if e.max_updates_per_step == 0 {
             return bad("executor.max_updates_per_step must be at least 1".into());
         }

@@ -111,6 +111,8 @@ struct Search {
     looks: u32,
     position_in_odom: [f64; 2],
     heading_rad: f64,
+    /// When the current look's heading was reached (the look counts once it has settled).
+    reached_at: Option<Stamp>,
 }
 
 #[derive(Debug, Clone)]
@@ -407,15 +409,21 @@ impl PlanExecutor {
                             looks: 0,
                             position_in_odom: [input.pose.x_m, input.pose.y_m],
                             heading_rad: wrap_angle(input.pose.yaw_rad + turn_rad),
+                            reached_at: None,
                         })
                     }
                     Some(s) => {
-                        if wrap_angle(input.pose.yaw_rad - s.heading_rad).abs() <= tolerance_rad {
+                        let reached = wrap_angle(input.pose.yaw_rad - s.heading_rad).abs() <= tolerance_rad;
+                        let reached_at =
+                            if reached { *s.reached_at.get_or_insert(input.now) } else { input.now };
+                        // Only a look that has settled counts: the map must hold what it saw.
+                        if reached && input.now.secs_since(reached_at) >= cfg.search_settle_s {
                             s.looks += 1;
                             if s.looks >= cfg.search_max_turns {
                                 return Ok(StepGoal::Fail(not_found(s.looks)));
                             }
                             s.heading_rad = wrap_angle(input.pose.yaw_rad + turn_rad);
+                            s.reached_at = None;
                         }
                         s
                     }

@@ -213,6 +213,51 @@ fn an_absent_landmark_makes_the_robot_look_around_then_fail_with_a_reason() {
 }
 
 #[test]
+fn each_look_is_held_until_the_map_has_had_time_to_fuse_it() {
+    let mut cfg = LocalizerConfig::default();
+    cfg.executor.search_settle_s = 3.0;
+    let tolerance_rad = cfg.executor.heading_tolerance_deg.to_radians();
+    let mut exec = PlanExecutor::new(cfg).unwrap();
+    exec.start(vec![MacroAction::MoveTo { landmark: "unicorn".into() }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(label_grid(&[]));
+    // (time, pose yaw, heading asked) at every update.
+    let mut trace = Vec::new();
+    let mut last = None;
+    for _ in 0..500 {
+        let input = sim.input(None);
+        let u = exec.update(&input, &mut q).unwrap();
+        if let Some(g) = &u.goal {
+            trace.push((input.now, input.pose.yaw_rad, g.heading_rad.unwrap()));
+            sim.act(g);
+        }
+        if u.status.state == ExecutionState::Failed {
+            last = Some(u);
+            break;
+        }
+    }
+    assert!(last.expect("the search ends").status.reason.contains("12 times"));
+    // Each new heading is asked only once the previous one has been held for the settle time.
+    let mut checked = 0;
+    for w in trace.windows(2) {
+        let (_, _, previous) = w[0];
+        let (now, _, next) = w[1];
+        if (next - previous).abs() > 1e-9 {
+            let reached = trace
+                .iter()
+                .find(|(_, yaw, heading)| {
+                    *heading == previous && wrap_angle(yaw - heading).abs() <= tolerance_rad
+                })
+                .map(|(t, _, _)| *t)
+                .expect("the heading was reached before the next was asked");
+            assert!(now.secs_since(reached) >= 3.0 - 1e-9, "held {} s", now.secs_since(reached));
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 11, "{trace:?}");
+}
+
+#[test]
 fn a_landmark_found_while_looking_around_is_then_reached() {
     let mut exec = executor();
     exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();

@@ -208,6 +208,9 @@ pub struct LocalizerNode<Q> {
     failure: Option<(usize, String)>,
     query_failures: u32,
     last_status: Option<(u8, u32, String)>,
+    /// Moving actions (forward, turns) the bridge completed for the current plan: the episode's
+    /// steps, as the paper and `vln eval` count them.
+    moving_steps: u32,
 }
 
 impl<Q: MapQuery> LocalizerNode<Q> {
@@ -226,6 +229,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             failure: None,
             query_failures: 0,
             last_status: None,
+            moving_steps: 0,
         })
     }
 
@@ -258,6 +262,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
                 self.query_failures = 0;
                 self.controller_stopped = false;
                 self.last_status = None;
+                self.moving_steps = 0;
                 self.update(now)
             }
             Err(reason) => {
@@ -285,6 +290,9 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> LocalizerOut {
         let status = self.executor.status();
         let active = matches!(status.state, ExecutionState::Running | ExecutionState::Searching);
+        if active && msg.action != vm::DiscreteAction::STOP && self.failure.is_none() {
+            self.moving_steps += 1;
+        }
         if msg.action == vm::DiscreteAction::STOP
             && active
             && msg.action_index as usize == status.action_index
@@ -434,7 +442,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             action_index: s.action_index as u32,
             num_actions: s.num_actions as u32,
             action: s.action.as_ref().and_then(|a| serde_json::to_string(a).ok()).unwrap_or_default(),
-            step: s.updates as u32,
+            step: self.moving_steps,
             reason: s.reason.clone(),
             ..Default::default()
         };
@@ -563,6 +571,38 @@ impl QueryTransport for RosQueryTransport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_status_counts_the_moving_actions_of_the_current_plan() {
+        let empty = LabelGrid {
+            frame: MapFrame::new(0.05, 10.0, 10.0).unwrap(),
+            origin: Cell { col: 0, row: 0 },
+            width: 0,
+            height: 0,
+            data: Vec::new(),
+        };
+        let mut node =
+            LocalizerNode::new(LocalizerNodeConfig::default(), vln_localizer::FixedAnswer(empty)).unwrap();
+        node.on_odometry(Pose2::default());
+        let plan = vm::Plan {
+            instruction: "move forward 2 m".into(),
+            actions: vec![vm::MacroAction { name: "move_forward".into(), dist_m: 2.0, ..Default::default() }],
+            ..Default::default()
+        };
+        let t = Stamp::from_secs_f64(10.0);
+        node.on_plan(&plan, t);
+        let done = |action: u8| vm::DiscreteAction { action, success: true, ..Default::default() };
+        for action in
+            [vm::DiscreteAction::MOVE_FORWARD, vm::DiscreteAction::TURN_LEFT, vm::DiscreteAction::STOP]
+        {
+            node.on_action_done(&done(action), t);
+        }
+        // Two moving actions; the stop is not a step.
+        assert_eq!(node.status_msg(&node.executor.status(), t).step, 2);
+        // A new plan starts counting again.
+        node.on_plan(&plan, t);
+        assert_eq!(node.status_msg(&node.executor.status(), t).step, 0);
+    }
 
     #[test]
     fn broken_answers_are_refused_with_a_reason() {

@@ -16,8 +16,9 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
     // The graph logs to the screen: into a file (a pipe nobody reads would stall the nodes).
     let log = repo_root().join("out/ci/e2e_roslaunch.log");
     std::fs::create_dir_all(log.parent().unwrap()).unwrap();
+    // The box is 55 deg to the left, out of the camera's view: the robot must look around once.
     let args =
-        ["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=0"];
+        ["vln", "sim.launch", "world:=lab", "seed:=3", "start_x:=4.0", "start_y:=3.0", "start_yaw_deg:=-90"];
     let mut launch = master.spawn_logged("/usr/bin/roslaunch", &args, &log).unwrap();
     let vln = workspace_binary("vln").unwrap();
     let run = master
@@ -28,14 +29,18 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
         )
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    assert!(launch.is_running(), "roslaunch ended early; see {}", log.display());
-    assert_eq!(
-        run.status.code(),
-        Some(0),
-        "vln instruct:\n{stdout}\n{}\nroslaunch log: {}",
-        String::from_utf8_lossy(&run.stderr),
-        log.display()
-    );
+    assert!(launch.is_running(), "roslaunch ended early:\n{}", digest(&log));
+    if run.status.code() != Some(0) {
+        // Stop the graph first so the nodes' closing lines (the mapper's frame counts) are in the log.
+        let _ = launch.interrupt(Duration::from_secs(20));
+        panic!(
+            "vln instruct exited {:?}:\n{stdout}\n{}\nthe nodes' log ({}):\n{}",
+            run.status.code(),
+            String::from_utf8_lossy(&run.stderr),
+            log.display(),
+            digest(&log)
+        );
+    }
     assert!(stdout.contains("plan (rules): move_to(box)"), "{stdout}");
     assert!(stdout.contains("succeeded"), "{stdout}");
 
@@ -56,4 +61,12 @@ fn the_robot_goes_to_the_box_through_all_five_nodes() {
         assert!(out_dir.path().join(file).is_file(), "{file} not written");
     }
     let _ = launch.interrupt(Duration::from_secs(20));
+}
+
+/// The lines of the graph's log that explain a failure: warnings, errors and the nodes'
+/// readiness and closing lines (a CI run keeps nothing else).
+fn digest(log: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_else(|e| format!("(log unreadable: {e})"));
+    let keep = ["WARN", "ERROR", "ready", "stopping", "found", "plan ", "process has died", "rate"];
+    text.lines().filter(|l| keep.iter().any(|k| l.contains(k))).collect::<Vec<_>>().join("\n")
 }
