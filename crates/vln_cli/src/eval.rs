@@ -1,7 +1,8 @@
 //! `vln eval`: runs a task file closed-loop in the simulated LoCoBot (all cores in this process,
-//! lockstep and seeded), prints one JSON object per task on stdout and then the summary table,
-//! shows a progress bar on stderr, and writes per task the final map and the trajectory (PNG) and
-//! `summary.json` into `--out`.
+//! lockstep and seeded; or with `--ros` the real nodes under roslaunch, see [`crate::eval_ros`]),
+//! prints one JSON object per task on stdout and then the summary table, shows a progress bar on
+//! stderr, and writes per task the final map and the trajectory (PNG) and `summary.json` into
+//! `--out`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -13,6 +14,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vln_eval::{summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
 use vln_models::PolicyConfig;
 use vln_sim::World;
+
+use crate::eval_ros::{self, RosEval};
 
 /// Arguments of `vln eval`.
 #[derive(Debug, Args)]
@@ -38,6 +41,13 @@ pub struct EvalArgs {
     /// Run only the tasks whose id contains this.
     #[arg(long)]
     only: Option<String>,
+    /// Run each task on the real nodes (`roslaunch vln sim.launch`, then `vln instruct`) instead
+    /// of the in-process cores; the nodes read config/*.yaml, so `--config` does not apply.
+    #[arg(long)]
+    ros: bool,
+    /// With `--ros`: seconds for each task's graph to come up.
+    #[arg(long, default_value_t = 60.0)]
+    wait_s: f64,
 }
 
 /// Runs `vln eval`.
@@ -49,6 +59,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         (None, None) => bail!("no world: give --world or set `world:` in {}", args.tasks.display()),
     };
     let world = World::from_path(&world_path)?;
+    if args.ros && args.config.is_some() {
+        bail!("--config sets the in-process cores; with --ros the nodes read config/*.yaml");
+    }
     let mut config = match &args.config {
         Some(path) => {
             let text =
@@ -65,6 +78,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(model) = &args.text_model {
         config.text_encoder.model_path = model.clone();
     }
+    let ros = args
+        .ros
+        .then(|| -> anyhow::Result<RosEval> {
+            Ok(RosEval {
+                world_path: std::path::absolute(&world_path)?,
+                policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
+                text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
+                wait_s: args.wait_s,
+            })
+        })
+        .transpose()?;
     let mut runner = Runner::new(config).context("setting up the evaluation")?;
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
@@ -87,26 +111,42 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         let task = &tasks.tasks[i];
         bar.set_message(task.id.clone());
         let started = std::time::Instant::now();
-        let (result, record) = runner
-            .run_task(
-                &world,
-                &tasks.sim,
-                task,
-                tasks.seed_of(i),
-                tasks.max_steps_of(i),
-                tasks.success_radius_m,
-            )
-            .with_context(|| format!("task {}", task.id))?;
+        let stem = file_stem(&task.id);
+        let (result, trajectory) = match &ros {
+            Some(ros) => {
+                // The graph's own outputs (map.png, summary.json, logs) go into one folder per task.
+                let work_dir = match &args.out {
+                    Some(out) => out.join(&stem),
+                    None => std::env::temp_dir().join(format!("vln_eval_{}", std::process::id())).join(&stem),
+                };
+                eval_ros::run_task(ros, &tasks, i, &work_dir)
+                    .with_context(|| format!("task {} over ROS", task.id))?
+            }
+            None => {
+                let (result, record) = runner
+                    .run_task(
+                        &world,
+                        &tasks.sim,
+                        task,
+                        tasks.seed_of(i),
+                        tasks.max_steps_of(i),
+                        tasks.success_radius_m,
+                    )
+                    .with_context(|| format!("task {}", task.id))?;
+                if let Some(out) = &args.out {
+                    write_map_png(&out.join(format!("{stem}_map.png")), &record)?;
+                }
+                (result, record.trajectory_in_world)
+            }
+        };
         let mut line = serde_json::to_value(&result)?;
         line["seconds"] = serde_json::json!((started.elapsed().as_secs_f64() * 1000.0).round() / 1000.0);
         bar.suspend(|| writeln!(stdout, "{line}"))?;
         if let Some(out) = &args.out {
-            let stem = file_stem(&task.id);
-            write_map_png(&out.join(format!("{stem}_map.png")), &record)?;
             write_trajectory_png(
                 &out.join(format!("{stem}_trajectory.png")),
                 &world,
-                &record,
+                &trajectory,
                 task.goal,
                 tasks.success_radius_m,
             )?;

@@ -1,7 +1,7 @@
 //! `vln instruct TEXT`: gives a running vln-ros graph (sim.launch, locobot.launch) an instruction
 //! on `/vln/instruction`, prints the plan and every change of `/vln/status` as it happens, and
 //! exits when the episode ends: 0 succeeded, 1 failed, 2 the parser refused the instruction,
-//! 3 timed out. With `--out DIR` it also writes what the episode left: the final occupancy and
+//! 3 timed out, 4 the robot took `--max-steps` moving actions. With `--out DIR` it also writes what the episode left: the final occupancy and
 //! semantic maps (PNG), the trajectory drawn over the occupancy map (PNG) and `summary.json`.
 
 use std::path::{Path, PathBuf};
@@ -11,8 +11,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use serde::Serialize;
-use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
+use serde::{Deserialize, Serialize};
+use vln_msgs::{kobuki_msgs, nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
 
 /// Arguments of `vln instruct`.
 #[derive(Debug, Args)]
@@ -28,6 +28,10 @@ pub struct InstructArgs {
     /// Write maps, trajectory and a JSON summary here when the episode ends.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Stop following after this many moving actions (forward, turns) and exit 4, as an
+    /// evaluation's step limit; the robot itself is not stopped.
+    #[arg(long)]
+    pub max_steps: Option<u32>,
 }
 
 /// What arrives from the graph while the episode runs.
@@ -39,21 +43,32 @@ enum Event {
     GroundTruth(nav_msgs::Odometry),
     Occupancy(nav_msgs::OccupancyGrid),
     Semantic(sensor_msgs::Image),
+    ActionDone(vm::DiscreteAction),
+    Bumper(kobuki_msgs::BumperEvent),
 }
 
-/// The episode as seen from outside, written to `summary.json`.
-#[derive(Debug, Default, Serialize)]
-struct Summary {
-    instruction: String,
-    outcome: String,
-    reason: String,
-    steps: u32,
-    plan: Vec<String>,
-    wall_time_s: f64,
+/// The episode as seen from outside, written to `summary.json` (and read back by `vln eval --ros`).
+#[derive(Debug, Default, Serialize, Deserialize)]
+pub struct Summary {
+    /// The instruction given.
+    pub instruction: String,
+    /// succeeded, failed, refused, timeout or step_limit.
+    pub outcome: String,
+    /// Why it failed (the localizer's or parser's reason).
+    pub reason: String,
+    /// Moving actions (forward, turns) the bridge completed for this instruction.
+    pub steps: u32,
+    /// The plan, one macro-action per entry, e.g. `move_to(box)`.
+    pub plan: Vec<String>,
+    /// Bumper presses during the episode.
+    pub collisions: u32,
+    /// From sending the instruction to the end, wall-clock seconds.
+    pub wall_time_s: f64,
     /// Odometry poses `[x_m, y_m, yaw_rad]`, one every 2 cm or 5 degrees of motion.
-    trajectory_in_odom: Vec<[f64; 3]>,
-    /// Ground-truth poses in the world frame when a simulator publishes them.
-    trajectory_in_world: Vec<[f64; 3]>,
+    pub trajectory_in_odom: Vec<[f64; 3]>,
+    /// Ground-truth poses in the world frame when a simulator publishes them (the last one is
+    /// the pose at the end, whatever it moved).
+    pub trajectory_in_world: Vec<[f64; 3]>,
 }
 
 /// Runs the command; the exit code says how the episode ended.
@@ -102,6 +117,8 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
     let mut summary = Summary { instruction: args.text.clone(), ..Summary::default() };
     let deadline = Instant::now() + Duration::from_secs_f64(args.timeout_s);
     let mut last_line = String::new();
+    let mut moving_steps = 0u32;
+    let mut last_ground_truth: Option<[f64; 3]> = None;
     let code = loop {
         let Some(left) = deadline.checked_duration_since(Instant::now()) else {
             summary.outcome = "timeout".into();
@@ -149,10 +166,61 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
                 }
             }
             Event::Odometry(odom) => push_if_moved(&mut summary.trajectory_in_odom, pose_of(&odom)),
-            Event::GroundTruth(odom) => push_if_moved(&mut summary.trajectory_in_world, pose_of(&odom)),
+            Event::GroundTruth(odom) => {
+                let pose = pose_of(&odom);
+                last_ground_truth = Some(pose);
+                push_if_moved(&mut summary.trajectory_in_world, pose);
+            }
+            // Only what happens after this instruction's plan counts.
+            Event::ActionDone(done) if plan_stamp.is_some_and(|t| done.header.stamp >= t) => {
+                if done.action != vm::DiscreteAction::STOP {
+                    moving_steps += 1;
+                }
+                if args.max_steps.is_some_and(|max| moving_steps >= max) {
+                    summary.outcome = "step_limit".into();
+                    summary.steps = moving_steps;
+                    summary.reason = format!("{moving_steps} moving actions taken; last: {last_line}");
+                    println!("step limit: {moving_steps} moving actions");
+                    break ExitCode::from(4);
+                }
+            }
+            Event::Bumper(event)
+                if plan_stamp.is_some() && event.state == kobuki_msgs::BumperEvent::PRESSED =>
+            {
+                summary.collisions += 1;
+            }
             other => latest.keep_maps(other),
         }
     };
+    // The episode can end while the base still executes its last motion (a step is done within
+    // a tolerance): follow it until it rests, so the trajectory and the steps are complete.
+    let still_for = Duration::from_millis(800);
+    let settle_deadline = Instant::now() + Duration::from_secs(10);
+    let mut last_motion = Instant::now();
+    while Instant::now() < settle_deadline && last_motion.elapsed() < still_for {
+        let Ok(event) = rx.recv_timeout(Duration::from_millis(100)) else { continue };
+        match event {
+            Event::GroundTruth(odom) => {
+                let pose = pose_of(&odom);
+                if last_ground_truth.is_some_and(|last| moved(&last, &pose, 0.002, 0.2f64.to_radians())) {
+                    last_motion = Instant::now();
+                }
+                last_ground_truth = Some(pose);
+                push_if_moved(&mut summary.trajectory_in_world, pose);
+            }
+            Event::Odometry(odom) => push_if_moved(&mut summary.trajectory_in_odom, pose_of(&odom)),
+            Event::ActionDone(done) if done.action != vm::DiscreteAction::STOP => {
+                summary.steps += 1;
+                last_motion = Instant::now();
+            }
+            other => latest.keep_maps(other),
+        }
+    }
+    if let Some(pose) = last_ground_truth {
+        if summary.trajectory_in_world.last() != Some(&pose) {
+            summary.trajectory_in_world.push(pose);
+        }
+    }
     summary.wall_time_s = started.elapsed().as_secs_f64();
     drop(subscriptions);
     if let Some(dir) = &args.out {
@@ -184,6 +252,8 @@ fn subscribe_all(ros: &rosrust::api::Ros, tx: &mpsc::Sender<Event>) -> Result<Ve
         sub(ros, "/vln/sim/ground_truth", tx, Event::GroundTruth)?,
         sub(ros, "/vln/vlmap/occupancy", tx, Event::Occupancy)?,
         sub(ros, "/vln/vlmap/semantic", tx, Event::Semantic)?,
+        sub(ros, "/vln/action_done", tx, Event::ActionDone)?,
+        sub(ros, "/mobile_base/events/bumper", tx, Event::Bumper)?,
     ])
 }
 
@@ -206,13 +276,15 @@ impl Latest {
 
 /// Keeps a trajectory short: a pose is added once the robot moved 2 cm or turned 5 degrees.
 fn push_if_moved(trajectory: &mut Vec<[f64; 3]>, pose: [f64; 3]) {
-    let moved = trajectory.last().is_none_or(|last| {
-        let turned = (pose[2] - last[2]).sin().atan2((pose[2] - last[2]).cos()).abs();
-        (pose[0] - last[0]).hypot(pose[1] - last[1]) > 0.02 || turned > 5f64.to_radians()
-    });
-    if moved {
+    if trajectory.last().is_none_or(|last| moved(last, &pose, 0.02, 5f64.to_radians())) {
         trajectory.push(pose);
     }
+}
+
+/// `pose` is more than `distance_m` or `angle_rad` away from `last`.
+fn moved(last: &[f64; 3], pose: &[f64; 3], distance_m: f64, angle_rad: f64) -> bool {
+    let turned = (pose[2] - last[2]).sin().atan2((pose[2] - last[2]).cos()).abs();
+    (pose[0] - last[0]).hypot(pose[1] - last[1]) > distance_m || turned > angle_rad
 }
 
 fn pose_of(odom: &nav_msgs::Odometry) -> [f64; 3] {

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod eval;
+mod eval_ros;
 mod instruct;
 mod map;
 mod parse;

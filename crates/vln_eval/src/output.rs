@@ -10,7 +10,7 @@ use imageproc::drawing::{
 };
 use imageproc::point::Point;
 use serde::{Deserialize, Serialize};
-use vln_core::Occupancy;
+use vln_core::{Occupancy, Pose2};
 use vln_mapper::{semantic_image, UNOBSERVED_COLOUR};
 use vln_sim::{Shape, World};
 
@@ -177,7 +177,7 @@ const WORLD_PX_PER_M: f64 = 60.0;
 pub fn write_trajectory_png(
     path: &Path,
     world: &World,
-    record: &EpisodeRecord,
+    trajectory_in_world: &[Pose2],
     goal: [f64; 2],
     success_radius_m: f64,
 ) -> Result<(), EvalError> {
@@ -239,7 +239,7 @@ pub fn write_trajectory_png(
     );
     draw_hollow_circle_mut(&mut img, goal_px, (0.5 * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
     draw_filled_circle_mut(&mut img, goal_px, 4, Rgb([30, 60, 220]));
-    for pair in record.trajectory_in_world.windows(2) {
+    for pair in trajectory_in_world.windows(2) {
         draw_line_segment_mut(
             &mut img,
             px([pair[0].x_m, pair[0].y_m]),
@@ -247,8 +247,7 @@ pub fn write_trajectory_png(
             Rgb([220, 30, 30]),
         );
     }
-    if let (Some(first), Some(last)) = (record.trajectory_in_world.first(), record.trajectory_in_world.last())
-    {
+    if let (Some(first), Some(last)) = (trajectory_in_world.first(), trajectory_in_world.last()) {
         let (sx, sy) = px([first.x_m, first.y_m]);
         draw_filled_circle_mut(&mut img, (sx.round() as i32, sy.round() as i32), 5, Rgb([30, 170, 30]));
         let (fx, fy) = px([last.x_m, last.y_m]);

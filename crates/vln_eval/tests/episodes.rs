@@ -53,7 +53,14 @@ fn smoke_tasks_succeed_and_write_their_images() {
         let map = out.path().join(format!("{}_map.png", task.id));
         let trajectory = out.path().join(format!("{}_trajectory.png", task.id));
         write_map_png(&map, &record).unwrap();
-        write_trajectory_png(&trajectory, &world, &record, task.goal, tasks.success_radius_m).unwrap();
+        write_trajectory_png(
+            &trajectory,
+            &world,
+            &record.trajectory_in_world,
+            task.goal,
+            tasks.success_radius_m,
+        )
+        .unwrap();
         let img = image::open(&trajectory).unwrap();
         assert_eq!(img.width(), (world.size_m[0] * 60.0).ceil() as u32);
         assert!(image::open(&map).unwrap().width() > 0);

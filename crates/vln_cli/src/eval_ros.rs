@@ -1,0 +1,191 @@
+//! `vln eval --ros`: each task on the real nodes instead of the in-process cores. Per task it
+//! writes the simulator node's config with the task file's simulator settings and the task's
+//! seed, starts `roslaunch vln sim.launch` at the task's start pose (roslaunch starts a master
+//! when none runs), follows the instruction with `vln instruct --max-steps`, reads the outcome
+//! from its `summary.json` and the simulator's ground truth, and shuts the graph down before the
+//! next task. Slower than the in-process run and timing-dependent, but it checks the real graph.
+
+use std::fs::File;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use nix::sys::signal::{kill, killpg, Signal};
+use nix::unistd::Pid;
+use vln_core::Pose2;
+use vln_eval::{Task, TaskFile, TaskResult};
+use vln_nodes::sim_node::SimNodeConfig;
+
+use crate::instruct::Summary;
+
+/// What `--ros` needs besides the task.
+#[derive(Debug, Clone)]
+pub struct RosEval {
+    /// The world file (absolute, so the launched nodes find it from ROS_HOME).
+    pub world_path: PathBuf,
+    /// `policy:=` for the controller; the map planner when unset.
+    pub policy: Option<PathBuf>,
+    /// `text_encoder:=` for mapper and localizer; the launch file's default when unset.
+    pub text_model: Option<PathBuf>,
+    /// Seconds for the graph to come up before an instruction is given up on.
+    pub wait_s: f64,
+}
+
+/// One task's outcome over ROS and the true trajectory in the world.
+pub fn run_task(
+    eval: &RosEval,
+    tasks: &TaskFile,
+    index: usize,
+    work_dir: &Path,
+) -> Result<(TaskResult, Vec<Pose2>)> {
+    let task = &tasks.tasks[index];
+    let seed = tasks.seed_of(index);
+    let max_steps = tasks.max_steps_of(index);
+    std::fs::create_dir_all(work_dir).with_context(|| format!("creating {}", work_dir.display()))?;
+    let sim_config = work_dir.join("vln_sim.yaml");
+    write_sim_config(&sim_config, tasks, seed)?;
+
+    let mut launch =
+        Launch::start(&launch_args(eval, task, seed, &sim_config), &work_dir.join("roslaunch.log"))?;
+    let exe = std::env::current_exe().context("locating the vln executable")?;
+    // A generous wall-clock bound: the step limit ends a wandering episode first.
+    let timeout_s = 120.0 + 5.0 * f64::from(max_steps);
+    let instruct_log = work_dir.join("instruct.log");
+    let status = Command::new(&exe)
+        .args(["instruct", "--timeout-s", &timeout_s.to_string(), "--wait-s", &eval.wait_s.to_string()])
+        .args(["--max-steps", &max_steps.to_string(), "--out"])
+        .arg(work_dir)
+        .arg(&task.instruction)
+        .stdout(log_file(&instruct_log)?)
+        .stderr(log_file(&instruct_log.with_extension("err.log"))?)
+        .status()
+        .context("running vln instruct")?;
+    launch.stop();
+    let summary_path = work_dir.join("summary.json");
+    let summary: Summary = match std::fs::read_to_string(&summary_path) {
+        Ok(text) => {
+            serde_json::from_str(&text).with_context(|| format!("reading {}", summary_path.display()))?
+        }
+        Err(e) => bail!(
+            "vln instruct ({status}) left no summary ({e}); see {} and {}",
+            instruct_log.display(),
+            work_dir.join("roslaunch.log").display()
+        ),
+    };
+    let trajectory: Vec<Pose2> =
+        summary.trajectory_in_world.iter().map(|p| Pose2::new(p[0], p[1], p[2])).collect();
+    let Some(end) = trajectory.last().copied() else {
+        bail!("no ground truth from the simulator (see {})", work_dir.join("roslaunch.log").display());
+    };
+    let dist_to_goal_m = (end.x_m - task.goal[0]).hypot(end.y_m - task.goal[1]);
+    let result = TaskResult {
+        task: task.id.clone(),
+        group: task.group(),
+        instruction: task.instruction.clone(),
+        success: dist_to_goal_m <= tasks.success_radius_m,
+        success_0_5m: dist_to_goal_m <= 0.5,
+        dist_to_goal_m,
+        steps: summary.steps,
+        success_radius_m: tasks.success_radius_m,
+        final_pose: [end.x_m, end.y_m, end.yaw_rad.to_degrees()],
+        goal: task.goal,
+        outcome: summary.outcome,
+        reason: summary.reason,
+        plan: serde_json::json!(summary.plan),
+        collisions: summary.collisions,
+        seed,
+    };
+    Ok((result, trajectory))
+}
+
+/// The simulator node's config (config/vln_sim.yaml of the `vln` package) with the task file's
+/// robot settings and the task's seed: the same simulated robot as the in-process run.
+fn write_sim_config(path: &Path, tasks: &TaskFile, seed: u64) -> Result<()> {
+    let package =
+        Command::new("rospack").args(["find", "vln"]).output().context("running rospack find vln")?;
+    if !package.status.success() {
+        bail!(
+            "rospack cannot find the vln package (source scripts/env.sh): {}",
+            String::from_utf8_lossy(&package.stderr)
+        );
+    }
+    let base = PathBuf::from(String::from_utf8_lossy(&package.stdout).trim()).join("config/vln_sim.yaml");
+    let text = std::fs::read_to_string(&base).with_context(|| format!("reading {}", base.display()))?;
+    let mut config: SimNodeConfig =
+        serde_yaml::from_str(&text).with_context(|| format!("parsing {}", base.display()))?;
+    config.sim = tasks.sim.clone();
+    config.sim.seed = seed;
+    std::fs::write(path, serde_yaml::to_string(&config)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+fn launch_args(eval: &RosEval, task: &Task, seed: u64, sim_config: &Path) -> Vec<String> {
+    let mut args = vec![
+        "vln".to_owned(),
+        "sim.launch".to_owned(),
+        format!("world_file:={}", eval.world_path.display()),
+        format!("seed:={seed}"),
+        format!("start_x:={}", task.start[0]),
+        format!("start_y:={}", task.start[1]),
+        format!("start_yaw_deg:={}", task.start[2]),
+        format!("sim_config:={}", sim_config.display()),
+    ];
+    if let Some(policy) = &eval.policy {
+        args.push(format!("policy:={}", policy.display()));
+    }
+    if let Some(model) = &eval.text_model {
+        args.push(format!("text_encoder:={}", model.display()));
+    }
+    args
+}
+
+fn log_file(path: &Path) -> Result<File> {
+    File::create(path).with_context(|| format!("creating {}", path.display()))
+}
+
+/// A running `roslaunch`, in its own process group so that stopping it reaches every node.
+struct Launch {
+    child: Child,
+}
+
+impl Launch {
+    fn start(args: &[String], log: &Path) -> Result<Self> {
+        let out = log_file(log)?;
+        let child = Command::new("roslaunch")
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(out.try_clone()?)
+            .stderr(out)
+            .process_group(0)
+            .spawn()
+            .context("starting roslaunch (is ROS installed and scripts/env.sh sourced?)")?;
+        Ok(Self { child })
+    }
+
+    /// Ctrl-C as a user would (nodes save and shut down), then the whole group if it lingers.
+    fn stop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(Some(_))) {
+            return;
+        }
+        let pid = Pid::from_raw(self.child.id() as i32);
+        let _ = kill(pid, Signal::SIGINT);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline {
+            if matches!(self.child.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        tracing::warn!("roslaunch did not stop within 30 s; killing its process group");
+        let _ = killpg(pid, Signal::SIGKILL);
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Launch {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
