@@ -168,10 +168,11 @@ pub trait LocalController {
 }
 
 /// One decision towards a heading goal (`heading_rad` in the odometry frame): turn the shorter
-/// way while a turn of `turn_deg` brings the heading closer, then stop. Rotations need no map and
-/// no policy: point-goal controllers only drive to positions, so both controllers' nodes and the
-/// evaluation call this for goals that carry a heading.
-pub fn turn_to_heading(pose: Pose2, heading_rad: f64, turn_deg: f64) -> Result<Decision, ControllerError> {
+/// way until the heading is within `tolerance_deg`, then stop (half the turn increment is the
+/// tightest tolerance a discrete turn can always meet). Rotations need no map and no policy:
+/// point-goal controllers only drive to positions, so the controller node and the evaluation
+/// call this for goals that carry a heading.
+pub fn turn_to_heading(pose: Pose2, heading_rad: f64, tolerance_deg: f64) -> Result<Decision, ControllerError> {
     if !(pose.yaw_rad.is_finite() && heading_rad.is_finite()) {
         return Err(ControllerError::InvalidInput(format!(
             "non-finite heading {heading_rad} or yaw {}",
@@ -179,7 +180,7 @@ pub fn turn_to_heading(pose: Pose2, heading_rad: f64, turn_deg: f64) -> Result<D
         )));
     }
     let heading_error_rad = vln_core::wrap_angle(heading_rad - pose.yaw_rad);
-    if heading_error_rad.abs() <= (turn_deg / 2.0).to_radians() {
+    if heading_error_rad.abs() <= tolerance_deg.to_radians() {
         return Ok(Decision::stop(Reason::HeadingReached { heading_error_rad }));
     }
     let action = if heading_error_rad > 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
@@ -329,17 +330,17 @@ mod tests {
     fn heading_goals_turn_the_shorter_way_and_stop_within_half_a_step() {
         let pose = Pose2::new(1.0, 2.0, 170f64.to_radians());
         // -170 deg is 20 deg to the left of 170 deg, across the wrap.
-        let d = turn_to_heading(pose, (-170f64).to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, (-170f64).to_radians(), 7.5).unwrap();
         assert_eq!(d.action, DiscreteAction::TurnLeft);
-        let d = turn_to_heading(pose, 150f64.to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, 150f64.to_radians(), 7.5).unwrap();
         assert_eq!(d.action, DiscreteAction::TurnRight);
-        let d = turn_to_heading(pose, 177f64.to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, 177f64.to_radians(), 7.5).unwrap();
         assert_eq!(d.action, DiscreteAction::Stop);
         assert!(matches!(d.reason, Reason::HeadingReached { .. }));
-        let d = turn_to_heading(pose, 163f64.to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, 163f64.to_radians(), 7.5).unwrap();
         assert!(d.reason.is_terminal());
-        let d = turn_to_heading(pose, 180f64.to_radians() + 8f64.to_radians(), 15.0).unwrap();
+        let d = turn_to_heading(pose, 180f64.to_radians() + 8f64.to_radians(), 7.5).unwrap();
         assert_eq!(d.action, DiscreteAction::TurnLeft);
-        assert!(turn_to_heading(pose, f64::NAN, 15.0).is_err());
+        assert!(turn_to_heading(pose, f64::NAN, 7.5).is_err());
     }
 }

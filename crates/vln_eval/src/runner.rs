@@ -376,7 +376,7 @@ impl Runner {
             }
             let pose = odom.odom_from_base;
             let decision = match goal.heading_rad {
-                Some(h) => turn_to_heading(pose, h, turn_deg)?,
+                Some(h) => turn_to_heading(pose, h, turn_deg / 2.0)?,
                 None => match controller {
                     Controller::Map(c) => c.decide(pose, goal.target_in_odom, &occupancy)?,
                     Controller::Policy(c) => {

@@ -389,13 +389,12 @@ impl ControllerNode {
         let pose = self.pose?;
         let (steps, max_steps) = (self.config.controller.steps, self.config.controller.max_steps);
         let decision = if let Some(heading) = goal.heading_rad {
-            let error = wrap_angle(heading - pose.yaw_rad);
-            if error.abs() <= self.config.heading_tolerance_deg.to_radians() {
-                return Some(self.stop(
-                    now,
-                    true,
-                    format!("heading reached ({:.1} deg off)", error.to_degrees()),
-                ));
+            let turn = match vln_controller::turn_to_heading(pose, heading, self.config.heading_tolerance_deg) {
+                Ok(d) => d,
+                Err(e) => return Some(self.stop(now, false, format!("controller error: {e}"))),
+            };
+            if turn.action == DiscreteAction::Stop {
+                return Some(self.stop(now, true, turn.reason.to_string()));
             }
             if self.heading_steps >= max_steps {
                 return Some(self.stop(
@@ -405,8 +404,7 @@ impl ControllerNode {
                 ));
             }
             self.heading_steps += 1;
-            let action = if error > 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
-            Decision { action, reason: vln_controller::Reason::TurnToPath { heading_error_rad: error } }
+            turn
         } else {
             let depth = match &self.depth {
                 Some(d) => Some(DepthView::new(d.width, d.height, &d.depth_m).ok()?),

@@ -23,3 +23,35 @@ impl WarnOnce {
         }
     }
 }
+
+/// Subscribes `topic` for a node behind a mutex: each message is decoded with `decode` and the
+/// value handed to `apply` under the lock; a message that does not decode is reported once per
+/// reason as `input` and skipped (the node keeps running, its state untouched).
+#[allow(clippy::too_many_arguments)] // a subscription's whole wiring, in the order it reads
+pub fn subscribe_decoded<M, T, E, N, D, A>(
+    ros: &rosrust::api::Ros,
+    topic: &str,
+    queue: usize,
+    node: &std::sync::Arc<std::sync::Mutex<N>>,
+    warn: &std::sync::Arc<WarnOnce>,
+    input: &'static str,
+    decode: D,
+    apply: A,
+) -> Result<rosrust::Subscriber, rosrust::error::Error>
+where
+    M: rosrust::Message,
+    E: std::fmt::Display,
+    N: Send + 'static,
+    D: Fn(&M) -> Result<T, E> + Send + Sync + 'static,
+    A: Fn(&mut N, T, &M) + Send + Sync + 'static,
+{
+    let (node, warn) = (std::sync::Arc::clone(node), std::sync::Arc::clone(warn));
+    ros.subscribe(topic, queue, move |msg: M| match decode(&msg) {
+        Ok(value) => {
+            if let Ok(mut node) = node.lock() {
+                apply(&mut node, value, &msg);
+            }
+        }
+        Err(e) => warn.warn(input, &e.to_string()),
+    })
+}

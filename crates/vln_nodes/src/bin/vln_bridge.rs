@@ -81,11 +81,23 @@ fn main() -> Result<()> {
         .map_err(ros_err)?;
     info!(velocity = %topics.velocity, "bridge ready");
 
-    // The control loop runs on wall time; the executor sees ROS time (sim time under /use_sim_time).
+    // The control loop follows ROS time (sim time under /use_sim_time): a simulator running
+    // faster than real time gets as many control updates per simulated second as the robot,
+    // so motions end where they would (wall-time ticks overshot 15 deg turns by 2.5 deg at 3x).
+    // ROS time is polled on a short wall period; a clock that jumps back (a bag restarting)
+    // ticks at once.
+    let poll = Duration::from_millis(2).min(period);
+    let mut last_tick = clock.now();
     while ros.is_ok() {
-        std::thread::sleep(period);
+        std::thread::sleep(poll);
+        let now = clock.now();
+        let since_s = now.secs_since(last_tick);
+        if (0.0..period.as_secs_f64()).contains(&since_s) {
+            continue;
+        }
+        last_tick = now;
         let Ok(mut node) = node.lock() else { break };
-        io.send(node.tick(clock.now()));
+        io.send(node.tick(now));
     }
     if let Ok(mut node) = node.lock() {
         io.send(node.shutdown(clock.now()));

@@ -11,7 +11,7 @@ use tracing::{info, warn};
 use vln_core::Clock;
 use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
 use vln_nodes::controller::{build_core, ControllerNode, ControllerNodeConfig, DepthFrame};
-use vln_nodes::WarnOnce;
+use vln_nodes::{subscribe_decoded, WarnOnce};
 use vln_ros::RosClock;
 
 fn main() -> Result<()> {
@@ -29,54 +29,48 @@ fn main() -> Result<()> {
     status_pub.set_latching(true);
     let warn = Arc::new(WarnOnce::default());
 
-    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
-    let _odom =
-        ros.subscribe(&topics.odom, 50, move |msg: nav_msgs::Odometry| {
-            match vln_ros::convert::pose_from_odometry(&msg) {
-                Ok((_, pose)) => {
-                    if let Ok(mut n) = n.lock() {
-                        n.on_odometry(pose);
-                    }
-                }
-                Err(e) => w.warn("odometry", &e.to_string()),
-            }
-        })
-        .map_err(ros_err)?;
-    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
-    let _occupancy = ros
-        .subscribe(&topics.occupancy, 2, move |msg: nav_msgs::OccupancyGrid| {
-            match vln_ros::occupancy::occupancy_from_msg(&msg) {
-                Ok(grid) => {
-                    if let Ok(mut n) = n.lock() {
-                        n.on_occupancy(vln_ros::convert::stamp_from_time(msg.header.stamp), grid);
-                    }
-                }
-                Err(e) => w.warn("occupancy", &e.to_string()),
-            }
-        })
-        .map_err(ros_err)?;
+    let _odom = subscribe_decoded(
+        &ros,
+        &topics.odom,
+        50,
+        &node,
+        &warn,
+        "odometry",
+        |m: &nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
+        |n, pose, _| n.on_odometry(pose),
+    )
+    .map_err(ros_err)?;
+    let _occupancy = subscribe_decoded(
+        &ros,
+        &topics.occupancy,
+        2,
+        &node,
+        &warn,
+        "occupancy",
+        vln_ros::occupancy::occupancy_from_msg,
+        |n, grid, m| n.on_occupancy(vln_ros::convert::stamp_from_time(m.header.stamp), grid),
+    )
+    .map_err(ros_err)?;
     // Depth only matters to the policy; the planner works on the mapper's grid.
     let _depth = if uses_policy {
-        let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
         Some(
-            ros.subscribe(
+            subscribe_decoded(
+                &ros,
                 &topics.depth,
                 2,
-                move |msg: sensor_msgs::Image| match vln_ros::images::decode_depth(&msg) {
-                    Ok(buf) => {
-                        let depth_m =
-                            (0..buf.values.len()).map(|i| buf.values.metres_at(i).unwrap_or(0.0)).collect();
-                        let frame = DepthFrame {
-                            stamp: vln_ros::convert::stamp_from_time(msg.header.stamp),
-                            width: buf.width,
-                            height: buf.height,
-                            depth_m,
-                        };
-                        if let Ok(mut n) = n.lock() {
-                            n.on_depth(frame);
-                        }
-                    }
-                    Err(e) => w.warn("depth", &e.to_string()),
+                &node,
+                &warn,
+                "depth",
+                vln_ros::images::decode_depth,
+                |n, buf, m: &sensor_msgs::Image| {
+                    let depth_m =
+                        (0..buf.values.len()).map(|i| buf.values.metres_at(i).unwrap_or(0.0)).collect();
+                    n.on_depth(DepthFrame {
+                        stamp: vln_ros::convert::stamp_from_time(m.header.stamp),
+                        width: buf.width,
+                        height: buf.height,
+                        depth_m,
+                    });
                 },
             )
             .map_err(ros_err)?,

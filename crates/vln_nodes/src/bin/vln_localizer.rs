@@ -13,7 +13,7 @@ use vln_msgs::{nav_msgs, visualization_msgs as viz, vln_msgs as vm};
 use vln_nodes::localizer::{
     load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, RosQueryTransport, ServiceMapQuery,
 };
-use vln_nodes::WarnOnce;
+use vln_nodes::{subscribe_decoded, WarnOnce};
 use vln_ros::RosClock;
 
 struct Io {
@@ -61,32 +61,28 @@ fn main() -> Result<()> {
     });
     let warn = Arc::new(WarnOnce::default());
 
-    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
-    let _odom =
-        ros.subscribe(&topics.odom, 50, move |msg: nav_msgs::Odometry| {
-            match vln_ros::convert::pose_from_odometry(&msg) {
-                Ok((_, pose)) => {
-                    if let Ok(mut n) = n.lock() {
-                        n.on_odometry(pose);
-                    }
-                }
-                Err(e) => w.warn("odometry", &e.to_string()),
-            }
-        })
-        .map_err(ros_err)?;
-    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
-    let _occupancy = ros
-        .subscribe(&topics.occupancy, 2, move |msg: nav_msgs::OccupancyGrid| {
-            match vln_ros::occupancy::occupancy_from_msg(&msg) {
-                Ok(grid) => {
-                    if let Ok(mut n) = n.lock() {
-                        n.on_occupancy(grid);
-                    }
-                }
-                Err(e) => w.warn("occupancy", &e.to_string()),
-            }
-        })
-        .map_err(ros_err)?;
+    let _odom = subscribe_decoded(
+        &ros,
+        &topics.odom,
+        50,
+        &node,
+        &warn,
+        "odometry",
+        |m: &nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
+        |n, pose, _| n.on_odometry(pose),
+    )
+    .map_err(ros_err)?;
+    let _occupancy = subscribe_decoded(
+        &ros,
+        &topics.occupancy,
+        2,
+        &node,
+        &warn,
+        "occupancy",
+        vln_ros::occupancy::occupancy_from_msg,
+        |n, grid, _| n.on_occupancy(grid),
+    )
+    .map_err(ros_err)?;
     let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
     let _plan = ros
         .subscribe(&topics.plan, 10, move |msg: vm::Plan| {
