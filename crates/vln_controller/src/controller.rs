@@ -172,7 +172,11 @@ pub trait LocalController {
 /// tightest tolerance a discrete turn can always meet). Rotations need no map and no policy:
 /// point-goal controllers only drive to positions, so the controller node and the evaluation
 /// call this for goals that carry a heading.
-pub fn turn_to_heading(pose: Pose2, heading_rad: f64, tolerance_deg: f64) -> Result<Decision, ControllerError> {
+pub fn turn_to_heading(
+    pose: Pose2,
+    heading_rad: f64,
+    tolerance_deg: f64,
+) -> Result<Decision, ControllerError> {
     if !(pose.yaw_rad.is_finite() && heading_rad.is_finite()) {
         return Err(ControllerError::InvalidInput(format!(
             "non-finite heading {heading_rad} or yaw {}",

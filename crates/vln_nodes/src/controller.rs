@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 use vln_controller::{
-    ControllerConfig, Decision, DepthView, DiscreteAction, LocalController, MapController, Observation,
+    ControllerConfig, DepthView, DiscreteAction, LocalController, MapController, Observation,
     PointGoalPolicy as PolicySeam, PolicyController, PolicyInput,
 };
 use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
@@ -389,7 +389,8 @@ impl ControllerNode {
         let pose = self.pose?;
         let (steps, max_steps) = (self.config.controller.steps, self.config.controller.max_steps);
         let decision = if let Some(heading) = goal.heading_rad {
-            let turn = match vln_controller::turn_to_heading(pose, heading, self.config.heading_tolerance_deg) {
+            let turn = match vln_controller::turn_to_heading(pose, heading, self.config.heading_tolerance_deg)
+            {
                 Ok(d) => d,
                 Err(e) => return Some(self.stop(now, false, format!("controller error: {e}"))),
             };
