@@ -13,7 +13,8 @@ use crate::LocalizerError;
 /// One instance of a landmark on the map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Cluster {
-    /// Mean of the member cells' centres, odometry frame, metres.
+    /// Centre of the object's footprint, odometry frame, metres: the centre of the rectangle
+    /// fitted to the member cells (see [`footprint_centre`]).
     pub centre_in_odom: [f64; 2],
     /// Member cell count.
     pub size_cells: usize,
@@ -107,8 +108,7 @@ pub fn find_clusters(
         .map(|m| {
             let n = m.len() as f64;
             let pts: Vec<[f64; 2]> = m.iter().map(|&i| [points[[i, 0]], points[[i, 1]]]).collect();
-            let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
-            let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+            let [cx, cy] = footprint_centre(&pts);
             let radius = pts.iter().map(|p| (p[0] - cx).hypot(p[1] - cy)).fold(0.0, f64::max)
                 + frame.resolution_m * std::f64::consts::FRAC_1_SQRT_2;
             let member_cells = m.iter().map(|&i| cells[i].0);
@@ -134,6 +134,45 @@ pub fn find_clusters(
     clusters.sort_by_key(|c| std::cmp::Reverse(c.size_cells));
     tracing::trace!(label, cells = cells.len(), clusters = clusters.len(), "clustered landmark cells");
     Ok(clusters)
+}
+
+/// The centre of the object's footprint from the cells seen of it (cell centres, odometry
+/// frame): the centre of the bounding rectangle, of the orientation (searched in 1 deg steps) in
+/// which the cells lie closest to the rectangle's sides (the search-based L-shape fit of vehicle
+/// detection in 2-D scans).
+///
+/// A map only holds the surfaces that the camera saw, and far more cells of the faces turned
+/// towards the robot than of the others, so the mean of the cells lies on the near side (by half
+/// the object's depth when only its front face was seen). A rectangle fitted to the faces does not
+/// depend on how densely each was seen: two faces at a corner (an L of cells), three (a U) or a
+/// full outline give the footprint and its true centre whatever the object's yaw. (The
+/// minimum-area rectangle does not: for an L it ties with the one along the L's diagonal.) One
+/// face alone still gives that face's centre; nothing on the map tells the depth behind it.
+/// An empty set gives the origin.
+pub fn footprint_centre(cells_in_odom: &[[f64; 2]]) -> [f64; 2] {
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for step in 0..90u32 {
+        let (s, c) = f64::from(step).to_radians().sin_cos();
+        let along = |p: &[f64; 2]| (c * p[0] + s * p[1], -s * p[0] + c * p[1]);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (a, b) in cells_in_odom.iter().map(along) {
+            lo = [lo[0].min(a), lo[1].min(b)];
+            hi = [hi[0].max(a), hi[1].max(b)];
+        }
+        let cost: f64 = cells_in_odom
+            .iter()
+            .map(along)
+            .map(|(a, b)| (a - lo[0]).min(hi[0] - a).min(b - lo[1]).min(hi[1] - b))
+            .sum();
+        if best.is_none_or(|(best_cost, _)| cost < best_cost - 1e-9) {
+            let (a, b) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+            best = Some((cost, [c * a - s * b, s * a + c * b]));
+        }
+    }
+    match best {
+        Some((_, centre)) if centre.iter().all(|v| v.is_finite()) => centre,
+        _ => [0.0, 0.0],
+    }
 }
 
 /// Why a cluster was chosen.
@@ -184,4 +223,84 @@ pub fn track_cluster(
         .filter(|(_, c)| d(c) <= config.track_radius_m)
         .min_by(|(_, a), (_, b)| d(a).total_cmp(&d(b)))
         .map(|(i, _)| i)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use vln_core::MapFrame;
+
+    use super::*;
+
+    const RES: f64 = 0.05;
+
+    /// The centres of the 5 cm cells that the faces `faces` (indices of the rectangle's sides,
+    /// 0 = the side from corner 0 to corner 1, ...) of a `size` rectangle at `centre` with `yaw`
+    /// pass through: what a map holds of the faces a camera saw.
+    fn seen_faces(centre: [f64; 2], size: [f64; 2], yaw_deg: f64, faces: &[usize]) -> Vec<[f64; 2]> {
+        let frame = MapFrame::new(RES, 20.0, 20.0).unwrap();
+        let (s, c) = yaw_deg.to_radians().sin_cos();
+        let corner = |i: usize| {
+            let [hx, hy] = [0.5 * size[0], 0.5 * size[1]];
+            let [dx, dy] = [[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]][i % 4];
+            [centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy]
+        };
+        let mut cells = BTreeSet::new();
+        for &f in faces {
+            let (a, b) = (corner(f), corner(f + 1));
+            for k in 0..=200 {
+                let t = f64::from(k) / 200.0;
+                let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                let cell = frame.cell_of(p);
+                cells.insert((cell.col, cell.row));
+            }
+        }
+        cells.into_iter().map(|(col, row)| frame.cell_centre_in_odom(Cell { col, row })).collect()
+    }
+
+    fn mean(cells: &[[f64; 2]]) -> [f64; 2] {
+        let n = cells.len() as f64;
+        [cells.iter().map(|p| p[0]).sum::<f64>() / n, cells.iter().map(|p| p[1]).sum::<f64>() / n]
+    }
+
+    fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+        (a[0] - b[0]).hypot(a[1] - b[1])
+    }
+
+    #[test]
+    fn two_faces_at_a_corner_give_the_true_centre_at_any_yaw() {
+        for yaw in [0.0, 10.0, 20.0, -15.0, 45.0, 70.0] {
+            let truth = [5.3, 3.7];
+            let cells = seen_faces(truth, [0.5, 0.5], yaw, &[0, 3]);
+            let centre = footprint_centre(&cells);
+            assert!(dist(centre, truth) < 0.04, "yaw {yaw}: {centre:?}");
+            // The mean of the same cells sits on the corner's side.
+            assert!(dist(mean(&cells), truth) > 0.12, "yaw {yaw}: mean {:?}", mean(&cells));
+        }
+    }
+
+    #[test]
+    fn a_long_object_seen_on_its_front_and_one_end_gives_its_centre() {
+        // A 0.6 m x 2.6 m counter: its front face (x = 7.3) and its south end (y = 1.7).
+        let truth = [7.6, 3.0];
+        let cells = seen_faces(truth, [0.6, 2.6], 0.0, &[3, 0]);
+        let centre = footprint_centre(&cells);
+        assert!(dist(centre, truth) < 0.04, "{centre:?}");
+        assert!(dist(mean(&cells), truth) > 0.3, "mean {:?}", mean(&cells));
+    }
+
+    #[test]
+    fn one_face_alone_gives_that_faces_centre() {
+        let truth = [7.6, 3.0];
+        let cells = seen_faces(truth, [0.6, 2.6], 0.0, &[3]);
+        let centre = footprint_centre(&cells);
+        assert!(dist(centre, [7.3, 3.0]) < 0.04, "{centre:?}");
+    }
+
+    #[test]
+    fn a_single_cell_is_its_own_centre_and_none_is_the_origin() {
+        assert!(dist(footprint_centre(&[[1.025, -2.025]]), [1.025, -2.025]) < 1e-9);
+        assert_eq!(footprint_centre(&[]), [0.0, 0.0]);
+    }
 }
