@@ -4,6 +4,7 @@
 # writes every topic. Same seed and script, same messages (tests/data/bags/README.md).
 #   scripts/make_fixture_bags.sh [OUT_DIR]            the small committed set (default tests/data/bags)
 #   scripts/make_fixture_bags.sh --large OUT_DIR      a bigger set for heavier mapper tests
+#   ONLY=lab_corner scripts/make_fixture_bags.sh      one bag of the set
 # Needs the debug vln_sim binary (cargo build -p vln_nodes --bin vln_sim) and scripts/setup.sh.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -43,6 +44,7 @@ PYEOF
 # record NAME ARGS...: one bag, NAME.bag in OUT. roslaunch starts (and ends) its own master.
 record() {
   local name=$1; shift
+  if [[ -n "${ONLY:-}" && "$ONLY" != "$name" ]]; then return 0; fi   # ONLY=NAME: just that bag
   rm -f "$OUT/$name.bag" "$OUT/$name.bag.active"
   echo "[fixtures] recording $name.bag" >&2
   roslaunch -p "$PORT" vln record.launch bag:="$OUT/$name.bag" sim_config:="$SIM_CONFIG" "$@" >"$ROS_LOG_DIR/$name.log" 2>&1 || {
@@ -60,6 +62,10 @@ if ((LARGE == 0)); then
   # A full circle, four steps east (1 m) towards the chairs, another full circle.
   record lab_two_spins actions:="[$TURNS, $(repeat 4 move_forward), $TURNS]" camera_rate_hz:=1.0 pause_s:=0.25 seed:=2 \
     start_x:=3.0 start_y:=2.6 start_yaw_deg:=0.0
+  # From the south-east corner, a quarter and a half turn from east to north-west: the counter's
+  # front face and south end, both chairs unoccluded, the box (the localizer's where-is test).
+  record lab_corner actions:="[$(repeat 10 turn_left)]" camera_rate_hz:=3.0 pause_s:=0.25 seed:=3 \
+    start_x:=6.3 start_y:=1.2 start_yaw_deg:=0.0
 else
   SIM_CONFIG="$REPO/config/vln_sim.yaml"    # with the D435 depth noise
   record lab_spin_large actions:="[$TURNS]" camera_rate_hz:=10.0 seed:=1
