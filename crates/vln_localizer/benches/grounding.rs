@@ -1,74 +1,178 @@
-//! Grounding one landmark macro-action on a 20 m x 20 m explored map (400 x 400 cells, a few
-//! landmark blobs among other labels): clustering plus goal, the issue's < 50 ms target.
+//! Grounding one landmark macro-action on a 20 m x 20 m explored map, the issue's < 50 ms target,
+//! measured on the real path and in its parts so each can be compared with its owner's numbers:
+//!
+//! - `ground_end_to_end/*`: what the localizer costs per step through [`Localizer::ground`]: the
+//!   label list `[landmark, 40 defaults, other]` looked up in a text-embedding cache (as the
+//!   mapper node's caching text encoder answers a repeated label; its own cost is measured by
+//!   vln_models' `text_encoding` bench), the mapper's real [`VlMap::query`] at C = 512 over
+//!   160,000 feature cells, DBSCAN, the choice, the goal and the move out of obstacles.
+//! - `mapper_query/*`: `VlMap::query` alone (owned by vln_mapper).
+//! - `cluster_and_goal/*`: the localizer's own part on the query's answer ([`Localizer::ground_on`]).
+//!
+//! The map's cells hold the embedding of the label of what lies there (as the ground-truth
+//! semantic encoder writes them): floor everywhere, a few chairs, a table, a counter, a sofa, a
+//! door, and a sprinkling of stray single chair cells that DBSCAN must drop. Embeddings are
+//! deterministic unit vectors per label string (a C = 512 text tower is not needed to time a dot
+//! product and an argmax).
+// criterion_group! generates an undocumented function; a bench that cannot set up should stop.
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, Occupancy, OccupancyGrid, Pose2};
-use vln_localizer::{find_clusters, FixedAnswer, Localizer, LocalizerConfig};
+use std::collections::HashMap;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use vln_core::{Cell, LabelGrid, Occupancy, OccupancyGrid, Pose2};
+use vln_localizer::{find_clusters, Grounding, Localizer, LocalizerConfig, LocalizerError, MapQuery};
+use vln_mapper::{MapperConfig, VlMap};
 use vln_parser::MacroAction;
 
-/// Blobs as (label, centre x, centre y, half size), metres in the odometry frame.
-const BLOBS: [(u16, f64, f64, f64); 9] = [
-    (0, 3.0, 1.0, 0.3),
-    (0, -4.0, 2.0, 0.3),
-    (0, 6.0, -5.0, 0.4),
-    (0, -7.0, -6.0, 0.25),
-    (5, 2.0, -3.0, 1.0),
-    (12, -2.0, 6.0, 0.8),
-    (26, 8.0, 8.0, 1.5),
-    (3, 0.0, -8.0, 0.5),
-    (9, 5.0, 5.0, 0.5),
+/// Objects as (label, centre x, centre y, half size), metres in the odometry frame.
+const OBJECTS: [(&str, f64, f64, f64); 9] = [
+    ("chair", 3.0, 1.0, 0.3),
+    ("chair", -4.0, 2.0, 0.3),
+    ("chair", 6.0, -5.0, 0.4),
+    ("chair", -7.0, -6.0, 0.25),
+    ("table", 2.0, -3.0, 1.0),
+    ("counter", -2.0, 6.0, 0.8),
+    ("sofa", 8.0, 8.0, 1.5),
+    ("door", 0.0, -8.0, 0.5),
+    ("cabinet", 5.0, 5.0, 0.5),
 ];
 
-fn maps() -> (LabelGrid, OccupancyGrid) {
-    let frame = MapFrame::new(0.05, 20.0, 20.0).unwrap();
-    let origin = Cell { col: 0, row: 0 };
-    let mut labels = LabelGrid::filled(frame, origin, 400, 400, None);
-    let mut occ = OccupancyGrid::filled(frame, origin, 400, 400, Occupancy::Free);
-    for i in 0..labels.data.len() {
-        let p = frame.cell_centre_in_odom(labels.cell_at(i));
-        // Floor (label 1) with a sprinkling of stray single landmark cells (noise DBSCAN drops).
-        let stray = i % 997 == 0;
-        let mut v = LabelScore { label: if stray { 0 } else { 1 }, score: 0.3 };
-        for (label, x, y, half) in BLOBS {
-            if (p[0] - x).abs() < half && (p[1] - y).abs() < half {
-                v = LabelScore { label, score: 0.8 };
+/// Map side, cells (20 m at 5 cm).
+const SIDE: i32 = 400;
+
+/// Feature channels, as LSeg / CLIP ViT-B/32.
+const C: usize = 512;
+
+/// A text-embedding cache: one deterministic unit vector per label string, made on first use.
+#[derive(Default)]
+struct TextCache(HashMap<String, Vec<f32>>);
+
+impl TextCache {
+    fn embedding(&mut self, label: &str) -> &[f32] {
+        self.0.entry(label.to_owned()).or_insert_with(|| {
+            // FNV-1a of the label seeds a linear congruential sequence of values in [-0.5, 0.5).
+            let mut state = label
+                .bytes()
+                .fold(0xcbf2_9ce4_8422_2325_u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+            let v: Vec<f32> = (0..C)
+                .map(|_| {
+                    state =
+                        state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                    (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+                })
+                .collect();
+            let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            v.into_iter().map(|x| x / norm).collect()
+        })
+    }
+
+    /// `labels x C`, row-major.
+    fn encode(&mut self, labels: &[&str]) -> Vec<f32> {
+        labels.iter().flat_map(|l| self.embedding(l).to_vec()).collect()
+    }
+}
+
+/// The mapper seen from the localizer, in process: what the mapper node's query service does
+/// (text embeddings from the cache, then the map's query).
+struct MapperQuery<'a> {
+    map: &'a VlMap,
+    text: &'a mut TextCache,
+}
+
+impl MapQuery for MapperQuery<'_> {
+    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+        let names: Vec<&str> = labels.iter().map(String::as_str).collect();
+        let embeddings = self.text.encode(&names);
+        self.map.query(&embeddings, labels.len()).map_err(|e| LocalizerError::Query(e.to_string()))
+    }
+}
+
+/// A fully observed 400 x 400-cell C = 512 map and its occupancy (objects are obstacles).
+fn maps(text: &mut TextCache) -> (VlMap, OccupancyGrid) {
+    let mut map = VlMap::new(MapperConfig { feature_dim: C, ..MapperConfig::default() }).unwrap();
+    let frame = map.frame();
+    let origin = frame.origin_cell();
+    let lo = Cell { col: origin.col - SIDE / 2, row: origin.row - SIDE / 2 };
+    let mut occ = OccupancyGrid::filled(frame, lo, SIDE as u32, SIDE as u32, Occupancy::Free);
+    let names: Vec<&str> = ["floor"].into_iter().chain(OBJECTS.iter().map(|o| o.0)).collect();
+    let embeddings = text.encode(&names);
+    let row = |k: usize| &embeddings[k * C..(k + 1) * C];
+    let floor = row(0);
+    for i in 0..occ.data.len() {
+        let cell = occ.cell_at(i);
+        let p = frame.cell_centre_in_odom(cell);
+        let mut feature = if i % 997 == 0 { row(1) } else { floor };
+        for (k, (_, x, y, half)) in OBJECTS.iter().enumerate() {
+            if (p[0] - x).abs() < *half && (p[1] - y).abs() < *half {
+                feature = row(k + 1);
                 occ.data[i] = Occupancy::Obstacle;
             }
         }
-        labels.data[i] = Some(v);
+        map.set_feature(cell, feature, 1).unwrap();
     }
-    (labels, occ)
+    (map, occ)
 }
 
 fn bench(c: &mut Criterion) {
-    let (labels, occ) = maps();
+    let mut text = TextCache::default();
+    let (map, occ) = maps(&mut text);
+    assert_eq!(map.feature_cells(), (SIDE * SIDE) as usize);
     let localizer = Localizer::new(LocalizerConfig::default()).unwrap();
     let pose = Pose2::new(0.0, 0.0, 0.3);
-    let action = MacroAction::MoveToLeft { landmark: "chair".into() };
-    let list = localizer.label_list(&["chair"]).unwrap();
-    c.bench_function("ground_move_to_left_400x400", |b| {
-        b.iter(|| localizer.ground_on(&action, pose, Some(&occ), &[], &labels, &list).unwrap())
-    });
-    let mut answer = FixedAnswer(labels.clone());
-    c.bench_function("ground_via_query_move_to_left_400x400", |b| {
-        b.iter(|| localizer.ground(&action, pose, Some(&occ), &[], &mut answer).unwrap())
-    });
-    let between = MacroAction::MoveInBetween { landmark: "chair".into(), landmark2: "table".into() };
-    let list2 = localizer.label_list(&["chair", "table"]).unwrap();
-    let mut labels2 = labels.clone();
-    for v in labels2.data.iter_mut().flatten() {
-        if v.label == 5 {
-            v.label = 1; // the table of the list [chair, table, ...] is index 1; floor moves away
-        } else if v.label == 1 {
-            v.label = 7;
+    let actions = [
+        ("move_to_left_chair", MacroAction::MoveToLeft { landmark: "chair".into() }, vec!["chair"]),
+        (
+            "move_in_between_chair_table",
+            MacroAction::MoveInBetween { landmark: "chair".into(), landmark2: "table".into() },
+            vec!["chair", "table"],
+        ),
+    ];
+
+    let mut group = c.benchmark_group("ground_end_to_end");
+    group.sample_size(10);
+    for (name, action, _) in &actions {
+        let mut query = MapperQuery { map: &map, text: &mut text };
+        // The check that the bench measures a success, not an early NotFound.
+        let grounding = localizer.ground(action, pose, Some(&occ), &[], &mut query).unwrap();
+        assert!(matches!(grounding, Grounding::Goal { .. }), "{name}: {grounding:?}");
+        group.bench_function(BenchmarkId::new("C512_400x400", name), |b| {
+            b.iter(|| localizer.ground(action, pose, Some(&occ), &[], &mut query).unwrap())
+        });
+    }
+    group.finish();
+
+    let mut group = c.benchmark_group("mapper_query");
+    group.sample_size(10);
+    for (name, _, landmarks) in &actions {
+        let list = localizer.label_list(landmarks).unwrap();
+        let names: Vec<&str> = list.labels().iter().map(String::as_str).collect();
+        let embeddings = text.encode(&names);
+        let id = format!("C512_400x400_{}labels", names.len());
+        group.bench_function(BenchmarkId::new(id, name), |b| {
+            b.iter(|| map.query(&embeddings, names.len()).unwrap())
+        });
+    }
+    group.finish();
+
+    let mut group = c.benchmark_group("cluster_and_goal");
+    for (name, action, landmarks) in &actions {
+        let list = localizer.label_list(landmarks).unwrap();
+        let names: Vec<&str> = list.labels().iter().map(String::as_str).collect();
+        let grid = map.query(&text.encode(&names), names.len()).unwrap();
+        group.bench_function(BenchmarkId::new("400x400", name), |b| {
+            b.iter(|| localizer.ground_on(action, pose, Some(&occ), &[], &grid, &list).unwrap())
+        });
+        if *name == "move_to_left_chair" {
+            let cfg = &localizer.config().clustering;
+            let clusters = find_clusters(&grid, 0, cfg).unwrap();
+            assert_eq!(clusters.len(), 4, "the four chairs, stray cells dropped");
+            group.bench_function("find_clusters_400x400_chair", |b| {
+                b.iter(|| find_clusters(&grid, 0, cfg).unwrap())
+            });
         }
     }
-    c.bench_function("ground_in_between_400x400", |b| {
-        b.iter(|| localizer.ground_on(&between, pose, Some(&occ), &[], &labels2, &list2).unwrap())
-    });
-    let cfg = LocalizerConfig::default().clustering;
-    c.bench_function("find_clusters_400x400", |b| b.iter(|| find_clusters(&labels, 0, &cfg).unwrap()));
+    group.finish();
 }
 
 criterion_group!(benches, bench);
