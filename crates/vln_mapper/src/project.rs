@@ -118,47 +118,35 @@ struct Projection {
     stats: GeometryStats,
 }
 
-impl VlMap {
-    /// Projects every pixel of `frame` into `self.scratch.points`; no change to the map.
-    fn project(&mut self, frame: &DepthFrame<'_>) -> Result<Projection, MapError> {
-        frame.validate()?;
-        let cfg = &self.config;
-        let k = frame.intrinsics;
-        let pose = frame.odom_from_base;
-        // odom_from_camera = yaw rotation of the base, then the mount.
-        let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), pose.yaw_rad);
-        let rot = yaw * frame.base_from_camera.rotation.to_rotation_matrix();
-        let t = yaw * frame.base_from_camera.translation.vector + Vector3::new(pose.x_m, pose.y_m, 0.0);
-        // Point = t + z * (a + u b + v c): the pinhole ray, rotated once per frame, not per pixel.
-        let a = rot * Vector3::new(-k.cx / k.fx, -k.cy / k.fy, 1.0);
-        let b = rot * Vector3::new(1.0 / k.fx, 0.0, 0.0);
-        let c = rot * Vector3::new(0.0, 1.0 / k.fy, 0.0);
-        let res = self.frame.resolution_m;
-        let inv_res = 1.0 / res;
-        let [ox, oy] = self.frame.map_from_odom([0.0, 0.0]);
-        let camera_cell = self.frame.cell_of([t.x, t.y]);
-        let (w, h) = (k.width as usize, k.height as usize);
-        let (min_d, max_d) = (cfg.min_depth_m, cfg.max_depth_m);
-        let (floor_m, robot_m, ceil_m) = (cfg.floor_margin_m, cfg.robot_height_m, cfg.ceiling_m);
-        let scale = cfg.depth_u16_scale_m;
+/// The per-pixel part of [`VlMap::project`]: classify and bin every depth pixel.
+struct PixelLoop<'a> {
+    depth: DepthImage<'a>,
+    filtered: bool,
+    smoothed: &'a [f32],
+    points: &'a mut [PointRec],
+    w: usize,
+    h: usize,
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    c: Vector3<f64>,
+    t: Vector3<f64>,
+    scale: f64,
+    range_m: (f64, f64),
+    heights_m: (f64, f64, f64),
+    map_origin: (f64, f64),
+    inv_res: f64,
+}
 
-        let radius = cfg.depth_filter_radius_px as usize;
-        let filtered = radius > 0;
-        if filtered {
-            let s = &mut self.scratch;
-            depth_in_metres(&frame.depth, scale, &mut s.depth_m);
-            let jump = cfg.depth_filter_jump_fraction as f32;
-            smooth_depth(&s.depth_m, w, h, radius, jump, true, &mut s.depth_tmp);
-            smooth_depth(&s.depth_tmp, w, h, radius, jump, false, &mut s.depth_m);
-        }
-        let smoothed = &self.scratch.depth_m;
-        let points = &mut self.scratch.points;
-        // Every pixel's class is written below, and nothing reads the other fields of a point
-        // whose class is below FLOOR: no need to clear 16 bytes x pixels each frame.
-        if points.len() != w * h {
-            points.clear();
-            points.resize(w * h, PointRec::default());
-        }
+impl pulp::WithSimd for PixelLoop<'_> {
+    type Output = (GeometryStats, Option<(Cell, Cell)>);
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+        let Self { depth, filtered, smoothed, points, w, h, a, b, c, t, scale, .. } = self;
+        let (min_d, max_d) = self.range_m;
+        let (floor_m, robot_m, ceil_m) = self.heights_m;
+        let (ox, oy) = self.map_origin;
+        let inv_res = self.inv_res;
         let mut stats = GeometryStats { pixels: w * h, ..GeometryStats::default() };
         let (mut lo_c, mut lo_r, mut hi_c, mut hi_r) = (i32::MAX, i32::MAX, i32::MIN, i32::MIN);
         for v in 0..h {
@@ -166,7 +154,7 @@ impl VlMap {
             let row_dir = a + c * vf;
             for u in 0..w {
                 let idx = v * w + u;
-                let z = match frame.depth {
+                let z = match depth {
                     _ if filtered => f64::from(smoothed[idx]),
                     DepthImage::U16(d) => {
                         let raw = d[idx];
@@ -219,6 +207,71 @@ impl VlMap {
                 hi_r = hi_r.max(row);
             }
         }
+        let bbox = (lo_c <= hi_c).then_some((Cell { col: lo_c, row: lo_r }, Cell { col: hi_c, row: hi_r }));
+        (stats, bbox)
+    }
+}
+
+impl VlMap {
+    /// Projects every pixel of `frame` into `self.scratch.points`; no change to the map.
+    fn project(&mut self, frame: &DepthFrame<'_>) -> Result<Projection, MapError> {
+        frame.validate()?;
+        let cfg = &self.config;
+        let k = frame.intrinsics;
+        let pose = frame.odom_from_base;
+        // odom_from_camera = yaw rotation of the base, then the mount.
+        let yaw = Rotation3::from_axis_angle(&Vector3::z_axis(), pose.yaw_rad);
+        let rot = yaw * frame.base_from_camera.rotation.to_rotation_matrix();
+        let t = yaw * frame.base_from_camera.translation.vector + Vector3::new(pose.x_m, pose.y_m, 0.0);
+        // Point = t + z * (a + u b + v c): the pinhole ray, rotated once per frame, not per pixel.
+        let a = rot * Vector3::new(-k.cx / k.fx, -k.cy / k.fy, 1.0);
+        let b = rot * Vector3::new(1.0 / k.fx, 0.0, 0.0);
+        let c = rot * Vector3::new(0.0, 1.0 / k.fy, 0.0);
+        let res = self.frame.resolution_m;
+        let inv_res = 1.0 / res;
+        let [ox, oy] = self.frame.map_from_odom([0.0, 0.0]);
+        let camera_cell = self.frame.cell_of([t.x, t.y]);
+        let (w, h) = (k.width as usize, k.height as usize);
+        let (min_d, max_d) = (cfg.min_depth_m, cfg.max_depth_m);
+        let (floor_m, robot_m, ceil_m) = (cfg.floor_margin_m, cfg.robot_height_m, cfg.ceiling_m);
+        let scale = cfg.depth_u16_scale_m;
+
+        let radius = cfg.depth_filter_radius_px as usize;
+        let filtered = radius > 0;
+        if filtered {
+            let s = &mut self.scratch;
+            depth_in_metres(&frame.depth, scale, &mut s.depth_m);
+            let jump = cfg.depth_filter_jump_fraction as f32;
+            smooth_depth(&s.depth_m, w, h, radius, jump, true, &mut s.depth_tmp);
+            smooth_depth(&s.depth_tmp, w, h, radius, jump, false, &mut s.depth_m);
+        }
+        let smoothed = &self.scratch.depth_m;
+        let points = &mut self.scratch.points;
+        // Every pixel's class is written below, and nothing reads the other fields of a point
+        // whose class is below FLOOR: no need to clear 16 bytes x pixels each frame.
+        if points.len() != w * h {
+            points.clear();
+            points.resize(w * h, PointRec::default());
+        }
+        // The per-pixel loop runs with the CPU's SIMD features (SSE4.1 floor, AVX), detected at
+        // run time; the same arithmetic on every path.
+        let (stats, bbox) = pulp::Arch::new().dispatch(PixelLoop {
+            depth: frame.depth,
+            filtered,
+            smoothed,
+            points,
+            w,
+            h,
+            a,
+            b,
+            c,
+            t,
+            scale,
+            range_m: (min_d, max_d),
+            heights_m: (floor_m, robot_m, ceil_m),
+            map_origin: (ox, oy),
+            inv_res,
+        });
         let total = stats.pixels;
         if stats.invalid_pixels as f64 > cfg.max_invalid_depth_fraction * total as f64 {
             return Err(MapError::InvalidDepth {
@@ -227,7 +280,6 @@ impl VlMap {
                 allowed: cfg.max_invalid_depth_fraction,
             });
         }
-        let bbox = (lo_c <= hi_c).then_some((Cell { col: lo_c, row: lo_r }, Cell { col: hi_c, row: hi_r }));
         Ok(Projection { camera_cell, bbox, stats })
     }
 
@@ -516,7 +568,7 @@ fn smooth_depth(src: &[f32], w: usize, h: usize, radius: usize, jump: f32, rows:
 
 /// `x.floor() as i32` without the libm call (x86-64's baseline has no SSE4.1 rounding): truncate,
 /// then step down when truncation went up; the same saturation and NaN -> 0 as the cast.
-#[inline]
+#[inline(always)]
 fn floor_i32(x: f64) -> i32 {
     let t = x as i32;
     if f64::from(t) > x {

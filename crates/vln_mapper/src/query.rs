@@ -3,14 +3,21 @@
 //! the colour image of those labels.
 
 use half::slice::HalfFloatSliceExt;
-use ndarray::{linalg::general_mat_mul, ArrayView2, ArrayViewMut2};
+use pulp::{Simd, WithSimd};
 use vln_core::{Cell, GridWindow, LabelGrid, LabelScore};
 
 use crate::map::{VlMap, BLOCK_CELLS};
 use crate::MapError;
 
-/// Rows widened to f32 per matrix product (256 x 512 x 4 bytes = 512 KiB, inside L2).
-const QUERY_ROWS: usize = 256;
+/// Rows widened to f32 per tile on the portable path (128 x 512 x 4 bytes = 256 KiB, inside L2).
+const QUERY_ROWS: usize = 128;
+/// Cells per register block of the scoring kernel.
+const KERNEL_CELLS: usize = 4;
+/// Labels per register block of the scoring kernel (4 x 4 accumulators: 16 SIMD registers).
+const KERNEL_LABELS: usize = 4;
+/// Labels per register block of the fixed-C kernel (4 x 5 accumulators: 20 of AVX-512's 32
+/// registers; 20 labels, the node's default, in four blocks).
+const FIXED_LABELS: usize = 5;
 
 /// A top-down RGB image of the map, one pixel per cell.
 pub type SemanticImage = GridWindow<[u8; 3]>;
@@ -89,40 +96,424 @@ impl VlMap {
         if embeddings.iter().any(|v| !v.is_finite()) {
             return Err(MapError::QueryMismatch("embeddings hold NaN or infinite values".into()));
         }
-        let text = ArrayView2::from_shape((labels, dim), embeddings)
-            .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-        let text_t = text.t();
+        // Tiles of QUERY_ROWS cells: widen the f16 features into a cache-resident f32 buffer
+        // (F16C through `half` when the CPU has it), score them against every label with the
+        // SIMD kernel below (AVX-512 or AVX2+FMA when the CPU has them, chosen at run time by
+        // `pulp`), and keep each cell's best label.
+        let mut out = Vec::with_capacity(self.arena.len);
+        #[cfg(target_arch = "x86_64")]
+        if dim == FUSED_DIM {
+            if let Some(simd) = pulp::x86::V4::try_new() {
+                simd.vectorize(QueryV4 { simd, map: self, text: embeddings, labels, out: &mut out });
+                return Ok(out);
+            }
+        }
+        let arch = pulp::Arch::new();
         let mut wide = vec![0.0f32; QUERY_ROWS * dim];
         let mut scores = vec![0.0f32; QUERY_ROWS * labels];
-        let mut out = Vec::with_capacity(self.arena.len);
         for (b, block) in self.arena.blocks.iter().enumerate() {
             let rows_in_block = (self.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
             for start in (0..rows_in_block).step_by(QUERY_ROWS) {
                 let rows = (rows_in_block - start).min(QUERY_ROWS);
-                block[start * dim..(start + rows) * dim].convert_to_f32_slice(&mut wide[..rows * dim]);
-                let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim])
-                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                let mut dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
-                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
-                for row in scores[..rows * labels].chunks_exact(labels) {
-                    let mut best = LabelScore { label: 0, score: row[0] };
-                    for (i, &s) in row.iter().enumerate().skip(1) {
-                        if s > best.score {
-                            best = LabelScore { label: i as u16, score: s };
-                        }
-                    }
-                    out.push(best);
-                }
+                widen(&block[start * dim..(start + rows) * dim], &mut wide[..rows * dim]);
+                arch.dispatch(ScoreTile {
+                    feats: &wide[..rows * dim],
+                    text: embeddings,
+                    dim,
+                    labels,
+                    scores: &mut scores[..rows * labels],
+                });
+                push_best(&scores[..rows * labels], labels, &mut out);
             }
         }
         Ok(out)
     }
 }
 
+/// Each row's best label (ties to the lower index) onto `out`.
+#[inline(always)]
+fn push_best(scores: &[f32], labels: usize, out: &mut Vec<LabelScore>) {
+    for row in scores.chunks_exact(labels) {
+        let mut best = LabelScore { label: 0, score: row[0] };
+        for (i, &s) in row.iter().enumerate().skip(1) {
+            if s > best.score {
+                best = LabelScore { label: i as u16, score: s };
+            }
+        }
+        out.push(best);
+    }
+}
+
+/// The channel count of the fused AVX-512 query path (LSeg's C).
+const FUSED_DIM: usize = 512;
+/// Cells ahead of the current group whose f16 features are prefetched (two groups).
+const PREFETCH_CELLS: usize = 2 * KERNEL_CELLS;
+
+/// The whole query on AVX-512 at C = 512: for each group of `KERNEL_CELLS` cells, widen their f16
+/// features into an L1-resident buffer, score them, keep the best labels, and prefetch the group
+/// after next, so that reading the features from memory overlaps with the arithmetic.
+#[cfg(target_arch = "x86_64")]
+struct QueryV4<'a> {
+    simd: pulp::x86::V4,
+    map: &'a VlMap,
+    text: &'a [f32],
+    labels: usize,
+    out: &'a mut Vec<LabelScore>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for QueryV4<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        const D: usize = FUSED_DIM;
+        let Self { simd, map, text, labels, out } = self;
+        let mut wide = [0.0f32; KERNEL_CELLS * D];
+        let mut scores = vec![0.0f32; KERNEL_CELLS * labels];
+        for (b, block) in map.arena.blocks.iter().enumerate() {
+            let rows_in_block = (map.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
+            let bits: &[u16] = block.reinterpret_cast();
+            let bits = &bits[..rows_in_block * D];
+            for start in (0..rows_in_block).step_by(KERNEL_CELLS) {
+                let rows = (rows_in_block - start).min(KERNEL_CELLS);
+                let ahead = (start + PREFETCH_CELLS) * D;
+                if ahead < bits.len() {
+                    let end = (ahead + KERNEL_CELLS * D).min(bits.len());
+                    // One prefetch per 64-byte line (32 f16 values); a hint, it reads nothing.
+                    for line in bits[ahead..end].chunks(32) {
+                        simd.sse
+                            ._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast::<i8>());
+                    }
+                }
+                pulp::NullaryFnOnce::call(WidenV4 {
+                    simd,
+                    src: &bits[start * D..(start + rows) * D],
+                    dst: &mut wide[..rows * D],
+                });
+                ScoreTile {
+                    feats: &wide[..rows * D],
+                    text,
+                    dim: D,
+                    labels,
+                    scores: &mut scores[..rows * labels],
+                }
+                .score_fixed::<pulp::x86::V4, D>(simd);
+                push_best(&scores[..rows * labels], labels, out);
+            }
+        }
+    }
+}
+
+/// f16 to f32: with AVX-512 when the CPU has it (16 values an instruction), otherwise through
+/// `half` (F16C when the CPU has it, detected at run time). Exact either way.
+fn widen(src: &[half::f16], dst: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V4::try_new() {
+        simd.vectorize(WidenV4 { simd, src: src.reinterpret_cast(), dst });
+        return;
+    }
+    src.convert_to_f32_slice(dst);
+}
+
+/// [`widen`] on AVX-512 (`vcvtph2ps` on 16 lanes).
+#[cfg(target_arch = "x86_64")]
+struct WidenV4<'a> {
+    simd: pulp::x86::V4,
+    src: &'a [u16],
+    dst: &'a mut [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for WidenV4<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        use std::arch::x86_64::{__m256i, __m512};
+        let (src16, src_tail) = pulp::as_arrays::<16, u16>(self.src);
+        let (dst16, dst_tail) = pulp::as_arrays_mut::<16, f32>(self.dst);
+        for (s, d) in src16.iter().zip(dst16) {
+            let bits: __m256i = pulp::cast(*s);
+            let wide: __m512 = self.simd.avx512f._mm512_cvtph_ps(bits);
+            *d = pulp::cast(wide);
+        }
+        for (s, d) in src_tail.iter().zip(dst_tail) {
+            *d = half::f16::from_bits(*s).to_f32();
+        }
+    }
+}
+
+/// Scores of a tile of cells against every label: `scores[r * labels + l]` = dot(cell r, label l).
+struct ScoreTile<'a> {
+    /// `rows x dim` f32 features.
+    feats: &'a [f32],
+    /// `labels x dim` embeddings.
+    text: &'a [f32],
+    dim: usize,
+    labels: usize,
+    /// `rows x labels` out.
+    scores: &'a mut [f32],
+}
+
+impl WithSimd for ScoreTile<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        // LSeg's C on AVX-512 (32 registers): a compile-time length turns every address in the
+        // kernel into base + constant, and 4 x 5 accumulators fit.
+        if self.dim == FUSED_DIM && S::F32_LANES >= 16 {
+            return self.score_fixed::<S, FUSED_DIM>(simd);
+        }
+        // 16 registers (AVX2) hold 2 x 4 accumulators and their operands.
+        if S::F32_LANES >= 16 {
+            self.score_any::<S, KERNEL_CELLS>(simd)
+        } else {
+            self.score_any::<S, 2>(simd)
+        }
+    }
+}
+
+impl ScoreTile<'_> {
+    /// The tile for any channel count, `R` cells at a time.
+    #[inline(always)]
+    fn score_any<S: Simd, const R: usize>(self, simd: S) {
+        let Self { feats, text, dim, labels, scores } = self;
+        let rows = feats.len() / dim;
+        let cell = |r: usize| &feats[r * dim..(r + 1) * dim];
+        let label = |l: usize| &text[l * dim..(l + 1) * dim];
+        let mut r = 0;
+        while r < rows {
+            if rows - r >= R {
+                score_cells::<S, R>(simd, std::array::from_fn(|i| cell(r + i)), &label, labels, |i, l, v| {
+                    scores[(r + i) * labels + l] = v
+                });
+                r += R;
+            } else {
+                score_cells::<S, 1>(simd, [cell(r)], &label, labels, |_, l, v| scores[r * labels + l] = v);
+                r += 1;
+            }
+        }
+    }
+}
+
+impl ScoreTile<'_> {
+    /// The tile for a channel count `D` known at compile time (a multiple of the lane count).
+    #[inline(always)]
+    fn score_fixed<S: Simd, const D: usize>(self, simd: S) {
+        let Self { feats, text, labels, scores, .. } = self;
+        let rows = feats.len() / D;
+        let mut r = 0;
+        while r < rows {
+            let n = if rows - r >= KERNEL_CELLS { KERNEL_CELLS } else { 1 };
+            let cells = &feats[r * D..(r + n) * D];
+            let mut l = 0;
+            while l < labels {
+                let m = if labels - l >= FIXED_LABELS { FIXED_LABELS } else { 1 };
+                let text_block = &text[l * D..(l + m) * D];
+                match (n, m) {
+                    (KERNEL_CELLS, FIXED_LABELS) => {
+                        let out = dot_fixed::<S, KERNEL_CELLS, FIXED_LABELS, D>(simd, cells, text_block);
+                        for (i, row) in out.iter().enumerate() {
+                            scores[(r + i) * labels + l..(r + i) * labels + l + FIXED_LABELS]
+                                .copy_from_slice(row);
+                        }
+                    }
+                    (KERNEL_CELLS, _) => {
+                        let out = dot_fixed::<S, KERNEL_CELLS, 1, D>(simd, cells, text_block);
+                        for (i, row) in out.iter().enumerate() {
+                            scores[(r + i) * labels + l] = row[0];
+                        }
+                    }
+                    (_, FIXED_LABELS) => {
+                        let out = dot_fixed::<S, 1, FIXED_LABELS, D>(simd, cells, text_block);
+                        scores[r * labels + l..r * labels + l + FIXED_LABELS].copy_from_slice(&out[0]);
+                    }
+                    _ => scores[r * labels + l] = dot_fixed::<S, 1, 1, D>(simd, cells, text_block)[0][0],
+                }
+                l += m;
+            }
+            r += n;
+        }
+    }
+}
+
+/// R cells (`R x D`, row-major) against L labels (`L x D`): R x L accumulators in registers.
+#[inline(always)]
+fn dot_fixed<S: Simd, const R: usize, const L: usize, const D: usize>(
+    simd: S,
+    cells: &[f32],
+    text: &[f32],
+) -> [[f32; L]; R] {
+    let steps = D / S::F32_LANES;
+    let a = S::as_simd_f32s(&cells[..R * D]).0;
+    let b = S::as_simd_f32s(&text[..L * D]).0;
+    let (a, b) = (&a[..R * steps], &b[..L * steps]);
+    let mut acc = [[simd.splat_f32s(0.0); L]; R];
+    for k in 0..steps {
+        let bk: [S::f32s; L] = std::array::from_fn(|j| b[j * steps + k]);
+        for (i, acc_row) in acc.iter_mut().enumerate() {
+            let ak = a[i * steps + k];
+            for (c, &bkj) in acc_row.iter_mut().zip(&bk) {
+                *c = simd.mul_add_e_f32s(ak, bkj, *c);
+            }
+        }
+    }
+    // Loops, not array::map: closures are not compiled with the SIMD target features.
+    let mut out = [[0.0f32; L]; R];
+    for (out_row, acc_row) in out.iter_mut().zip(&acc) {
+        for (o, &v) in out_row.iter_mut().zip(acc_row) {
+            *o = simd.reduce_sum_f32s(v);
+        }
+    }
+    out
+}
+
+/// Scores `R` cells against all labels, `KERNEL_LABELS` labels at a time; `put(cell, label, score)`.
+#[inline(always)]
+fn score_cells<'a, S: Simd, const R: usize>(
+    simd: S,
+    cells: [&[f32]; R],
+    label: &impl Fn(usize) -> &'a [f32],
+    labels: usize,
+    mut put: impl FnMut(usize, usize, f32),
+) {
+    let mut l = 0;
+    while l < labels {
+        if labels - l >= KERNEL_LABELS {
+            let out = dot_block::<S, R, KERNEL_LABELS>(simd, cells, std::array::from_fn(|j| label(l + j)));
+            for (i, row) in out.iter().enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    put(i, l + j, v);
+                }
+            }
+            l += KERNEL_LABELS;
+        } else {
+            let out = dot_block::<S, R, 1>(simd, cells, [label(l)]);
+            for (i, row) in out.iter().enumerate() {
+                put(i, l, row[0]);
+            }
+            l += 1;
+        }
+    }
+}
+
+/// The R x L dot products of `a` (R vectors) with `b` (L vectors), all of one length: R x L
+/// SIMD accumulators held in registers over the length, then summed across lanes, plus the
+/// scalar tail (lengths not a multiple of the lane count).
+#[inline(always)]
+fn dot_block<S: Simd, const R: usize, const L: usize>(
+    simd: S,
+    a: [&[f32]; R],
+    b: [&[f32]; L],
+) -> [[f32; L]; R] {
+    let a_split = a.map(S::as_simd_f32s);
+    let b_split = b.map(S::as_simd_f32s);
+    let n = a_split[0].0.len();
+    // Re-slicing to n lets the compiler drop the bounds checks in the loop.
+    let av: [&[S::f32s]; R] = std::array::from_fn(|i| &a_split[i].0[..n]);
+    let bv: [&[S::f32s]; L] = std::array::from_fn(|j| &b_split[j].0[..n]);
+    let mut acc = [[simd.splat_f32s(0.0); L]; R];
+    for k in 0..n {
+        let bk: [S::f32s; L] = std::array::from_fn(|j| bv[j][k]);
+        for (acc_row, a_row) in acc.iter_mut().zip(&av) {
+            let ak = a_row[k];
+            for (c, &bkj) in acc_row.iter_mut().zip(&bk) {
+                *c = simd.mul_add_e_f32s(ak, bkj, *c);
+            }
+        }
+    }
+    let mut out = [[0.0f32; L]; R];
+    for ((out_row, acc_row), (_, a_tail)) in out.iter_mut().zip(&acc).zip(&a_split) {
+        for ((o, &v), (_, b_tail)) in out_row.iter_mut().zip(acc_row).zip(&b_split) {
+            let mut tail = 0.0f32;
+            for (x, y) in a_tail.iter().zip(*b_tail) {
+                tail += x * y;
+            }
+            *o = simd.reduce_sum_f32s(v) + tail;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Deterministic values in [-1, 1).
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut x = seed.wrapping_mul(2_654_435_761).max(1);
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as f32 / u32::MAX as f32 * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// Every kernel path this CPU can run (portable scalar, AVX2+FMA, AVX-512; C = 512 and odd
+    /// C; cell and label counts on and off the register blocks) gives the f64 dot products to
+    /// f32 rounding. CI machines without AVX-512 still check the other paths here.
+    #[test]
+    fn every_simd_path_scores_like_f64() {
+        for (dim, rows, labels) in [(512usize, 11usize, 20usize), (512, 4, 7), (37, 9, 5), (64, 3, 1)] {
+            let feats = values(rows * dim, 1);
+            let text = values(labels * dim, 2);
+            let want: Vec<f64> = (0..rows * labels)
+                .map(|i| {
+                    let (r, l) = (i / labels, i % labels);
+                    (0..dim).map(|c| f64::from(feats[r * dim + c]) * f64::from(text[l * dim + c])).sum()
+                })
+                .collect();
+            let check = |got: &[f32], path: &str| {
+                for (g, w) in got.iter().zip(&want) {
+                    assert!((f64::from(*g) - w).abs() < 1e-4, "{path} C={dim}: {g} vs {w}");
+                }
+            };
+            fn tile<'a>(
+                feats: &'a [f32],
+                text: &'a [f32],
+                dim: usize,
+                scores: &'a mut [f32],
+            ) -> ScoreTile<'a> {
+                let labels = text.len() / dim;
+                ScoreTile { feats, text, dim, labels, scores }
+            }
+            let mut scores = vec![0.0f32; rows * labels];
+            tile(&feats, &text, dim, &mut scores).with_simd(pulp::Scalar::new());
+            check(&scores, "scalar");
+            #[cfg(target_arch = "x86_64")]
+            {
+                if let Some(simd) = pulp::x86::V3::try_new() {
+                    let mut scores = vec![0.0f32; rows * labels];
+                    pulp::Simd::vectorize(simd, tile(&feats, &text, dim, &mut scores));
+                    check(&scores, "avx2");
+                }
+                if let Some(simd) = pulp::x86::V4::try_new() {
+                    let mut scores = vec![0.0f32; rows * labels];
+                    pulp::Simd::vectorize(simd, tile(&feats, &text, dim, &mut scores));
+                    check(&scores, "avx512");
+                }
+            }
+        }
+    }
+
+    /// The AVX-512 widening gives `half`'s exact conversion, specials included.
+    #[test]
+    fn widening_is_exact() {
+        let mut bits: Vec<u16> = (0..=u16::MAX).step_by(7).collect();
+        bits.extend([0x0000, 0x8000, 0x7c00, 0xfc00, 0x0001, 0x03ff, 0x7bff]);
+        let halves: Vec<half::f16> = bits.iter().map(|&b| half::f16::from_bits(b)).collect();
+        let mut got = vec![0.0f32; halves.len()];
+        widen(&halves, &mut got);
+        for (h, g) in halves.iter().zip(&got) {
+            let want = h.to_f32();
+            assert!(want.to_bits() == g.to_bits() || (want.is_nan() && g.is_nan()), "{h:?}: {g} vs {want}");
+        }
+    }
 
     #[test]
     fn colours_are_distinct_for_the_default_label_count() {

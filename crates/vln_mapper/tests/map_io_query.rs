@@ -203,3 +203,39 @@ fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
     let stats = map.integrate_depth(&fr(holes, k, Pose2::default())).unwrap();
     assert_eq!(stats.invalid_pixels, 2 * good.len() / 3);
 }
+
+/// The query at LSeg's C = 512 (the fused AVX-512 path on CPUs that have it, the portable SIMD
+/// path elsewhere) agrees with a brute-force f64 argmax: more than one arena block, a cell
+/// count that is not a multiple of the kernel's four cells, label counts below, at and off the
+/// kernel's five-label blocks.
+#[test]
+fn query_at_c512_matches_brute_force() {
+    let dim = 512;
+    let mut rng = common::rng(11);
+    let mut map = VlMap::new(MapperConfig { feature_dim: dim, ..MapperConfig::default() }).unwrap();
+    for i in 0..1031 {
+        let f: Vec<f32> = (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        map.set_feature(Cell { col: i % 40, row: i / 40 }, &f, 1).unwrap();
+    }
+    for labels in [1usize, 3, 5, 7, 20] {
+        let text: Vec<f32> = (0..labels * dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let grid = map.query(&text, labels).unwrap();
+        for rec in map.records() {
+            let f = map.feature(rec.cell).unwrap();
+            let scores: Vec<f64> = (0..labels)
+                .map(|l| (0..dim).map(|c| f64::from(f[c]) * f64::from(text[l * dim + c])).sum())
+                .collect();
+            let got: LabelScore = grid.get(rec.cell).unwrap().unwrap();
+            let best = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                scores[got.label as usize] >= best - 1e-3,
+                "{labels} labels, {:?}: {got:?} vs {scores:?}",
+                rec.cell
+            );
+            assert!(
+                (f64::from(got.score) - scores[got.label as usize]).abs() < 1e-3,
+                "{got:?} vs {scores:?}"
+            );
+        }
+    }
+}
