@@ -3,7 +3,8 @@
 //! the colour image of those labels.
 
 use half::slice::HalfFloatSliceExt;
-use pulp::{Simd, WithSimd};
+use ndarray::{linalg::general_mat_mul, ArrayView2, ArrayViewMut2};
+use pulp::Simd;
 use vln_core::{Cell, GridWindow, LabelGrid, LabelScore};
 
 use crate::map::{VlMap, BLOCK_CELLS};
@@ -11,10 +12,8 @@ use crate::MapError;
 
 /// Rows widened to f32 per tile on the portable path (128 x 512 x 4 bytes = 256 KiB, inside L2).
 const QUERY_ROWS: usize = 128;
-/// Cells per register block of the scoring kernel.
+/// Cells per register block of the AVX-512 scoring kernel.
 const KERNEL_CELLS: usize = 4;
-/// Labels per register block of the scoring kernel (4 x 4 accumulators: 16 SIMD registers).
-const KERNEL_LABELS: usize = 4;
 /// Labels per register block of the fixed-C kernel (4 x 5 accumulators: 20 of AVX-512's 32
 /// registers; 20 labels, the node's default, in four blocks).
 const FIXED_LABELS: usize = 5;
@@ -108,7 +107,11 @@ impl VlMap {
                 return Ok(out);
             }
         }
-        let arch = pulp::Arch::new();
+        // Elsewhere (other C, CPUs without AVX-512): tiles widened to f32 and one matrix product
+        // each (ndarray / matrixmultiply, its own run-time AVX2 / FMA kernels).
+        let text = ArrayView2::from_shape((labels, dim), embeddings)
+            .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
+        let text_t = text.t();
         let mut wide = vec![0.0f32; QUERY_ROWS * dim];
         let mut scores = vec![0.0f32; QUERY_ROWS * labels];
         for (b, block) in self.arena.blocks.iter().enumerate() {
@@ -116,13 +119,11 @@ impl VlMap {
             for start in (0..rows_in_block).step_by(QUERY_ROWS) {
                 let rows = (rows_in_block - start).min(QUERY_ROWS);
                 widen(&block[start * dim..(start + rows) * dim], &mut wide[..rows * dim]);
-                arch.dispatch(ScoreTile {
-                    feats: &wide[..rows * dim],
-                    text: embeddings,
-                    dim,
-                    labels,
-                    scores: &mut scores[..rows * labels],
-                });
+                let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim])
+                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
+                let mut dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
+                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
+                general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
                 push_best(&scores[..rows * labels], labels, &mut out);
             }
         }
@@ -191,14 +192,8 @@ impl pulp::NullaryFnOnce for QueryV4<'_> {
                     src: &bits[start * D..(start + rows) * D],
                     dst: &mut wide[..rows * D],
                 });
-                ScoreTile {
-                    feats: &wide[..rows * D],
-                    text,
-                    dim: D,
-                    labels,
-                    scores: &mut scores[..rows * labels],
-                }
-                .score_fixed::<pulp::x86::V4, D>(simd);
+                ScoreTile { feats: &wide[..rows * D], text, labels, scores: &mut scores[..rows * labels] }
+                    .score_fixed::<pulp::x86::V4, D>(simd);
                 push_best(&scores[..rows * labels], labels, out);
             }
         }
@@ -250,59 +245,16 @@ struct ScoreTile<'a> {
     feats: &'a [f32],
     /// `labels x dim` embeddings.
     text: &'a [f32],
-    dim: usize,
     labels: usize,
     /// `rows x labels` out.
     scores: &'a mut [f32],
-}
-
-impl WithSimd for ScoreTile<'_> {
-    type Output = ();
-
-    #[inline(always)]
-    fn with_simd<S: Simd>(self, simd: S) {
-        // LSeg's C on AVX-512 (32 registers): a compile-time length turns every address in the
-        // kernel into base + constant, and 4 x 5 accumulators fit.
-        if self.dim == FUSED_DIM && S::F32_LANES >= 16 {
-            return self.score_fixed::<S, FUSED_DIM>(simd);
-        }
-        // 16 registers (AVX2) hold 2 x 4 accumulators and their operands.
-        if S::F32_LANES >= 16 {
-            self.score_any::<S, KERNEL_CELLS>(simd)
-        } else {
-            self.score_any::<S, 2>(simd)
-        }
-    }
-}
-
-impl ScoreTile<'_> {
-    /// The tile for any channel count, `R` cells at a time.
-    #[inline(always)]
-    fn score_any<S: Simd, const R: usize>(self, simd: S) {
-        let Self { feats, text, dim, labels, scores } = self;
-        let rows = feats.len() / dim;
-        let cell = |r: usize| &feats[r * dim..(r + 1) * dim];
-        let label = |l: usize| &text[l * dim..(l + 1) * dim];
-        let mut r = 0;
-        while r < rows {
-            if rows - r >= R {
-                score_cells::<S, R>(simd, std::array::from_fn(|i| cell(r + i)), &label, labels, |i, l, v| {
-                    scores[(r + i) * labels + l] = v
-                });
-                r += R;
-            } else {
-                score_cells::<S, 1>(simd, [cell(r)], &label, labels, |_, l, v| scores[r * labels + l] = v);
-                r += 1;
-            }
-        }
-    }
 }
 
 impl ScoreTile<'_> {
     /// The tile for a channel count `D` known at compile time (a multiple of the lane count).
     #[inline(always)]
     fn score_fixed<S: Simd, const D: usize>(self, simd: S) {
-        let Self { feats, text, labels, scores, .. } = self;
+        let Self { feats, text, labels, scores } = self;
         let rows = feats.len() / D;
         let mut r = 0;
         while r < rows {
@@ -370,73 +322,6 @@ fn dot_fixed<S: Simd, const R: usize, const L: usize, const D: usize>(
     out
 }
 
-/// Scores `R` cells against all labels, `KERNEL_LABELS` labels at a time; `put(cell, label, score)`.
-#[inline(always)]
-fn score_cells<'a, S: Simd, const R: usize>(
-    simd: S,
-    cells: [&[f32]; R],
-    label: &impl Fn(usize) -> &'a [f32],
-    labels: usize,
-    mut put: impl FnMut(usize, usize, f32),
-) {
-    let mut l = 0;
-    while l < labels {
-        if labels - l >= KERNEL_LABELS {
-            let out = dot_block::<S, R, KERNEL_LABELS>(simd, cells, std::array::from_fn(|j| label(l + j)));
-            for (i, row) in out.iter().enumerate() {
-                for (j, &v) in row.iter().enumerate() {
-                    put(i, l + j, v);
-                }
-            }
-            l += KERNEL_LABELS;
-        } else {
-            let out = dot_block::<S, R, 1>(simd, cells, [label(l)]);
-            for (i, row) in out.iter().enumerate() {
-                put(i, l, row[0]);
-            }
-            l += 1;
-        }
-    }
-}
-
-/// The R x L dot products of `a` (R vectors) with `b` (L vectors), all of one length: R x L
-/// SIMD accumulators held in registers over the length, then summed across lanes, plus the
-/// scalar tail (lengths not a multiple of the lane count).
-#[inline(always)]
-fn dot_block<S: Simd, const R: usize, const L: usize>(
-    simd: S,
-    a: [&[f32]; R],
-    b: [&[f32]; L],
-) -> [[f32; L]; R] {
-    let a_split = a.map(S::as_simd_f32s);
-    let b_split = b.map(S::as_simd_f32s);
-    let n = a_split[0].0.len();
-    // Re-slicing to n lets the compiler drop the bounds checks in the loop.
-    let av: [&[S::f32s]; R] = std::array::from_fn(|i| &a_split[i].0[..n]);
-    let bv: [&[S::f32s]; L] = std::array::from_fn(|j| &b_split[j].0[..n]);
-    let mut acc = [[simd.splat_f32s(0.0); L]; R];
-    for k in 0..n {
-        let bk: [S::f32s; L] = std::array::from_fn(|j| bv[j][k]);
-        for (acc_row, a_row) in acc.iter_mut().zip(&av) {
-            let ak = a_row[k];
-            for (c, &bkj) in acc_row.iter_mut().zip(&bk) {
-                *c = simd.mul_add_e_f32s(ak, bkj, *c);
-            }
-        }
-    }
-    let mut out = [[0.0f32; L]; R];
-    for ((out_row, acc_row), (_, a_tail)) in out.iter_mut().zip(&acc).zip(&a_split) {
-        for ((o, &v), (_, b_tail)) in out_row.iter_mut().zip(acc_row).zip(&b_split) {
-            let mut tail = 0.0f32;
-            for (x, y) in a_tail.iter().zip(*b_tail) {
-                tail += x * y;
-            }
-            *o = simd.reduce_sum_f32s(v) + tail;
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -454,12 +339,12 @@ mod tests {
             .collect()
     }
 
-    /// Every kernel path this CPU can run (portable scalar, AVX2+FMA, AVX-512; C = 512 and odd
-    /// C; cell and label counts on and off the register blocks) gives the f64 dot products to
-    /// f32 rounding. CI machines without AVX-512 still check the other paths here.
+    /// The C = 512 kernel, compiled for AVX-512 (when this CPU has it) and without SIMD (so CI
+    /// machines without AVX-512 still check its indexing), gives the f64 dot products to f32
+    /// rounding, with cell and label counts on and off its register blocks.
     #[test]
     fn every_simd_path_scores_like_f64() {
-        for (dim, rows, labels) in [(512usize, 11usize, 20usize), (512, 4, 7), (37, 9, 5), (64, 3, 1)] {
+        for (dim, rows, labels) in [(512usize, 11usize, 20usize), (512, 4, 7), (512, 3, 1)] {
             let feats = values(rows * dim, 1);
             let text = values(labels * dim, 2);
             let want: Vec<f64> = (0..rows * labels)
@@ -480,24 +365,35 @@ mod tests {
                 scores: &'a mut [f32],
             ) -> ScoreTile<'a> {
                 let labels = text.len() / dim;
-                ScoreTile { feats, text, dim, labels, scores }
+                ScoreTile { feats, text, labels, scores }
             }
             let mut scores = vec![0.0f32; rows * labels];
-            tile(&feats, &text, dim, &mut scores).with_simd(pulp::Scalar::new());
+            tile(&feats, &text, dim, &mut scores).score_fixed::<_, 512>(pulp::Scalar::new());
             check(&scores, "scalar");
             #[cfg(target_arch = "x86_64")]
             {
-                if let Some(simd) = pulp::x86::V3::try_new() {
-                    let mut scores = vec![0.0f32; rows * labels];
-                    pulp::Simd::vectorize(simd, tile(&feats, &text, dim, &mut scores));
-                    check(&scores, "avx2");
-                }
                 if let Some(simd) = pulp::x86::V4::try_new() {
                     let mut scores = vec![0.0f32; rows * labels];
-                    pulp::Simd::vectorize(simd, tile(&feats, &text, dim, &mut scores));
+                    simd.vectorize(FixedV4 { simd, tile: tile(&feats, &text, dim, &mut scores) });
                     check(&scores, "avx512");
                 }
             }
+        }
+    }
+
+    /// The kernel under AVX-512 target features.
+    #[cfg(target_arch = "x86_64")]
+    struct FixedV4<'a> {
+        simd: pulp::x86::V4,
+        tile: ScoreTile<'a>,
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    impl pulp::NullaryFnOnce for FixedV4<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn call(self) {
+            self.tile.score_fixed::<pulp::x86::V4, 512>(self.simd);
         }
     }
 
