@@ -96,6 +96,9 @@ odom_frame: odom
 # Occupancy and semantic layers are published this often (and right after the first frame that
 # follows a /vln/action_done).
 publish_rate_hz: 1.0
+# Mean processing time per frame (geometry, fusion, encoder, ms) logged at info level this often,
+# seconds; 0: never.
+timing_log_period_s: 10.0
 # The map file written by ~save and on shutdown (relative to the node's working directory); empty
 # turns saving off.
 save_path: vln_map.vlmap

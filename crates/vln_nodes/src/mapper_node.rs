@@ -5,6 +5,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -123,6 +124,9 @@ pub struct MapperNodeConfig {
     pub odom_frame: String,
     /// Occupancy and semantic layers published this often, Hz.
     pub publish_rate_hz: f64,
+    /// The per-frame processing time (geometry, fusion, encoder; mean ms per frame) is logged at
+    /// info level this often, seconds; 0: never.
+    pub timing_log_period_s: f64,
     /// Where the map is saved (`~save`, shutdown); empty: never saved.
     pub save_path: String,
     /// Save on shutdown.
@@ -171,6 +175,7 @@ impl Default for MapperNodeConfig {
             camera_frame: "camera_color_optical_frame".into(),
             odom_frame: "odom".into(),
             publish_rate_hz: 1.0,
+            timing_log_period_s: 10.0,
             save_path: "vln_map.vlmap".into(),
             save_on_shutdown: true,
             load_path: String::new(),
@@ -329,6 +334,103 @@ impl MapperCore {
             }
             self.have_tf = true;
             self.pipeline.set_base_from_camera(iso);
+        }
+    }
+}
+
+/// Which part of the mapper's per-frame work a duration belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameWork {
+    /// Geometry and occupancy of one integrated frame (projection, rays, merge).
+    Geometry,
+    /// Fusing one encoder output into the map.
+    Fusion,
+    /// Running the visual encoder on one frame.
+    Encoder,
+}
+
+/// Mean processing time per frame over a window of `period` (wall time), for the node's
+/// periodic "mapper processing time" line.
+#[derive(Debug, Clone)]
+pub struct FrameTiming {
+    period: Duration,
+    window_start: Instant,
+    /// (frames, seconds) per `FrameWork`, in its declaration order.
+    sums: [(u64, f64); 3],
+}
+
+/// One window of [`FrameTiming`]: frames and mean milliseconds per frame of each kind of work.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimingReport {
+    /// Wall time the window covers, seconds.
+    pub window_s: f64,
+    /// Frames integrated (geometry).
+    pub frames: u64,
+    /// Mean geometry time per integrated frame, ms (0 when no frame).
+    pub geometry_ms_per_frame: f64,
+    /// Encoder outputs fused.
+    pub fused: u64,
+    /// Mean fusion time per fused frame, ms.
+    pub fusion_ms_per_frame: f64,
+    /// Frames encoded.
+    pub encoded: u64,
+    /// Mean encoder time per frame, ms.
+    pub encoder_ms_per_frame: f64,
+}
+
+impl FrameTiming {
+    /// A window of `period_s` seconds starting at `now`; a period of 0 (or less) never reports.
+    pub fn new(period_s: f64, now: Instant) -> Self {
+        let period = if period_s.is_finite() && period_s > 0.0 {
+            Duration::from_secs_f64(period_s)
+        } else {
+            Duration::MAX
+        };
+        Self { period, window_start: now, sums: [(0, 0.0); 3] }
+    }
+
+    /// Adds `frames` frames of `work` that took `elapsed` in all.
+    pub fn record(&mut self, work: FrameWork, frames: u64, elapsed: Duration) {
+        let s = &mut self.sums[work as usize];
+        s.0 += frames;
+        s.1 += elapsed.as_secs_f64();
+    }
+
+    /// The finished window's means when `period` has passed since it started (and a new window
+    /// from `now`), else `None`.
+    pub fn report(&mut self, now: Instant) -> Option<TimingReport> {
+        let window = now.checked_duration_since(self.window_start)?;
+        if window < self.period {
+            return None;
+        }
+        let ms = |(n, s): (u64, f64)| if n > 0 { s * 1000.0 / n as f64 } else { 0.0 };
+        let [g, f, e] = self.sums;
+        self.sums = [(0, 0.0); 3];
+        self.window_start = now;
+        Some(TimingReport {
+            window_s: window.as_secs_f64(),
+            frames: g.0,
+            geometry_ms_per_frame: ms(g),
+            fused: f.0,
+            fusion_ms_per_frame: ms(f),
+            encoded: e.0,
+            encoder_ms_per_frame: ms(e),
+        })
+    }
+
+    /// Logs the window's means at info level when it is over (see [`FrameTiming::report`]).
+    pub fn log_if_due(&mut self, now: Instant) {
+        if let Some(r) = self.report(now) {
+            info!(
+                window_s = r.window_s,
+                frames = r.frames,
+                geometry_ms_per_frame = r.geometry_ms_per_frame,
+                fused = r.fused,
+                fusion_ms_per_frame = r.fusion_ms_per_frame,
+                encoded = r.encoded,
+                encoder_ms_per_frame = r.encoder_ms_per_frame,
+                "mapper processing time"
+            );
         }
     }
 }
@@ -584,6 +686,30 @@ mod tests {
         assert_eq!(config, MapperNodeConfig::default());
         assert!(serde_yaml::from_str::<MapperNodeConfig>("encoder: lseg\n").is_err());
         assert!(serde_yaml::from_str::<MapperNodeConfig>("publish_hz: 2\n").is_err());
+    }
+
+    #[test]
+    fn timing_reports_mean_ms_per_frame_once_per_period() {
+        let t0 = Instant::now();
+        let mut timing = FrameTiming::new(2.0, t0);
+        timing.record(FrameWork::Geometry, 2, Duration::from_millis(10));
+        timing.record(FrameWork::Geometry, 1, Duration::from_millis(5));
+        timing.record(FrameWork::Fusion, 1, Duration::from_millis(7));
+        assert_eq!(timing.report(t0 + Duration::from_millis(1999)), None);
+        let r = timing.report(t0 + Duration::from_secs(2)).unwrap();
+        assert_eq!((r.frames, r.fused, r.encoded), (3, 1, 0));
+        assert!((r.geometry_ms_per_frame - 5.0).abs() < 1e-9, "{r:?}");
+        assert!((r.fusion_ms_per_frame - 7.0).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.encoder_ms_per_frame, 0.0);
+        // A new window: the old frames are gone.
+        timing.record(FrameWork::Encoder, 4, Duration::from_millis(100));
+        assert_eq!(timing.report(t0 + Duration::from_secs(3)), None);
+        let r = timing.report(t0 + Duration::from_secs(4)).unwrap();
+        assert_eq!((r.frames, r.encoded), (0, 4));
+        assert!((r.encoder_ms_per_frame - 25.0).abs() < 1e-9 && (r.window_s - 2.0).abs() < 1e-9, "{r:?}");
+        // Period 0: never.
+        let mut off = FrameTiming::new(0.0, t0);
+        assert_eq!(off.report(t0 + Duration::from_secs(1_000_000)), None);
     }
 
     #[test]

@@ -13,7 +13,7 @@ use tracing::{info, warn};
 use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, std_srvs, tf2_msgs, vln_msgs as vm};
 use vln_nodes::mapper_node::{
     answer_query, label_names_from_json, occupancy_msg, save_path, semantic_msg, EncoderKind, Encoders,
-    MapperCore, MapperNodeConfig,
+    FrameTiming, FrameWork, MapperCore, MapperNodeConfig,
 };
 use vln_ros::convert::stamp_from_time;
 
@@ -24,7 +24,7 @@ fn main() -> Result<()> {
     let encoders = Encoders::load(&config)?;
     let core = MapperCore::new(&config, encoders.feature_dim(), usize::from(encoders.wants_frames()))?;
     info!(encoder = ?config.encoder, feature_dim = encoders.feature_dim(), "mapper ready");
-    let core = Arc::new(Mutex::new(core));
+    let core = Arc::new(Mutex::new((core, FrameTiming::new(config.timing_log_period_s, Instant::now()))));
     let t = &config.topics;
     let ros_err = |e: rosrust::error::Error| anyhow::anyhow!("ROS: {e}");
 
@@ -93,12 +93,15 @@ fn main() -> Result<()> {
                         Err(e) => warn!(error = %format!("{e:#}"), "label names refused"),
                     }
                 }
-                let job = c.lock().ok().and_then(|mut k| k.pipeline.take_job());
+                let job = c.lock().ok().and_then(|mut k| k.0.pipeline.take_job());
                 let Some(job) = job else {
                     std::thread::sleep(Duration::from_millis(3));
                     continue;
                 };
-                match enc.encode(&job) {
+                let encode_start = Instant::now();
+                let encoded = enc.encode(&job);
+                let encode_time = encode_start.elapsed();
+                match encoded {
                     Ok(f) => {
                         let view = vln_mapper::FeatureImage {
                             channels: f.c,
@@ -106,13 +109,20 @@ fn main() -> Result<()> {
                             width: f.w,
                             data: &f.data,
                         };
-                        if let Ok(mut k) = c.lock() {
+                        if let Ok(mut guard) = c.lock() {
+                            let (k, timing) = &mut *guard;
+                            let fuse_start = Instant::now();
+                            let fused_before = k.pipeline.stats().frames_fused;
                             k.pipeline.fuse(&job, &view);
+                            let fused = k.pipeline.stats().frames_fused - fused_before;
+                            timing.record(FrameWork::Fusion, fused, fuse_start.elapsed());
+                            timing.record(FrameWork::Encoder, 1, encode_time);
+                            timing.log_if_due(Instant::now());
                         }
                     }
                     Err(e) => {
                         if let Ok(mut k) = c.lock() {
-                            k.pipeline.encoder_failed(&job, &format!("{e:#}"));
+                            k.0.pipeline.encoder_failed(&job, &format!("{e:#}"));
                         }
                     }
                 }
@@ -133,7 +143,7 @@ fn main() -> Result<()> {
             let mut used_at_request = None;
             while r.is_ok() {
                 std::thread::sleep(Duration::from_millis(10));
-                let used = c.lock().map(|k| k.pipeline.stats().frames_used).unwrap_or(0);
+                let used = c.lock().map(|k| k.0.pipeline.stats().frames_used).unwrap_or(0);
                 if f.swap(false, Ordering::SeqCst) {
                     used_at_request = Some(used);
                 }
@@ -146,7 +156,7 @@ fn main() -> Result<()> {
                 let stamp = stamp_from_time(r.now());
                 let (occ, sem) = {
                     let Ok(k) = c.lock() else { break };
-                    let map = k.pipeline.map();
+                    let map = k.0.pipeline.map();
                     let occ = occupancy_msg(&map.occupancy_grid(), &frame_id, stamp);
                     let sem = (k_labels > 0 && labels.len() == k_labels * map.feature_dim())
                         .then(|| map.semantic(&labels, k_labels));
@@ -174,7 +184,7 @@ fn main() -> Result<()> {
     let _query = ros
         .service::<vm::QueryMap, _>(&t.query_service, move |req| {
             let k = c.lock().map_err(|_| "map lock poisoned".to_string())?;
-            Ok(answer_query(k.pipeline.map(), &req))
+            Ok(answer_query(k.0.pipeline.map(), &req))
         })
         .map_err(ros_err)?;
     let c = Arc::clone(&core);
@@ -184,11 +194,11 @@ fn main() -> Result<()> {
         .service::<std_srvs::Trigger, _>(&t.save_service, move |_req| {
             let mut res = std_srvs::TriggerRes::default();
             match (&save_to, c.lock()) {
-                (Some(p), Ok(k)) => match k.pipeline.map().save(p) {
+                (Some(p), Ok(k)) => match k.0.pipeline.map().save(p) {
                     Ok(()) => {
                         res.success = true;
                         res.message =
-                            format!("saved {} cells to {}", k.pipeline.map().observed_cells(), p.display());
+                            format!("saved {} cells to {}", k.0.pipeline.map().observed_cells(), p.display());
                     }
                     Err(e) => res.message = format!("saving {}: {e}", p.display()),
                 },
@@ -203,7 +213,8 @@ fn main() -> Result<()> {
     ros.spin();
     let _ = worker.join();
     let _ = publisher.join();
-    let k = core.lock().map_err(|_| anyhow::anyhow!("map lock poisoned"))?;
+    let guard = core.lock().map_err(|_| anyhow::anyhow!("map lock poisoned"))?;
+    let k = &guard.0;
     let stats = k.pipeline.stats();
     info!(frames_used = stats.frames_used, frames_fused = stats.frames_fused, skipped = ?stats.skipped,
           cells = k.pipeline.map().observed_cells(), "mapper stopping");
@@ -214,10 +225,24 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-/// Runs `f` on the core and integrates whatever is ready.
-fn with(core: &Mutex<MapperCore>, f: impl FnOnce(&mut MapperCore)) {
-    if let Ok(mut k) = core.lock() {
-        f(&mut k);
-        k.pipeline.process();
+/// The core and the processing-time window of its frames, behind one lock.
+type Shared = Mutex<(MapperCore, FrameTiming)>;
+
+/// Runs `f` on the core and integrates whatever is ready (timed: geometry per integrated frame).
+fn with(core: &Shared, f: impl FnOnce(&mut MapperCore)) {
+    if let Ok(mut guard) = core.lock() {
+        let (k, timing) = &mut *guard;
+        f(k);
+        let start = Instant::now();
+        let integrated = k
+            .pipeline
+            .process()
+            .iter()
+            .filter(|o| matches!(o, vln_mapper::FrameOutcome::Integrated { .. }))
+            .count();
+        if integrated > 0 {
+            timing.record(FrameWork::Geometry, integrated as u64, start.elapsed());
+        }
+        timing.log_if_due(Instant::now());
     }
 }
