@@ -4,13 +4,19 @@
 
 use half::slice::HalfFloatSliceExt;
 use ndarray::{linalg::general_mat_mul, ArrayView2, ArrayViewMut2};
+use pulp::Simd;
 use vln_core::{Cell, GridWindow, LabelGrid, LabelScore};
 
 use crate::map::{VlMap, BLOCK_CELLS};
 use crate::MapError;
 
-/// Rows widened to f32 per matrix product (256 x 512 x 4 bytes = 512 KiB, inside L2).
-const QUERY_ROWS: usize = 256;
+/// Rows widened to f32 per tile on the portable path (128 x 512 x 4 bytes = 256 KiB, inside L2).
+const QUERY_ROWS: usize = 128;
+/// Cells per register block of the AVX-512 scoring kernel.
+const KERNEL_CELLS: usize = 4;
+/// Labels per register block of the fixed-C kernel (4 x 5 accumulators: 20 of AVX-512's 32
+/// registers; 20 labels, the node's default, in four blocks).
+const FIXED_LABELS: usize = 5;
 
 /// A top-down RGB image of the map, one pixel per cell.
 pub type SemanticImage = GridWindow<[u8; 3]>;
@@ -89,40 +95,321 @@ impl VlMap {
         if embeddings.iter().any(|v| !v.is_finite()) {
             return Err(MapError::QueryMismatch("embeddings hold NaN or infinite values".into()));
         }
+        // Tiles of QUERY_ROWS cells: widen the f16 features into a cache-resident f32 buffer
+        // (F16C through `half` when the CPU has it), score them against every label with the
+        // SIMD kernel below (AVX-512 or AVX2+FMA when the CPU has them, chosen at run time by
+        // `pulp`), and keep each cell's best label.
+        let mut out = Vec::with_capacity(self.arena.len);
+        #[cfg(target_arch = "x86_64")]
+        if dim == FUSED_DIM {
+            if let Some(simd) = pulp::x86::V4::try_new() {
+                simd.vectorize(QueryV4 { simd, map: self, text: embeddings, labels, out: &mut out });
+                return Ok(out);
+            }
+        }
+        // Elsewhere (other C, CPUs without AVX-512): tiles widened to f32 and one matrix product
+        // each (ndarray / matrixmultiply, its own run-time AVX2 / FMA kernels).
         let text = ArrayView2::from_shape((labels, dim), embeddings)
             .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
         let text_t = text.t();
         let mut wide = vec![0.0f32; QUERY_ROWS * dim];
         let mut scores = vec![0.0f32; QUERY_ROWS * labels];
-        let mut out = Vec::with_capacity(self.arena.len);
         for (b, block) in self.arena.blocks.iter().enumerate() {
             let rows_in_block = (self.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
             for start in (0..rows_in_block).step_by(QUERY_ROWS) {
                 let rows = (rows_in_block - start).min(QUERY_ROWS);
-                block[start * dim..(start + rows) * dim].convert_to_f32_slice(&mut wide[..rows * dim]);
+                widen(&block[start * dim..(start + rows) * dim], &mut wide[..rows * dim]);
                 let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim])
                     .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
                 let mut dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
                     .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
                 general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
-                for row in scores[..rows * labels].chunks_exact(labels) {
-                    let mut best = LabelScore { label: 0, score: row[0] };
-                    for (i, &s) in row.iter().enumerate().skip(1) {
-                        if s > best.score {
-                            best = LabelScore { label: i as u16, score: s };
-                        }
-                    }
-                    out.push(best);
-                }
+                push_best(&scores[..rows * labels], labels, &mut out);
             }
         }
         Ok(out)
     }
 }
 
+/// Each row's best label (ties to the lower index) onto `out`.
+#[inline(always)]
+fn push_best(scores: &[f32], labels: usize, out: &mut Vec<LabelScore>) {
+    for row in scores.chunks_exact(labels) {
+        let mut best = LabelScore { label: 0, score: row[0] };
+        for (i, &s) in row.iter().enumerate().skip(1) {
+            if s > best.score {
+                best = LabelScore { label: i as u16, score: s };
+            }
+        }
+        out.push(best);
+    }
+}
+
+/// The channel count of the fused AVX-512 query path (LSeg's C).
+const FUSED_DIM: usize = 512;
+/// Cells ahead of the current group whose f16 features are prefetched (two groups).
+const PREFETCH_CELLS: usize = 2 * KERNEL_CELLS;
+
+/// The whole query on AVX-512 at C = 512: for each group of `KERNEL_CELLS` cells, widen their f16
+/// features into an L1-resident buffer, score them, keep the best labels, and prefetch the group
+/// after next, so that reading the features from memory overlaps with the arithmetic.
+#[cfg(target_arch = "x86_64")]
+struct QueryV4<'a> {
+    simd: pulp::x86::V4,
+    map: &'a VlMap,
+    text: &'a [f32],
+    labels: usize,
+    out: &'a mut Vec<LabelScore>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for QueryV4<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        const D: usize = FUSED_DIM;
+        let Self { simd, map, text, labels, out } = self;
+        let mut wide = [0.0f32; KERNEL_CELLS * D];
+        let mut scores = vec![0.0f32; KERNEL_CELLS * labels];
+        for (b, block) in map.arena.blocks.iter().enumerate() {
+            let rows_in_block = (map.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
+            let bits: &[u16] = block.reinterpret_cast();
+            let bits = &bits[..rows_in_block * D];
+            for start in (0..rows_in_block).step_by(KERNEL_CELLS) {
+                let rows = (rows_in_block - start).min(KERNEL_CELLS);
+                let ahead = (start + PREFETCH_CELLS) * D;
+                if ahead < bits.len() {
+                    let end = (ahead + KERNEL_CELLS * D).min(bits.len());
+                    // One prefetch per 64-byte line (32 f16 values); a hint, it reads nothing.
+                    for line in bits[ahead..end].chunks(32) {
+                        simd.sse
+                            ._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast::<i8>());
+                    }
+                }
+                pulp::NullaryFnOnce::call(WidenV4 {
+                    simd,
+                    src: &bits[start * D..(start + rows) * D],
+                    dst: &mut wide[..rows * D],
+                });
+                ScoreTile { feats: &wide[..rows * D], text, labels, scores: &mut scores[..rows * labels] }
+                    .score_fixed::<pulp::x86::V4, D>(simd);
+                push_best(&scores[..rows * labels], labels, out);
+            }
+        }
+    }
+}
+
+/// f16 to f32: with AVX-512 when the CPU has it (16 values an instruction), otherwise through
+/// `half` (F16C when the CPU has it, detected at run time). Exact either way.
+fn widen(src: &[half::f16], dst: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V4::try_new() {
+        simd.vectorize(WidenV4 { simd, src: src.reinterpret_cast(), dst });
+        return;
+    }
+    src.convert_to_f32_slice(dst);
+}
+
+/// [`widen`] on AVX-512 (`vcvtph2ps` on 16 lanes).
+#[cfg(target_arch = "x86_64")]
+struct WidenV4<'a> {
+    simd: pulp::x86::V4,
+    src: &'a [u16],
+    dst: &'a mut [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for WidenV4<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        use std::arch::x86_64::{__m256i, __m512};
+        let (src16, src_tail) = pulp::as_arrays::<16, u16>(self.src);
+        let (dst16, dst_tail) = pulp::as_arrays_mut::<16, f32>(self.dst);
+        for (s, d) in src16.iter().zip(dst16) {
+            let bits: __m256i = pulp::cast(*s);
+            let wide: __m512 = self.simd.avx512f._mm512_cvtph_ps(bits);
+            *d = pulp::cast(wide);
+        }
+        for (s, d) in src_tail.iter().zip(dst_tail) {
+            *d = half::f16::from_bits(*s).to_f32();
+        }
+    }
+}
+
+/// Scores of a tile of cells against every label: `scores[r * labels + l]` = dot(cell r, label l).
+struct ScoreTile<'a> {
+    /// `rows x dim` f32 features.
+    feats: &'a [f32],
+    /// `labels x dim` embeddings.
+    text: &'a [f32],
+    labels: usize,
+    /// `rows x labels` out.
+    scores: &'a mut [f32],
+}
+
+impl ScoreTile<'_> {
+    /// The tile for a channel count `D` known at compile time (a multiple of the lane count).
+    #[inline(always)]
+    fn score_fixed<S: Simd, const D: usize>(self, simd: S) {
+        let Self { feats, text, labels, scores } = self;
+        let rows = feats.len() / D;
+        let mut r = 0;
+        while r < rows {
+            let n = if rows - r >= KERNEL_CELLS { KERNEL_CELLS } else { 1 };
+            let cells = &feats[r * D..(r + n) * D];
+            let mut l = 0;
+            while l < labels {
+                let m = if labels - l >= FIXED_LABELS { FIXED_LABELS } else { 1 };
+                let text_block = &text[l * D..(l + m) * D];
+                match (n, m) {
+                    (KERNEL_CELLS, FIXED_LABELS) => {
+                        let out = dot_fixed::<S, KERNEL_CELLS, FIXED_LABELS, D>(simd, cells, text_block);
+                        for (i, row) in out.iter().enumerate() {
+                            scores[(r + i) * labels + l..(r + i) * labels + l + FIXED_LABELS]
+                                .copy_from_slice(row);
+                        }
+                    }
+                    (KERNEL_CELLS, _) => {
+                        let out = dot_fixed::<S, KERNEL_CELLS, 1, D>(simd, cells, text_block);
+                        for (i, row) in out.iter().enumerate() {
+                            scores[(r + i) * labels + l] = row[0];
+                        }
+                    }
+                    (_, FIXED_LABELS) => {
+                        let out = dot_fixed::<S, 1, FIXED_LABELS, D>(simd, cells, text_block);
+                        scores[r * labels + l..r * labels + l + FIXED_LABELS].copy_from_slice(&out[0]);
+                    }
+                    _ => scores[r * labels + l] = dot_fixed::<S, 1, 1, D>(simd, cells, text_block)[0][0],
+                }
+                l += m;
+            }
+            r += n;
+        }
+    }
+}
+
+/// R cells (`R x D`, row-major) against L labels (`L x D`): R x L accumulators in registers.
+#[inline(always)]
+fn dot_fixed<S: Simd, const R: usize, const L: usize, const D: usize>(
+    simd: S,
+    cells: &[f32],
+    text: &[f32],
+) -> [[f32; L]; R] {
+    let steps = D / S::F32_LANES;
+    let a = S::as_simd_f32s(&cells[..R * D]).0;
+    let b = S::as_simd_f32s(&text[..L * D]).0;
+    let (a, b) = (&a[..R * steps], &b[..L * steps]);
+    let mut acc = [[simd.splat_f32s(0.0); L]; R];
+    for k in 0..steps {
+        let bk: [S::f32s; L] = std::array::from_fn(|j| b[j * steps + k]);
+        for (i, acc_row) in acc.iter_mut().enumerate() {
+            let ak = a[i * steps + k];
+            for (c, &bkj) in acc_row.iter_mut().zip(&bk) {
+                *c = simd.mul_add_e_f32s(ak, bkj, *c);
+            }
+        }
+    }
+    // Loops, not array::map: closures are not compiled with the SIMD target features.
+    let mut out = [[0.0f32; L]; R];
+    for (out_row, acc_row) in out.iter_mut().zip(&acc) {
+        for (o, &v) in out_row.iter_mut().zip(acc_row) {
+            *o = simd.reduce_sum_f32s(v);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Deterministic values in [-1, 1).
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut x = seed.wrapping_mul(2_654_435_761).max(1);
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as f32 / u32::MAX as f32 * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    /// The C = 512 kernel, compiled for AVX-512 (when this CPU has it) and without SIMD (so CI
+    /// machines without AVX-512 still check its indexing), gives the f64 dot products to f32
+    /// rounding, with cell and label counts on and off its register blocks.
+    #[test]
+    fn every_simd_path_scores_like_f64() {
+        for (dim, rows, labels) in [(512usize, 11usize, 20usize), (512, 4, 7), (512, 3, 1)] {
+            let feats = values(rows * dim, 1);
+            let text = values(labels * dim, 2);
+            let want: Vec<f64> = (0..rows * labels)
+                .map(|i| {
+                    let (r, l) = (i / labels, i % labels);
+                    (0..dim).map(|c| f64::from(feats[r * dim + c]) * f64::from(text[l * dim + c])).sum()
+                })
+                .collect();
+            let check = |got: &[f32], path: &str| {
+                for (g, w) in got.iter().zip(&want) {
+                    assert!((f64::from(*g) - w).abs() < 1e-4, "{path} C={dim}: {g} vs {w}");
+                }
+            };
+            fn tile<'a>(
+                feats: &'a [f32],
+                text: &'a [f32],
+                dim: usize,
+                scores: &'a mut [f32],
+            ) -> ScoreTile<'a> {
+                let labels = text.len() / dim;
+                ScoreTile { feats, text, labels, scores }
+            }
+            let mut scores = vec![0.0f32; rows * labels];
+            tile(&feats, &text, dim, &mut scores).score_fixed::<_, 512>(pulp::Scalar::new());
+            check(&scores, "scalar");
+            #[cfg(target_arch = "x86_64")]
+            {
+                if let Some(simd) = pulp::x86::V4::try_new() {
+                    let mut scores = vec![0.0f32; rows * labels];
+                    simd.vectorize(FixedV4 { simd, tile: tile(&feats, &text, dim, &mut scores) });
+                    check(&scores, "avx512");
+                }
+            }
+        }
+    }
+
+    /// The kernel under AVX-512 target features.
+    #[cfg(target_arch = "x86_64")]
+    struct FixedV4<'a> {
+        simd: pulp::x86::V4,
+        tile: ScoreTile<'a>,
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    impl pulp::NullaryFnOnce for FixedV4<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn call(self) {
+            self.tile.score_fixed::<pulp::x86::V4, 512>(self.simd);
+        }
+    }
+
+    /// The AVX-512 widening gives `half`'s exact conversion, specials included.
+    #[test]
+    fn widening_is_exact() {
+        let mut bits: Vec<u16> = (0..=u16::MAX).step_by(7).collect();
+        bits.extend([0x0000, 0x8000, 0x7c00, 0xfc00, 0x0001, 0x03ff, 0x7bff]);
+        let halves: Vec<half::f16> = bits.iter().map(|&b| half::f16::from_bits(b)).collect();
+        let mut got = vec![0.0f32; halves.len()];
+        widen(&halves, &mut got);
+        for (h, g) in halves.iter().zip(&got) {
+            let want = h.to_f32();
+            assert!(want.to_bits() == g.to_bits() || (want.is_nan() && g.is_nan()), "{h:?}: {g} vs {want}");
+        }
+    }
 
     #[test]
     fn colours_are_distinct_for_the_default_label_count() {
