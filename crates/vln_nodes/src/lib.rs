@@ -55,3 +55,45 @@ where
         Err(e) => warn.warn(input, &e.to_string()),
     })
 }
+
+/// [`subscribe_decoded`] for `/odom`: the base pose in the odometry frame.
+pub fn subscribe_odometry<N: Send + 'static>(
+    ros: &rosrust::api::Ros,
+    topic: &str,
+    node: &std::sync::Arc<std::sync::Mutex<N>>,
+    warn: &std::sync::Arc<WarnOnce>,
+    apply: impl Fn(&mut N, vln_core::Pose2) + Send + Sync + 'static,
+) -> Result<rosrust::Subscriber, rosrust::error::Error> {
+    subscribe_decoded(
+        ros,
+        topic,
+        50,
+        node,
+        warn,
+        "odometry",
+        |m: &vln_msgs::nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
+        move |n, pose, _| apply(n, pose),
+    )
+}
+
+/// [`subscribe_decoded`] for the mapper's occupancy grid, with its stamp.
+pub fn subscribe_occupancy<N: Send + 'static>(
+    ros: &rosrust::api::Ros,
+    topic: &str,
+    node: &std::sync::Arc<std::sync::Mutex<N>>,
+    warn: &std::sync::Arc<WarnOnce>,
+    apply: impl Fn(&mut N, vln_core::Stamp, vln_core::OccupancyGrid) + Send + Sync + 'static,
+) -> Result<rosrust::Subscriber, rosrust::error::Error> {
+    subscribe_decoded(
+        ros,
+        topic,
+        2,
+        node,
+        warn,
+        "occupancy",
+        vln_ros::occupancy::occupancy_from_msg,
+        move |n, grid, m: &vln_msgs::nav_msgs::OccupancyGrid| {
+            apply(n, vln_ros::convert::stamp_from_time(m.header.stamp), grid)
+        },
+    )
+}

@@ -1,7 +1,7 @@
 //! Closed loop on a private roscore with simulated time: the `vln_sim` node (Twist in, odometry,
 //! ground truth and bumper out), the `vln_bridge` node and the `vln_controller` node (map
-//! planner), simulated time running at [`RTF`] times wall time (the bridge's control loop
-//! follows simulated time, so its accuracy holds at any rate). The occupancy grid the controller
+//! planner), simulated time running at [`RTF`] times wall time ([`BRIDGE_RTF`] for the bridge
+//! accuracy). The occupancy grid the controller
 //! plans on is either the lab world's ground truth rasterised in the odometry frame by this test
 //! (republished with fresh stamps so the controller's "newer frame" rule is exercised) or, in
 //! `planner_reaches_goals_on_the_mapper_nodes_occupancy`, the real `vln_mapper` node's (geometry
@@ -33,6 +33,10 @@ const MAPPER: &str = env!("CARGO_BIN_EXE_vln_mapper");
 const LONG: Duration = Duration::from_secs(60);
 /// Simulated seconds per wall second: keeps each run short.
 const RTF: f64 = 3.0;
+/// The bridge accuracy runs in real time, as on the robot. Its control loop follows simulated
+/// time, but each velocity command reaches the simulator some wall milliseconds late: at 3x on
+/// a loaded machine that is most of a 20 ms control step, and stops overshoot.
+const BRIDGE_RTF: f64 = 1.0;
 
 fn load_params(master: &RosMaster, ns: &str, yaml: &str) {
     let mut file = tempfile::NamedTempFile::new().unwrap();
@@ -286,7 +290,7 @@ fn record_stop(name: &str, stop: &vm::DiscreteAction) {
 
 #[test]
 fn bridge_executes_steps_on_the_simulator_within_2_cm_and_1_deg() {
-    let rig = Rig::with_mapper(Pose2::new(3.0, 3.0, 0.0), "{}\n", None, false, RTF);
+    let rig = Rig::with_mapper(Pose2::new(3.0, 3.0, 0.0), "{}\n", None, false, BRIDGE_RTF);
     let publisher = rig.ros.publish::<vm::DiscreteAction>("/vln/action", 10).unwrap();
     let connected = vln_testkit::wait_for(LONG, || (publisher.subscriber_count() > 0).then_some(()));
     assert!(connected.is_some(), "the bridge never subscribed");

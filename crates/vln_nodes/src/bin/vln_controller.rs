@@ -9,9 +9,9 @@ use std::time::Duration;
 use anyhow::{anyhow, Context, Result};
 use tracing::{info, warn};
 use vln_core::Clock;
-use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
+use vln_msgs::{sensor_msgs, std_msgs, vln_msgs as vm};
 use vln_nodes::controller::{build_core, ControllerNode, ControllerNodeConfig, DepthFrame};
-use vln_nodes::{subscribe_decoded, WarnOnce};
+use vln_nodes::{subscribe_decoded, subscribe_occupancy, subscribe_odometry, WarnOnce};
 use vln_ros::RosClock;
 
 fn main() -> Result<()> {
@@ -29,27 +29,11 @@ fn main() -> Result<()> {
     status_pub.set_latching(true);
     let warn = Arc::new(WarnOnce::default());
 
-    let _odom = subscribe_decoded(
-        &ros,
-        &topics.odom,
-        50,
-        &node,
-        &warn,
-        "odometry",
-        |m: &nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
-        |n, pose, _| n.on_odometry(pose),
-    )
-    .map_err(ros_err)?;
-    let _occupancy = subscribe_decoded(
-        &ros,
-        &topics.occupancy,
-        2,
-        &node,
-        &warn,
-        "occupancy",
-        vln_ros::occupancy::occupancy_from_msg,
-        |n, grid, m| n.on_occupancy(vln_ros::convert::stamp_from_time(m.header.stamp), grid),
-    )
+    let _odom = subscribe_odometry(&ros, &topics.odom, &node, &warn, |n, pose| n.on_odometry(pose))
+        .map_err(ros_err)?;
+    let _occupancy = subscribe_occupancy(&ros, &topics.occupancy, &node, &warn, |n, stamp, grid| {
+        n.on_occupancy(stamp, grid)
+    })
     .map_err(ros_err)?;
     // Depth only matters to the policy; the planner works on the mapper's grid.
     let _depth = if uses_policy {

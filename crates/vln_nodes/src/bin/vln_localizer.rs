@@ -9,11 +9,11 @@ use std::time::Duration;
 use anyhow::{anyhow, Context, Result};
 use tracing::{info, warn};
 use vln_core::Clock;
-use vln_msgs::{nav_msgs, visualization_msgs as viz, vln_msgs as vm};
+use vln_msgs::{visualization_msgs as viz, vln_msgs as vm};
 use vln_nodes::localizer::{
     load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, RosQueryTransport, ServiceMapQuery,
 };
-use vln_nodes::{subscribe_decoded, WarnOnce};
+use vln_nodes::{subscribe_occupancy, subscribe_odometry, WarnOnce};
 use vln_ros::RosClock;
 
 struct Io {
@@ -61,28 +61,11 @@ fn main() -> Result<()> {
     });
     let warn = Arc::new(WarnOnce::default());
 
-    let _odom = subscribe_decoded(
-        &ros,
-        &topics.odom,
-        50,
-        &node,
-        &warn,
-        "odometry",
-        |m: &nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
-        |n, pose, _| n.on_odometry(pose),
-    )
-    .map_err(ros_err)?;
-    let _occupancy = subscribe_decoded(
-        &ros,
-        &topics.occupancy,
-        2,
-        &node,
-        &warn,
-        "occupancy",
-        vln_ros::occupancy::occupancy_from_msg,
-        |n, grid, _| n.on_occupancy(grid),
-    )
-    .map_err(ros_err)?;
+    let _odom = subscribe_odometry(&ros, &topics.odom, &node, &warn, |n, pose| n.on_odometry(pose))
+        .map_err(ros_err)?;
+    let _occupancy =
+        subscribe_occupancy(&ros, &topics.occupancy, &node, &warn, |n, _, grid| n.on_occupancy(grid))
+            .map_err(ros_err)?;
     let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
     let _plan = ros
         .subscribe(&topics.plan, 10, move |msg: vm::Plan| {
