@@ -78,18 +78,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(model) = &args.text_model {
         config.text_encoder.model_path = model.clone();
     }
-    let ros = args
-        .ros
-        .then(|| -> anyhow::Result<RosEval> {
-            Ok(RosEval {
-                world_path: std::path::absolute(&world_path)?,
-                policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
-                text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
-                wait_s: args.wait_s,
-            })
+    // Either the real nodes or the in-process cores run the tasks; only that one is set up.
+    let mut backend = if args.ros {
+        Backend::Ros(RosEval {
+            world_path: std::path::absolute(&world_path)?,
+            policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
+            text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
+            wait_s: args.wait_s,
         })
-        .transpose()?;
-    let mut runner = Runner::new(config).context("setting up the evaluation")?;
+    } else {
+        Backend::InProcess(Box::new(Runner::new(config).context("setting up the evaluation")?))
+    };
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
@@ -112,8 +111,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         bar.set_message(task.id.clone());
         let started = std::time::Instant::now();
         let stem = file_stem(&task.id);
-        let (result, trajectory) = match &ros {
-            Some(ros) => {
+        let (result, trajectory) = match &mut backend {
+            Backend::Ros(ros) => {
                 // The graph's own outputs (map.png, summary.json, logs) go into one folder per task.
                 let work_dir = match &args.out {
                     Some(out) => out.join(&stem),
@@ -122,7 +121,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                 eval_ros::run_task(ros, &tasks, i, &work_dir)
                     .with_context(|| format!("task {} over ROS", task.id))?
             }
-            None => {
+            Backend::InProcess(runner) => {
                 let (result, record) = runner
                     .run_task(
                         &world,
@@ -169,6 +168,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         write_json(&out.join("summary.json"), &doc)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What runs the tasks.
+enum Backend {
+    /// The cores in this process, lockstep and seeded.
+    InProcess(Box<Runner>),
+    /// The real nodes, one roslaunch per task.
+    Ros(RosEval),
 }
 
 /// A task id as a file name: anything but letters, digits, `-` and `_` becomes `_`.

@@ -153,9 +153,8 @@ fn log_lines(log: &Path, reason: &str) -> usize {
 
 #[test]
 fn mapper_node_survives_every_bad_input_with_its_map_intact() {
+    // RosMaster::start sets ROS_MASTER_URI and ROS_HOSTNAME for in-process nodes.
     let master = RosMaster::start().unwrap();
-    std::env::set_var("ROS_MASTER_URI", master.uri());
-    std::env::set_var("ROS_HOSTNAME", "localhost");
     let tmp = tempfile::tempdir().unwrap();
     let save_path = tmp.path().join("saved.vlmap");
     let text_model: PathBuf = repo_root().join("models/generated/text_encoder_c512.onnx");
