@@ -75,6 +75,10 @@ map:
     tolerance_s: 0.1
     # Odometry kept, seconds.
     history_s: 30.0
+  # Label columns whose per-cell scores are kept between queries (4 bytes per feature cell
+  # each): a repeated query re-scores only the cells changed since, a new label costs only its
+  # own column. Queries with more labels skip the cache; 0 turns it off.
+  query_cache_labels: 64
 
 sync:
   # Colour, depth and label images with stamps this close form one frame, seconds.

@@ -5,8 +5,12 @@
 //!   label list `[landmark, 40 defaults, other]` looked up in a text-embedding cache (as the
 //!   mapper node's caching text encoder answers a repeated label; its own cost is measured by
 //!   vln_models' `text_encoding` bench), the mapper's real [`VlMap::query`] at C = 512 over
-//!   160,000 feature cells, DBSCAN, the choice, the goal and the move out of obstacles.
-//! - `mapper_query/*`: `VlMap::query` alone (owned by vln_mapper).
+//!   160,000 feature cells, DBSCAN, the choice, the goal and the move out of obstacles. Three
+//!   cases: `uncached` (the map's label cache off: every cell scored against 42 labels, as the
+//!   very first query of a run), `cached_10000_changed` (the node's steady state: 10,000 cells
+//!   re-fused since the previous query) and `new_landmark_10000_changed` (the same, with a
+//!   landmark never asked before, whose column is scored on every cell).
+//! - `mapper_query/*`: `VlMap::query` alone, uncached (owned by vln_mapper).
 //! - `cluster_and_goal/*`: the localizer's own part on the query's answer ([`Localizer::ground_on`]).
 //!
 //! The map's cells hold the embedding of the label of what lies there (as the ground-truth
@@ -88,9 +92,14 @@ impl MapQuery for MapperQuery<'_> {
     }
 }
 
-/// A fully observed 400 x 400-cell C = 512 map and its occupancy (objects are obstacles).
-fn maps(text: &mut TextCache) -> (VlMap, OccupancyGrid) {
-    let mut map = VlMap::new(MapperConfig { feature_dim: C, ..MapperConfig::default() }).unwrap();
+/// A fully observed 400 x 400-cell C = 512 map and its occupancy (objects are obstacles), with
+/// the mapper's label cache on or off.
+fn maps(text: &mut TextCache, cache: bool) -> (VlMap, OccupancyGrid) {
+    let mut config = MapperConfig { feature_dim: C, ..MapperConfig::default() };
+    if !cache {
+        config.query_cache_labels = 0;
+    }
+    let mut map = VlMap::new(config).unwrap();
     let frame = map.frame();
     let origin = frame.origin_cell();
     let lo = Cell { col: origin.col - SIDE / 2, row: origin.row - SIDE / 2 };
@@ -116,8 +125,9 @@ fn maps(text: &mut TextCache) -> (VlMap, OccupancyGrid) {
 
 fn bench(c: &mut Criterion) {
     let mut text = TextCache::default();
-    let (map, occ) = maps(&mut text);
+    let (map, occ) = maps(&mut text, false);
     assert_eq!(map.feature_cells(), (SIDE * SIDE) as usize);
+    let (mut cached, _) = maps(&mut text, true);
     let localizer = Localizer::new(LocalizerConfig::default()).unwrap();
     let pose = Pose2::new(0.0, 0.0, 0.3);
     let actions = [
@@ -136,10 +146,77 @@ fn bench(c: &mut Criterion) {
         // The check that the bench measures a success, not an early NotFound.
         let grounding = localizer.ground(action, pose, Some(&occ), &[], &mut query).unwrap();
         assert!(matches!(grounding, Grounding::Goal { .. }), "{name}: {grounding:?}");
-        group.bench_function(BenchmarkId::new("C512_400x400", name), |b| {
+        group.bench_function(BenchmarkId::new("C512_400x400_uncached", name), |b| {
             b.iter(|| localizer.ground(action, pose, Some(&occ), &[], &mut query).unwrap())
         });
     }
+    // The node's steady state: the mapper's label cache holds the labels of earlier queries, and
+    // CHANGED floor cells were re-fused since the last query (untimed), as half a second of
+    // frames between two of the localizer's 2 Hz queries would do.
+    const CHANGED: usize = 10_000;
+    let floor = text.embedding("floor").to_vec();
+    let mut next = 0usize;
+    let refuse = |map: &mut VlMap, next: &mut usize| {
+        for _ in 0..CHANGED {
+            let i = (*next * 7919) % occ.data.len();
+            if occ.data[i] == Occupancy::Free {
+                map.set_feature(occ.cell_at(i), &floor, 2).unwrap();
+            }
+            *next += 1;
+        }
+    };
+    for (name, action, _) in &actions {
+        localizer
+            .ground(action, pose, Some(&occ), &[], &mut MapperQuery { map: &cached, text: &mut text })
+            .unwrap();
+        group.bench_function(BenchmarkId::new("C512_400x400_cached_10000_changed", name), |b| {
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                for _ in 0..iters {
+                    refuse(&mut cached, &mut next);
+                    let mut query = MapperQuery { map: &cached, text: &mut text };
+                    let start = std::time::Instant::now();
+                    let grounding = localizer.ground(action, pose, Some(&occ), &[], &mut query).unwrap();
+                    total += start.elapsed();
+                    assert!(matches!(grounding, Grounding::Goal { .. }), "{name}: {grounding:?}");
+                }
+                total
+            })
+        });
+    }
+    // A landmark the cache has never seen (a new step's "green chair", not among the defaults):
+    // its column is scored on every cell. Each iteration names a new label and writes its
+    // embedding into the first chair's cells (untimed, on top of the CHANGED floor cells).
+    let chair_cells: Vec<Cell> = (0..occ.data.len())
+        .map(|i| occ.cell_at(i))
+        .filter(|&cell| {
+            let p = cached.frame().cell_centre_in_odom(cell);
+            let (_, x, y, half) = OBJECTS[0];
+            (p[0] - x).abs() < half && (p[1] - y).abs() < half
+        })
+        .collect();
+    let mut fresh = 0u32;
+    group.bench_function(BenchmarkId::new("C512_400x400_new_landmark_10000_changed", "move_to_left"), |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            for _ in 0..iters {
+                fresh += 1;
+                let label = format!("chair number {fresh}");
+                let embedding = text.embedding(&label).to_vec();
+                for &cell in &chair_cells {
+                    cached.set_feature(cell, &embedding, 1).unwrap();
+                }
+                refuse(&mut cached, &mut next);
+                let action = MacroAction::MoveToLeft { landmark: label };
+                let mut query = MapperQuery { map: &cached, text: &mut text };
+                let start = std::time::Instant::now();
+                let grounding = localizer.ground(&action, pose, Some(&occ), &[], &mut query).unwrap();
+                total += start.elapsed();
+                assert!(matches!(grounding, Grounding::Goal { .. }), "{grounding:?}");
+            }
+            total
+        })
+    });
     group.finish();
 
     let mut group = c.benchmark_group("mapper_query");
@@ -148,7 +225,7 @@ fn bench(c: &mut Criterion) {
         let list = localizer.label_list(landmarks).unwrap();
         let names: Vec<&str> = list.labels().iter().map(String::as_str).collect();
         let embeddings = text.encode(&names);
-        let id = format!("C512_400x400_{}labels", names.len());
+        let id = format!("C512_400x400_{}labels_uncached", names.len());
         group.bench_function(BenchmarkId::new(id, name), |b| {
             b.iter(|| map.query(&embeddings, names.len()).unwrap())
         });

@@ -80,17 +80,25 @@ fn bench_query(crit: &mut Criterion) {
     let mut group = crit.benchmark_group("query_20m_x_20m");
     group.sample_size(10);
     for c in [64usize, 512] {
-        let mut map = VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
-        let mut feat = vec![0.0f32; c];
-        for row in 0..400 {
-            for col in 0..400 {
-                for (i, f) in feat.iter_mut().enumerate() {
-                    *f = (((row * 400 + col) * 31 + i * 7) as f32 * 0.618_034).fract() - 0.5;
+        // The same map twice: without the label cache (every query scores every cell) and with
+        // it (the default: a repeated query scores only the cells changed since).
+        let fill = |config: MapperConfig| {
+            let mut map = VlMap::new(config).expect("config");
+            let mut feat = vec![0.0f32; c];
+            for row in 0..400 {
+                for col in 0..400 {
+                    for (i, f) in feat.iter_mut().enumerate() {
+                        *f = (((row * 400 + col) * 31 + i * 7) as f32 * 0.618_034).fract() - 0.5;
+                    }
+                    map.set_feature(Cell { col: col as i32, row: row as i32 }, &feat, 1).expect("feature");
                 }
-                map.set_feature(Cell { col: col as i32, row: row as i32 }, &feat, 1).expect("feature");
             }
-        }
-        let mem = map.memory();
+            map
+        };
+        let uncached =
+            fill(MapperConfig { feature_dim: c, query_cache_labels: 0, ..MapperConfig::default() });
+        let mut cached = fill(MapperConfig { feature_dim: c, ..MapperConfig::default() });
+        let mem = uncached.memory();
         println!(
             "memory C={c}: {} feature cells, {:.1} bytes per cell ({:.3} x C*2), {mem:?}",
             mem.feature_cells,
@@ -104,9 +112,52 @@ fn bench_query(crit: &mut Criterion) {
             .flat_map(|l| (0..c).map(move |ch| (l, ch)))
             .map(|(l, ch)| text[ch * labels + l])
             .collect();
-        group.bench_function(BenchmarkId::new("labels20", format!("C{c}")), |b| {
-            b.iter(|| map.query(&text, labels).expect("query"))
+        group.bench_function(BenchmarkId::new("labels20_uncached", format!("C{c}")), |b| {
+            b.iter(|| uncached.query(&text, labels).expect("query"))
         });
+        cached.query(&text, labels).expect("query");
+        group.bench_function(BenchmarkId::new("labels20_cached_unchanged", format!("C{c}")), |b| {
+            b.iter(|| cached.query(&text, labels).expect("query"))
+        });
+        // Between queries, CHANGED cells get new features (untimed), as the frames fused between
+        // two of the localizer's queries (0.5 s apart) would; one frame's count is printed below.
+        const CHANGED: i32 = 10_000;
+        let new_feat = vec![0.01f32; c];
+        let mut next = 0i32;
+        group.bench_function(BenchmarkId::new("labels20_cached_10000_changed", format!("C{c}")), |b| {
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                for _ in 0..iters {
+                    for _ in 0..CHANGED {
+                        let cell = Cell { col: next % 400, row: (next / 400) % 400 };
+                        cached.set_feature(cell, &new_feat, 2).expect("feature");
+                        next += 1;
+                    }
+                    let start = std::time::Instant::now();
+                    criterion::black_box(cached.query(&text, labels).expect("query"));
+                    total += start.elapsed();
+                }
+                total
+            })
+        });
+        let k = Intrinsics::D435_640X480;
+        let mount = CameraMount::default();
+        let depth = render(&k, &mount);
+        let frame =
+            DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, Pose2::default());
+        let data = features(c, 160, 120);
+        let mut one = VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
+        let stats = one
+            .fuse_features(&frame, &FeatureImage { channels: c, height: 120, width: 160, data: &data })
+            .expect("fuse");
+        println!("one 640x480 frame (floor and a wall 2.5 m ahead) changes {} cells", stats.cells_updated);
+        let mem = cached.memory();
+        println!(
+            "query cache C={c}: {} columns, {} bytes ({:.1} bytes per cell)",
+            cached.query_cache_stats().columns,
+            mem.query_cache_bytes,
+            mem.query_cache_bytes as f64 / mem.feature_cells as f64
+        );
         // The query's two floors, measured apart: widening every cell's f16 feature to f32 (into a
         // reused 1024-cell buffer), and the f32 matrix product alone (ndarray / matrixmultiply,
         // 160,000 x C times C x 20, as 157 products of a cache-resident 1024-row block).

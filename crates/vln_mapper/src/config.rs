@@ -45,6 +45,11 @@ pub struct MapperConfig {
     pub camera_mount: CameraMount,
     /// Matching frames to odometry.
     pub pose_buffer: PoseBufferConfig,
+    /// Label columns whose per-cell scores the map keeps between queries (4 bytes per feature
+    /// cell each), so that a query re-scores only the cells whose features changed since the last
+    /// query with the same label, and a new label only costs its own column. A query with more
+    /// labels than this is answered without the cache. 0 turns the cache off.
+    pub query_cache_labels: usize,
 }
 
 impl Default for MapperConfig {
@@ -65,6 +70,7 @@ impl Default for MapperConfig {
             max_invalid_depth_fraction: 0.95,
             camera_mount: CameraMount::default(),
             pose_buffer: PoseBufferConfig::default(),
+            query_cache_labels: 64,
         }
     }
 }
@@ -132,6 +138,9 @@ impl MapperConfig {
         let m = &self.camera_mount;
         if !(m.height_m.is_finite() && m.forward_m.is_finite() && m.tilt_deg.is_finite()) {
             return bad("camera_mount values must be finite");
+        }
+        if self.query_cache_labels > usize::from(u16::MAX) {
+            return bad("query_cache_labels must be at most 65535");
         }
         if !(pos(self.pose_buffer.tolerance_s) && pos(self.pose_buffer.history_s)) {
             return bad("pose_buffer tolerance_s and history_s must be positive");

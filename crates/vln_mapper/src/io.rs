@@ -173,7 +173,12 @@ impl VlMap {
             });
         }
         let dim = h.feature_dim;
-        let mut arena = FeatureArena { dim, blocks: Vec::new(), len: h.feature_cells, owner };
+        let mut arena = FeatureArena {
+            len: h.feature_cells,
+            owner,
+            changed: vec![0; h.feature_cells],
+            ..FeatureArena::new(dim)
+        };
         let mut bytes = vec![0u8; dim * 2];
         for slot in 0..h.feature_cells {
             if slot % BLOCK_CELLS == 0 {

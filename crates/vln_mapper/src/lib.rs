@@ -26,7 +26,7 @@ pub use pipeline::{
 };
 pub use pose_buffer::PoseBuffer;
 pub use project::{FeatureStats, GeometryStats};
-pub use query::{label_colour, semantic_image, SemanticImage, UNOBSERVED_COLOUR};
+pub use query::{label_colour, semantic_image, QueryCacheStats, SemanticImage, UNOBSERVED_COLOUR};
 
 use vln_core::Stamp;
 

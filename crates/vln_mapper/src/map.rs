@@ -72,14 +72,17 @@ pub(crate) struct FeatureArena {
     pub(crate) len: usize,
     /// Record index of each slot's cell.
     pub(crate) owner: Vec<u32>,
+    /// The map's query revision when each slot's feature last changed (see
+    /// [`crate::query::QueryCache`]): cached label scores of a slot are stale when this is newer.
+    pub(crate) changed: Vec<u32>,
 }
 
 impl FeatureArena {
-    fn new(dim: usize) -> Self {
-        Self { dim, blocks: Vec::new(), len: 0, owner: Vec::new() }
+    pub(crate) fn new(dim: usize) -> Self {
+        Self { dim, blocks: Vec::new(), len: 0, owner: Vec::new(), changed: Vec::new() }
     }
 
-    fn push(&mut self, record: u32) -> u32 {
+    fn push(&mut self, record: u32, revision: u32) -> u32 {
         let slot = self.len;
         if slot / BLOCK_CELLS >= self.blocks.len() {
             // Exactly one block: no doubling of capacity.
@@ -91,6 +94,7 @@ impl FeatureArena {
             block.resize(block.len() + self.dim, f16::ZERO);
         }
         self.owner.push(record);
+        self.changed.push(revision);
         self.len += 1;
         slot as u32
     }
@@ -110,7 +114,7 @@ impl FeatureArena {
     fn bytes(&self) -> usize {
         self.blocks.iter().map(|b| b.capacity() * std::mem::size_of::<f16>()).sum::<usize>()
             + self.blocks.capacity() * std::mem::size_of::<Vec<f16>>()
-            + self.owner.capacity() * std::mem::size_of::<u32>()
+            + (self.owner.capacity() + self.changed.capacity()) * std::mem::size_of::<u32>()
     }
 }
 
@@ -121,14 +125,17 @@ pub struct MemoryReport {
     pub observed_cells: usize,
     /// Cells holding a feature.
     pub feature_cells: usize,
-    /// Bytes of the feature arena (blocks + slot owners).
+    /// Bytes of the feature arena (blocks, slot owners and change stamps).
     pub feature_bytes: usize,
     /// Bytes of the cell records.
     pub record_bytes: usize,
     /// Bytes of the hash index (buckets and control bytes, as hashbrown lays them out).
     pub index_bytes: usize,
-    /// All of the above.
+    /// All of the above: the map itself.
     pub total_bytes: usize,
+    /// Bytes of the label scores cached for incremental queries (not part of the map; at most
+    /// `query_cache_labels` x 4 bytes per feature cell).
+    pub query_cache_bytes: usize,
 }
 
 impl MemoryReport {
@@ -150,6 +157,9 @@ pub struct VlMap {
     pub(crate) bounds: Option<(Cell, Cell)>,
     /// Per-frame working memory, reused across frames; not part of the map's contents.
     pub(crate) scratch: crate::project::Scratch,
+    /// Label scores of earlier queries, re-scored only where features changed since; not part of
+    /// the map's contents.
+    pub(crate) cache: crate::query::CacheCell,
 }
 
 impl PartialEq for VlMap {
@@ -185,6 +195,7 @@ impl VlMap {
             arena: FeatureArena::new(dim),
             bounds: None,
             scratch: Default::default(),
+            cache: Default::default(),
         })
     }
 
@@ -268,9 +279,14 @@ impl VlMap {
         if slot != NO_FEATURE {
             return slot;
         }
-        let slot = self.arena.push(i);
+        let slot = self.arena.push(i, self.cache.revision());
         self.records[i as usize].feature_slot = slot;
         slot
+    }
+
+    /// Marks a slot's feature as changed, so that cached label scores of it are recomputed.
+    fn mark_changed(&mut self, slot: u32) {
+        self.arena.changed[slot as usize] = self.cache.revision();
     }
 
     /// Averages `k` samples whose f32 sum is `sum` into record `i`'s feature: exactly the rule
@@ -281,6 +297,7 @@ impl VlMap {
             return;
         }
         let slot = self.feature_slot_or_insert(i);
+        self.mark_changed(slot);
         let rec = &mut self.records[i as usize];
         let n = rec.feature_count;
         let total = n.saturating_add(k);
@@ -318,6 +335,7 @@ impl VlMap {
             record_bytes,
             index_bytes,
             total_bytes: feature_bytes + record_bytes + index_bytes,
+            query_cache_bytes: self.cache.bytes(),
         }
     }
 
@@ -353,6 +371,7 @@ impl VlMap {
         }
         let i = self.record_index_or_insert(cell);
         let slot = self.feature_slot_or_insert(i);
+        self.mark_changed(slot);
         self.records[i as usize].feature_count = count;
         self.arena.row_mut(slot).convert_from_f32_slice(feature);
         Ok(())

@@ -1,13 +1,18 @@
 //! Label queries: K text embeddings against every cell's feature (a matrix product of the f16
-//! features, widened to f32 a block at a time, with the embeddings), the best label per cell, and
-//! the colour image of those labels.
+//! features, widened to f32 a few cells at a time, with the embeddings), the best label per cell,
+//! and the colour image of those labels. Scores are cached per label between queries, so that a
+//! repeated query only re-scores the cells whose features changed (the localizer asks the same
+//! labels twice a second while a frame changes a few thousand cells).
 
 use half::slice::HalfFloatSliceExt;
 use ndarray::{linalg::general_mat_mul, ArrayView2, ArrayViewMut2};
 use pulp::Simd;
+use serde::Serialize;
 use vln_core::{Cell, GridWindow, LabelGrid, LabelScore};
 
-use crate::map::{VlMap, BLOCK_CELLS};
+use std::sync::{Mutex, MutexGuard};
+
+use crate::map::{FeatureArena, VlMap};
 use crate::MapError;
 
 /// Rows widened to f32 per tile on the portable path (128 x 512 x 4 bytes = 256 KiB, inside L2).
@@ -75,12 +80,19 @@ impl VlMap {
         Ok(grid)
     }
 
+    /// What the query cache holds and has done.
+    pub fn query_cache_stats(&self) -> QueryCacheStats {
+        self.cache.stats()
+    }
+
     /// The semantic colour image of a query (see [`VlMap::query`] and [`label_colour`]).
     pub fn semantic(&self, embeddings: &[f32], labels: usize) -> Result<SemanticImage, MapError> {
         Ok(semantic_image(&self.query(embeddings, labels)?))
     }
 
-    /// The best label of each feature slot, in slot order.
+    /// The best label of each feature slot, in slot order: from the cache of earlier queries'
+    /// scores when every label fits in it (only changed cells and new labels are scored), else
+    /// from scratch. Both give the same scores, from the same kernel.
     pub(crate) fn query_slots(&self, embeddings: &[f32], labels: usize) -> Result<Vec<LabelScore>, MapError> {
         let dim = self.arena.dim;
         if labels == 0 || labels > usize::from(u16::MAX) {
@@ -95,53 +107,314 @@ impl VlMap {
         if embeddings.iter().any(|v| !v.is_finite()) {
             return Err(MapError::QueryMismatch("embeddings hold NaN or infinite values".into()));
         }
-        // Tiles of QUERY_ROWS cells: widen the f16 features into a cache-resident f32 buffer
-        // (F16C through `half` when the CPU has it), score them against every label with the
-        // SIMD kernel below (AVX-512 or AVX2+FMA when the CPU has them, chosen at run time by
-        // `pulp`), and keep each cell's best label.
+        if labels <= self.config.query_cache_labels {
+            if let Some(out) = self.query_cached(embeddings, labels) {
+                return Ok(out);
+            }
+        }
         let mut out = Vec::with_capacity(self.arena.len);
+        self.score_slots(Slots::All(self.arena.len), embeddings, labels, &mut |_, row| {
+            push_best(row, &mut out)
+        })?;
+        Ok(out)
+    }
+
+    /// [`VlMap::query_slots`] through the cache; `None` when the cache cannot answer (its
+    /// revision counter is exhausted, after 4 billion queries).
+    fn query_cached(&self, text: &[f32], labels: usize) -> Option<Vec<LabelScore>> {
+        // Shapes were checked by the caller, so scoring cannot fail here; if it ever did, the
+        // uncached path reports it.
+        let dim = self.arena.dim;
+        let n = self.arena.len;
+        let mut guard = self.cache.lock();
+        let cache = &mut *guard;
+        if cache.revision == u32::MAX {
+            return None;
+        }
+        cache.uses += 1;
+        let now = cache.uses;
+        // The column of each label, found by its embedding's bits; then the missing ones made,
+        // evicting the least recently used columns that this query does not use.
+        let keys: Vec<u64> = text.chunks_exact(dim).map(embedding_key).collect();
+        let mut cols: Vec<Option<usize>> = text
+            .chunks_exact(dim)
+            .zip(&keys)
+            .map(|(embedding, &key)| {
+                let found = cache.columns.iter().position(|c| {
+                    c.key == key
+                        && c.embedding.iter().map(|v| v.to_bits()).eq(embedding.iter().map(|v| v.to_bits()))
+                });
+                if let Some(ci) = found {
+                    cache.columns[ci].last_use = now;
+                }
+                found
+            })
+            .collect();
+        for l in 0..labels {
+            if cols[l].is_some() {
+                continue;
+            }
+            let embedding = &text[l * dim..(l + 1) * dim];
+            // A label repeated in this query and made just before.
+            if let Some(earlier) =
+                (0..l).find(|&e| keys[e] == keys[l] && text[e * dim..(e + 1) * dim] == *embedding)
+            {
+                cols[l] = cols[earlier];
+                continue;
+            }
+            let column = Column {
+                key: keys[l],
+                embedding: embedding.to_vec(),
+                scores: Vec::new(),
+                valid_through: None,
+                last_use: now,
+            };
+            let ci = if cache.columns.len() < self.config.query_cache_labels {
+                cache.columns.push(column);
+                cache.columns.len() - 1
+            } else {
+                // labels <= capacity, so some column is not used by this query.
+                let ci = (0..cache.columns.len())
+                    .filter(|&c| cache.columns[c].last_use != now)
+                    .min_by_key(|&c| cache.columns[c].last_use)?;
+                cache.columns[ci] = column;
+                ci
+            };
+            cols[l] = Some(ci);
+        }
+        let cols: Vec<usize> = cols.into_iter().collect::<Option<_>>()?;
+        // Bring each used column up to date: new columns on every slot, the others on the slots
+        // changed since they were last scored; columns last scored together are scored together.
+        let mut used = cols.clone();
+        used.sort_unstable();
+        used.dedup();
+        let mut states: Vec<Option<u32>> = used.iter().map(|&c| cache.columns[c].valid_through).collect();
+        states.sort_unstable();
+        states.dedup();
+        let mut changed = Vec::new();
+        for state in states {
+            let group: Vec<usize> =
+                used.iter().copied().filter(|&c| cache.columns[c].valid_through == state).collect();
+            let slots = match state {
+                None => Slots::All(n),
+                Some(seen) => {
+                    changed.clear();
+                    changed.extend((0..n as u32).filter(|&s| self.arena.changed[s as usize] > seen));
+                    Slots::List(&changed)
+                }
+            };
+            cache.scored += (slots.len() * group.len()) as u64;
+            let group_text: Vec<f32> =
+                group.iter().flat_map(|&c| cache.columns[c].embedding.iter().copied()).collect();
+            let columns = &mut cache.columns;
+            for &c in &group {
+                columns[c].scores.resize(n, f32::NAN);
+            }
+            self.score_slots(slots, &group_text, group.len(), &mut |slot, row| {
+                for (&c, &score) in group.iter().zip(row) {
+                    columns[c].scores[slot as usize] = score;
+                }
+            })
+            .ok()?;
+        }
+        // Changes from now on are stamped with a newer revision than the one these scores hold.
+        for &c in &used {
+            cache.columns[c].valid_through = Some(cache.revision);
+        }
+        cache.revision += 1;
+        // The best label per slot, ties to the lower label index (as `push_best`); scores and
+        // labels in separate arrays so that the loop vectorizes.
+        let mut best_score = cache.columns[cols[0]].scores[..n].to_vec();
+        let mut best_label = vec![0u16; n];
+        for (l, &c) in cols.iter().enumerate().skip(1) {
+            let l = l as u16;
+            for ((b, bl), &score) in
+                best_score.iter_mut().zip(&mut best_label).zip(&cache.columns[c].scores[..n])
+            {
+                let better = score > *b;
+                *b = if better { score } else { *b };
+                *bl = if better { l } else { *bl };
+            }
+        }
+        let best = best_score
+            .into_iter()
+            .zip(best_label)
+            .map(|(score, label)| LabelScore { label, score })
+            .collect();
+        Some(best)
+    }
+
+    /// Scores the features of `slots` against `labels` embeddings (`labels x C`, row-major) and
+    /// hands each slot's row of scores to `sink`, in the order of `slots`.
+    fn score_slots(
+        &self,
+        slots: Slots<'_>,
+        text: &[f32],
+        labels: usize,
+        sink: &mut dyn FnMut(u32, &[f32]),
+    ) -> Result<(), MapError> {
+        let dim = self.arena.dim;
+        // Groups of a few cells: widen their f16 features into a cache-resident f32 buffer
+        // (F16C / AVX-512 when the CPU has it), score them against every label with the SIMD
+        // kernel below (AVX-512 chosen at run time by `pulp`).
         #[cfg(target_arch = "x86_64")]
         if dim == FUSED_DIM {
             if let Some(simd) = pulp::x86::V4::try_new() {
-                simd.vectorize(QueryV4 { simd, map: self, text: embeddings, labels, out: &mut out });
-                return Ok(out);
+                simd.vectorize(ScoreV4 { simd, arena: &self.arena, slots, text, labels, sink });
+                return Ok(());
             }
         }
         // Elsewhere (other C, CPUs without AVX-512): tiles widened to f32 and one matrix product
         // each (ndarray / matrixmultiply, its own run-time AVX2 / FMA kernels).
-        let text = ArrayView2::from_shape((labels, dim), embeddings)
-            .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
+        let shape = |e: ndarray::ShapeError| MapError::QueryMismatch(e.to_string());
+        let text = ArrayView2::from_shape((labels, dim), text).map_err(shape)?;
         let text_t = text.t();
         let mut wide = vec![0.0f32; QUERY_ROWS * dim];
         let mut scores = vec![0.0f32; QUERY_ROWS * labels];
-        for (b, block) in self.arena.blocks.iter().enumerate() {
-            let rows_in_block = (self.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
-            for start in (0..rows_in_block).step_by(QUERY_ROWS) {
-                let rows = (rows_in_block - start).min(QUERY_ROWS);
-                widen(&block[start * dim..(start + rows) * dim], &mut wide[..rows * dim]);
-                let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim])
-                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                let mut dst = ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels])
-                    .map_err(|e| MapError::QueryMismatch(e.to_string()))?;
-                general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
-                push_best(&scores[..rows * labels], labels, &mut out);
+        for start in (0..slots.len()).step_by(QUERY_ROWS) {
+            let rows = (slots.len() - start).min(QUERY_ROWS);
+            for r in 0..rows {
+                widen(self.arena.row(slots.get(start + r)), &mut wide[r * dim..(r + 1) * dim]);
+            }
+            let feats = ArrayView2::from_shape((rows, dim), &wide[..rows * dim]).map_err(shape)?;
+            let mut dst =
+                ArrayViewMut2::from_shape((rows, labels), &mut scores[..rows * labels]).map_err(shape)?;
+            general_mat_mul(1.0, &feats, &text_t, 0.0, &mut dst);
+            for r in 0..rows {
+                sink(slots.get(start + r), &scores[r * labels..(r + 1) * labels]);
             }
         }
-        Ok(out)
+        Ok(())
+    }
+}
+
+/// The feature slots a scoring pass covers.
+#[derive(Debug, Clone, Copy)]
+enum Slots<'a> {
+    /// Slots `0..n`.
+    All(usize),
+    /// These slots.
+    List(&'a [u32]),
+}
+
+impl Slots<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Slots::All(n) => *n,
+            Slots::List(list) => list.len(),
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, i: usize) -> u32 {
+        match self {
+            Slots::All(_) => i as u32,
+            Slots::List(list) => list[i],
+        }
     }
 }
 
 /// Each row's best label (ties to the lower index) onto `out`.
 #[inline(always)]
-fn push_best(scores: &[f32], labels: usize, out: &mut Vec<LabelScore>) {
-    for row in scores.chunks_exact(labels) {
-        let mut best = LabelScore { label: 0, score: row[0] };
-        for (i, &s) in row.iter().enumerate().skip(1) {
-            if s > best.score {
-                best = LabelScore { label: i as u16, score: s };
-            }
+fn push_best(row: &[f32], out: &mut Vec<LabelScore>) {
+    let mut best = LabelScore { label: 0, score: row[0] };
+    for (i, &s) in row.iter().enumerate().skip(1) {
+        if s > best.score {
+            best = LabelScore { label: i as u16, score: s };
         }
-        out.push(best);
+    }
+    out.push(best);
+}
+
+/// A hash of an embedding's bits, to find its cached column quickly.
+fn embedding_key(embedding: &[f32]) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for v in embedding {
+        v.to_bits().hash(&mut h);
+    }
+    h.finish()
+}
+
+/// One label's scores against every feature slot, as of a map revision.
+#[derive(Debug, Clone)]
+struct Column {
+    key: u64,
+    embedding: Vec<f32>,
+    /// Score of each slot (slot order); slots past its length were never scored.
+    scores: Vec<f32>,
+    /// The map revision whose features the scores hold; `None` before the first scoring.
+    valid_through: Option<u32>,
+    /// The cache's use counter when a query last used the column (least recently used goes).
+    last_use: u64,
+}
+
+/// Scores of earlier queries, per label: the map stamps every changed feature slot with the
+/// current revision, and each query moves the revision on, so a column needs re-scoring exactly
+/// on the slots stamped after the revision it holds.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct QueryCache {
+    revision: u32,
+    uses: u64,
+    columns: Vec<Column>,
+    /// (cell, label) scores computed through the cache so far.
+    scored: u64,
+}
+
+/// What the query cache holds and has done (see `query_cache_labels` in [`crate::MapperConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct QueryCacheStats {
+    /// Label columns cached.
+    pub columns: usize,
+    /// (cell, label) scores computed by cached queries so far; a repeated query on an unchanged
+    /// map adds nothing.
+    pub scored: u64,
+}
+
+/// The cache inside the map: queries take `&self`, and the node answers them while it holds the
+/// map, so the cache sits behind a mutex of its own.
+#[derive(Debug, Default)]
+pub(crate) struct CacheCell(Mutex<QueryCache>);
+
+impl Clone for CacheCell {
+    fn clone(&self) -> Self {
+        Self(Mutex::new(self.lock().clone()))
+    }
+}
+
+impl CacheCell {
+    /// The cache; a query that panicked mid-update may have left columns half-scored, so a
+    /// poisoned cache is emptied (the revision is kept: the stamps refer to it).
+    fn lock(&self) -> MutexGuard<'_, QueryCache> {
+        self.0.lock().unwrap_or_else(|poisoned| {
+            let mut cache = poisoned.into_inner();
+            cache.columns.clear();
+            self.0.clear_poison();
+            cache
+        })
+    }
+
+    /// The revision that changes to the map are stamped with.
+    pub(crate) fn revision(&mut self) -> u32 {
+        match self.0.get_mut() {
+            Ok(cache) => cache.revision,
+            Err(poisoned) => poisoned.into_inner().revision,
+        }
+    }
+
+    /// What the cache holds and has done.
+    pub(crate) fn stats(&self) -> QueryCacheStats {
+        let cache = self.lock();
+        QueryCacheStats { columns: cache.columns.len(), scored: cache.scored }
+    }
+
+    /// Bytes held by the cached columns.
+    pub(crate) fn bytes(&self) -> usize {
+        self.lock()
+            .columns
+            .iter()
+            .map(|c| (c.scores.capacity() + c.embedding.capacity()) * std::mem::size_of::<f32>())
+            .sum()
     }
 }
 
@@ -150,52 +423,50 @@ const FUSED_DIM: usize = 512;
 /// Cells ahead of the current group whose f16 features are prefetched (two groups).
 const PREFETCH_CELLS: usize = 2 * KERNEL_CELLS;
 
-/// The whole query on AVX-512 at C = 512: for each group of `KERNEL_CELLS` cells, widen their f16
-/// features into an L1-resident buffer, score them, keep the best labels, and prefetch the group
+/// Scoring on AVX-512 at C = 512: for each group of `KERNEL_CELLS` slots, widen their f16
+/// features into an L1-resident buffer, score them, hand the scores on, and prefetch the group
 /// after next, so that reading the features from memory overlaps with the arithmetic.
 #[cfg(target_arch = "x86_64")]
-struct QueryV4<'a> {
+struct ScoreV4<'a, 'b> {
     simd: pulp::x86::V4,
-    map: &'a VlMap,
+    arena: &'a FeatureArena,
+    slots: Slots<'a>,
     text: &'a [f32],
     labels: usize,
-    out: &'a mut Vec<LabelScore>,
+    sink: &'b mut dyn FnMut(u32, &[f32]),
 }
 
 #[cfg(target_arch = "x86_64")]
-impl pulp::NullaryFnOnce for QueryV4<'_> {
+impl pulp::NullaryFnOnce for ScoreV4<'_, '_> {
     type Output = ();
 
     #[inline(always)]
     fn call(self) {
         const D: usize = FUSED_DIM;
-        let Self { simd, map, text, labels, out } = self;
+        let Self { simd, arena, slots, text, labels, sink } = self;
         let mut wide = [0.0f32; KERNEL_CELLS * D];
         let mut scores = vec![0.0f32; KERNEL_CELLS * labels];
-        for (b, block) in map.arena.blocks.iter().enumerate() {
-            let rows_in_block = (map.arena.len - b * BLOCK_CELLS).min(BLOCK_CELLS);
-            let bits: &[u16] = block.reinterpret_cast();
-            let bits = &bits[..rows_in_block * D];
-            for start in (0..rows_in_block).step_by(KERNEL_CELLS) {
-                let rows = (rows_in_block - start).min(KERNEL_CELLS);
-                let ahead = (start + PREFETCH_CELLS) * D;
-                if ahead < bits.len() {
-                    let end = (ahead + KERNEL_CELLS * D).min(bits.len());
-                    // One prefetch per 64-byte line (32 f16 values); a hint, it reads nothing.
-                    for line in bits[ahead..end].chunks(32) {
-                        simd.sse
-                            ._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast::<i8>());
-                    }
+        let n = slots.len();
+        let mut start = 0;
+        while start < n {
+            let rows = (n - start).min(KERNEL_CELLS);
+            for ahead in (start + PREFETCH_CELLS)..(start + PREFETCH_CELLS + KERNEL_CELLS).min(n) {
+                let bits: &[u16] = arena.row(slots.get(ahead)).reinterpret_cast();
+                // One prefetch per 64-byte line (32 f16 values); a hint, it reads nothing.
+                for line in bits.chunks(32) {
+                    simd.sse._mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast::<i8>());
                 }
-                pulp::NullaryFnOnce::call(WidenV4 {
-                    simd,
-                    src: &bits[start * D..(start + rows) * D],
-                    dst: &mut wide[..rows * D],
-                });
-                ScoreTile { feats: &wide[..rows * D], text, labels, scores: &mut scores[..rows * labels] }
-                    .score_fixed::<pulp::x86::V4, D>(simd);
-                push_best(&scores[..rows * labels], labels, out);
             }
+            for (r, dst) in wide.chunks_exact_mut(D).take(rows).enumerate() {
+                let src: &[u16] = arena.row(slots.get(start + r)).reinterpret_cast();
+                pulp::NullaryFnOnce::call(WidenV4 { simd, src, dst });
+            }
+            ScoreTile { feats: &wide[..rows * D], text, labels, scores: &mut scores[..rows * labels] }
+                .score_fixed::<pulp::x86::V4, D>(simd);
+            for (r, row) in scores.chunks_exact(labels).take(rows).enumerate() {
+                sink(slots.get(start + r), row);
+            }
+            start += rows;
         }
     }
 }

@@ -239,3 +239,82 @@ fn query_at_c512_matches_brute_force() {
         }
     }
 }
+
+/// Queries through the label cache give bit for bit what a map without the cache gives, through
+/// changed and new cells (hand-set and fused), new labels, reordered and repeated labels,
+/// evictions and queries larger than the cache; and they score only what changed: nothing for a
+/// repeated query, the changed cells for a query after changes, every cell for a new label. At
+/// C = 512 (the AVX-512 kernel where the CPU has it) and at C = 24 (the portable path).
+#[test]
+fn cached_queries_equal_uncached_ones_and_score_only_changes() {
+    for dim in [512usize, 24] {
+        let config = MapperConfig { feature_dim: dim, query_cache_labels: 6, ..MapperConfig::default() };
+        let mut cached = VlMap::new(config.clone()).unwrap();
+        let mut uncached = VlMap::new(MapperConfig { query_cache_labels: 0, ..config }).unwrap();
+        let mut rng = common::rng(5);
+        let set = |maps: [&mut VlMap; 2], cell: Cell, rng: &mut rand_chacha::ChaCha8Rng| {
+            let f: Vec<f32> = (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            for map in maps {
+                map.set_feature(cell, &f, 2).unwrap();
+            }
+        };
+        for i in 0..1031 {
+            set([&mut cached, &mut uncached], Cell { col: i % 40, row: i / 40 }, &mut rng);
+        }
+        let embeddings: Vec<Vec<f32>> =
+            (0..9).map(|_| (0..dim).map(|_| rng.gen_range(-1.0..1.0)).collect()).collect();
+        // Asks both maps; returns how many (cell, label) scores the cached query computed.
+        let check = |cached: &VlMap, uncached: &VlMap, ids: &[usize]| -> u64 {
+            let text: Vec<f32> = ids.iter().flat_map(|&i| embeddings[i].clone()).collect();
+            let before = cached.query_cache_stats().scored;
+            let got = cached.query(&text, ids.len()).unwrap();
+            let want = uncached.query(&text, ids.len()).unwrap();
+            assert_eq!(got, want, "C={dim}, labels {ids:?}");
+            assert_eq!(uncached.query_cache_stats().scored, 0);
+            cached.query_cache_stats().scored - before
+        };
+        let n = |map: &VlMap| map.feature_cells() as u64;
+        assert_eq!(check(&cached, &uncached, &[0, 1, 2, 3]), 4 * n(&cached));
+        assert_eq!(check(&cached, &uncached, &[0, 1, 2, 3]), 0, "an unchanged map is not re-scored");
+        // 10 changed cells and 5 new ones.
+        for i in (0..100).step_by(10) {
+            set([&mut cached, &mut uncached], Cell { col: i % 40, row: i / 40 }, &mut rng);
+        }
+        for i in 0..5 {
+            set([&mut cached, &mut uncached], Cell { col: 100 + i, row: -3 }, &mut rng);
+        }
+        assert_eq!(check(&cached, &uncached, &[0, 1, 2, 3]), 15 * 4);
+        // Reordered, one new label: only its column is scored.
+        assert_eq!(check(&cached, &uncached, &[3, 2, 1, 0, 4]), n(&cached));
+        // A repeated label and a full cache: three columns evicted for 5, 6 and 7.
+        assert_eq!(check(&cached, &uncached, &[5, 6, 7, 0, 1, 5]), 3 * n(&cached));
+        assert_eq!(cached.query_cache_stats().columns, 6);
+        // An evicted label comes back: scored again in full.
+        assert_eq!(check(&cached, &uncached, &[2, 0]), n(&cached));
+        // More labels than the cache holds: answered without it.
+        assert_eq!(check(&cached, &uncached, &[0, 1, 2, 3, 4, 5, 6, 7]), 0);
+        // Fused frames (the node's path) change cells too.
+        let k = Intrinsics::D435_640X480.scaled_to(80, 60);
+        let mount = CameraMount::default();
+        let depth = common::render_floor_and_wall(&k, &mount, Some(2.0));
+        let frame = DepthFrame::with_mount(
+            Stamp::default(),
+            DepthImage::F32M(&depth),
+            k,
+            &mount,
+            Pose2::new(0.2, 0.3, 0.4),
+        );
+        let data: Vec<f32> = (0..dim * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let feats = FeatureImage { channels: dim, height: 15, width: 20, data: &data };
+        let fused = cached.fuse_features(&frame, &feats).unwrap();
+        uncached.fuse_features(&frame, &feats).unwrap();
+        assert!(fused.cells_updated > 0);
+        assert_eq!(check(&cached, &uncached, &[2, 0]), 2 * fused.cells_updated as u64);
+        // A clone carries the cache and stays consistent with its own changes.
+        let mut clone = cached.clone();
+        let f = vec![0.5f32; dim];
+        clone.set_feature(Cell { col: 0, row: 0 }, &f, 1).unwrap();
+        uncached.set_feature(Cell { col: 0, row: 0 }, &f, 1).unwrap();
+        assert_eq!(check(&clone, &uncached, &[2, 0]), 2);
+    }
+}

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 use vln_core::{Cell, Occupancy, OccupancyGrid, Stamp};
 use vln_mapper::{
     ColorInput, DepthBuffer, DepthInput, EncodeJob, FeatureImage, FramePipeline, LabelInput, MapperConfig,
@@ -603,8 +603,17 @@ pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
         frame_height_cells: frame.height_cells,
         ..Default::default()
     };
+    let started = std::time::Instant::now();
+    let scored_before = map.query_cache_stats().scored;
     match map.query(&req.text_embeddings, req.num_labels as usize) {
         Ok(grid) => {
+            debug!(
+                labels = req.num_labels,
+                cells = map.feature_cells(),
+                rescored = map.query_cache_stats().scored - scored_before,
+                ms = started.elapsed().as_secs_f64() * 1e3,
+                "map query answered"
+            );
             res.success = true;
             res.origin_col = grid.origin.col;
             res.origin_row = grid.origin.row;
