@@ -9,6 +9,7 @@
 
 mod config;
 mod frame;
+mod fuse_kernel;
 mod io;
 mod map;
 mod pipeline;

@@ -12,13 +12,12 @@ use tracing::trace;
 use vln_core::Cell;
 
 use crate::frame::{DepthFrame, DepthImage, FeatureImage};
+use crate::fuse_kernel::{sum_pairs, CellSums, Pair};
 use crate::map::VlMap;
 use crate::MapError;
 
 /// Most cells one frame's window may span (a 3.5 m frame spans ~30,000).
 const MAX_WINDOW_CELLS: u64 = 1 << 24;
-/// Channels summed per pass over the pairs: 8 f32 (two SSE registers; 16 and 32 measured slower).
-const CB: usize = 8;
 
 /// What became of a depth frame's pixels in the geometry update.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -84,7 +83,7 @@ pub(crate) struct Scratch {
     touched_of: Vec<u32>,
     touched_cells: Vec<Cell>,
     touched_counts: Vec<u32>,
-    pairs: Vec<(u32, u32, u32)>,
+    pairs: Vec<Pair>,
     acc: Vec<f32>,
     cell_sum: Vec<f32>,
     mean: Vec<f32>,
@@ -137,78 +136,270 @@ struct PixelLoop<'a> {
     inv_res: f64,
 }
 
+impl PixelLoop<'_> {
+    /// Pixel `idx`'s depth in metres (NaN when invalid).
+    #[inline(always)]
+    fn depth_m(&self, idx: usize) -> f64 {
+        match self.depth {
+            _ if self.filtered => f64::from(self.smoothed[idx]),
+            DepthImage::U16(d) => {
+                let raw = d[idx];
+                if raw == 0 {
+                    f64::NAN
+                } else {
+                    f64::from(raw) * self.scale
+                }
+            }
+            DepthImage::F32M(d) => f64::from(d[idx]),
+        }
+    }
+
+    /// One pixel of depth `z` on the ray `dir` into `rec`: its class, and for kept points the
+    /// cell and height; counts into `stats`, kept cells into `bbox` (lo_c, lo_r, hi_c, hi_r).
+    #[inline(always)]
+    fn pixel(
+        &self,
+        z: f64,
+        dir: Vector3<f64>,
+        rec: &mut PointRec,
+        stats: &mut GeometryStats,
+        bbox: &mut [i32; 4],
+    ) {
+        let (min_d, max_d) = self.range_m;
+        let (floor_m, robot_m, ceil_m) = self.heights_m;
+        let (ox, oy) = self.map_origin;
+        let t = self.t;
+        if !(z.is_finite() && z > 0.0) {
+            rec.class = INVALID;
+            stats.invalid_pixels += 1;
+            return;
+        }
+        if z < min_d || z > max_d {
+            rec.class = OUT_OF_RANGE;
+            stats.out_of_range += 1;
+            return;
+        }
+        let pz = t.z + z * dir.z;
+        if pz > ceil_m {
+            rec.class = ABOVE_CEILING;
+            stats.above_ceiling += 1;
+            return;
+        }
+        let px = t.x + z * dir.x;
+        let py = t.y + z * dir.y;
+        let col = floor_i32((ox + px) * self.inv_res);
+        let row = floor_i32((oy - py) * self.inv_res);
+        rec.col = col;
+        rec.row = row;
+        rec.z_m = pz as f32;
+        rec.class = if pz <= floor_m {
+            stats.floor_points += 1;
+            FLOOR
+        } else if pz <= robot_m {
+            stats.obstacle_points += 1;
+            OBSTACLE
+        } else {
+            stats.high_points += 1;
+            HIGH
+        };
+        bbox[0] = bbox[0].min(col);
+        bbox[1] = bbox[1].min(row);
+        bbox[2] = bbox[2].max(col);
+        bbox[3] = bbox[3].max(row);
+    }
+
+    /// The whole frame: 8 pixels at a time on AVX-512 when the CPU has it (run-time detected)
+    /// and `allow_simd`, else one at a time; the same results either way.
+    fn run(self, allow_simd: bool) -> (GeometryStats, Option<(Cell, Cell)>) {
+        #[cfg(target_arch = "x86_64")]
+        if allow_simd {
+            if let Some(simd) = pulp::x86::V4::try_new() {
+                return simd.vectorize(PixelLoopV4 { simd, pixels: self });
+            }
+        }
+        let _ = allow_simd;
+        pulp::Arch::new().dispatch(self)
+    }
+
+    /// The whole frame, one pixel at a time.
+    #[inline(always)]
+    fn run_scalar(mut self) -> (GeometryStats, Option<(Cell, Cell)>) {
+        let (w, h) = (self.w, self.h);
+        let mut stats = GeometryStats { pixels: w * h, ..GeometryStats::default() };
+        let mut bbox = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
+        let points = std::mem::take(&mut self.points);
+        for v in 0..h {
+            let row_dir = self.a + self.c * v as f64;
+            for u in 0..w {
+                let idx = v * w + u;
+                let z = self.depth_m(idx);
+                let dir = row_dir + self.b * u as f64;
+                self.pixel(z, dir, &mut points[idx], &mut stats, &mut bbox);
+            }
+        }
+        (stats, bbox_cells(bbox))
+    }
+}
+
+/// `floor_i32` on 8 lanes, as f64: floor, NaN to 0, saturate to [`lo`, `hi`] (i32's range).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn floor8(
+    simd: pulp::x86::V4,
+    lo: std::arch::x86_64::__m512d,
+    hi: std::arch::x86_64::__m512d,
+    x: std::arch::x86_64::__m512d,
+) -> std::arch::x86_64::__m512d {
+    use std::arch::x86_64::_CMP_ORD_Q;
+    let f = simd.avx512f;
+    let fl = f._mm512_roundscale_pd::<0x09>(x);
+    let fl = f._mm512_maskz_mov_pd(f._mm512_cmp_pd_mask::<_CMP_ORD_Q>(x, x), fl);
+    f._mm512_min_pd(f._mm512_max_pd(fl, lo), hi)
+}
+
+/// The scalar loop, compiled with the CPU's SIMD features (SSE4.1 floor, AVX), detected at run time.
 impl pulp::WithSimd for PixelLoop<'_> {
     type Output = (GeometryStats, Option<(Cell, Cell)>);
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
-        let Self { depth, filtered, smoothed, points, w, h, a, b, c, t, scale, .. } = self;
-        let (min_d, max_d) = self.range_m;
-        let (floor_m, robot_m, ceil_m) = self.heights_m;
-        let (ox, oy) = self.map_origin;
-        let inv_res = self.inv_res;
+        self.run_scalar()
+    }
+}
+
+/// The (lo, hi) cells of a bbox accumulator, `None` when nothing was kept.
+fn bbox_cells(b: [i32; 4]) -> Option<(Cell, Cell)> {
+    (b[0] <= b[2]).then_some((Cell { col: b[0], row: b[1] }, Cell { col: b[2], row: b[3] }))
+}
+
+/// [`PixelLoop`] on AVX-512: 8 pixels at a time in f64 lanes, the scalar arithmetic operation by
+/// operation (no fused multiply-adds), so the same classes, cells and heights.
+#[cfg(target_arch = "x86_64")]
+struct PixelLoopV4<'a> {
+    simd: pulp::x86::V4,
+    pixels: PixelLoop<'a>,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for PixelLoopV4<'_> {
+    type Output = (GeometryStats, Option<(Cell, Cell)>);
+
+    #[inline(always)]
+    fn call(self) -> Self::Output {
+        use std::arch::x86_64::{_CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ};
+        const N: usize = 8;
+        let Self { simd, mut pixels } = self;
+        let f = simd.avx512f;
+        let (w, h) = (pixels.w, pixels.h);
+        let (min_d, max_d) = pixels.range_m;
+        let (floor_m, robot_m, ceil_m) = pixels.heights_m;
+        let (ox, oy) = pixels.map_origin;
+        let (b, t) = (pixels.b, pixels.t);
+        let splat = |x: f64| -> std::arch::x86_64::__m512d { pulp::cast([x; N]) };
+        let (v_min_d, v_max_d, v_floor, v_robot, v_ceil) =
+            (splat(min_d), splat(max_d), splat(floor_m), splat(robot_m), splat(ceil_m));
+        let (v_zero, v_inf) = (splat(0.0), splat(f64::INFINITY));
+        let (v_ox, v_oy, v_inv) = (splat(ox), splat(oy), splat(pixels.inv_res));
+        let (v_tx, v_ty, v_tz) = (splat(t.x), splat(t.y), splat(t.z));
+        let (v_bx, v_by, v_bz) = (splat(b.x), splat(b.y), splat(b.z));
+        let (v_lo, v_hi) = (splat(f64::from(i32::MIN)), splat(f64::from(i32::MAX)));
         let mut stats = GeometryStats { pixels: w * h, ..GeometryStats::default() };
-        let (mut lo_c, mut lo_r, mut hi_c, mut hi_r) = (i32::MAX, i32::MAX, i32::MIN, i32::MIN);
+        let mut bbox = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
+        let (mut lo_c, mut lo_r, mut hi_c, mut hi_r) = (v_hi, v_hi, v_lo, v_lo);
+        let (mut n_invalid, mut n_range, mut n_above, mut n_floor, mut n_obst, mut n_high) =
+            (0, 0, 0, 0, 0, 0);
+        let points = std::mem::take(&mut pixels.points);
+        let lane: [f64; N] = std::array::from_fn(|i| i as f64);
         for v in 0..h {
-            let vf = v as f64;
-            let row_dir = a + c * vf;
-            for u in 0..w {
+            let row_dir = pixels.a + pixels.c * v as f64;
+            let (v_rx, v_ry, v_rz) = (splat(row_dir.x), splat(row_dir.y), splat(row_dir.z));
+            let mut u = 0;
+            while u + N <= w {
                 let idx = v * w + u;
-                let z = match depth {
-                    _ if filtered => f64::from(smoothed[idx]),
-                    DepthImage::U16(d) => {
-                        let raw = d[idx];
-                        if raw == 0 {
-                            f64::NAN
-                        } else {
-                            f64::from(raw) * scale
-                        }
-                    }
-                    DepthImage::F32M(d) => f64::from(d[idx]),
-                };
-                let rec = &mut points[idx];
-                if !(z.is_finite() && z > 0.0) {
-                    rec.class = INVALID;
-                    stats.invalid_pixels += 1;
-                    continue;
+                let mut zs = [0.0f64; N];
+                for (i, z) in zs.iter_mut().enumerate() {
+                    *z = pixels.depth_m(idx + i);
                 }
-                if z < min_d || z > max_d {
-                    rec.class = OUT_OF_RANGE;
-                    stats.out_of_range += 1;
-                    continue;
+                let z = pulp::cast(zs);
+                let mut us = lane;
+                for x in &mut us {
+                    *x += u as f64;
                 }
+                let uv = pulp::cast(us);
+                // dir = row_dir + b * u, then p = t + z * dir, per component as in `pixel`.
+                let dx = f._mm512_add_pd(v_rx, f._mm512_mul_pd(v_bx, uv));
+                let dy = f._mm512_add_pd(v_ry, f._mm512_mul_pd(v_by, uv));
+                let dz = f._mm512_add_pd(v_rz, f._mm512_mul_pd(v_bz, uv));
+                let valid = f._mm512_cmp_pd_mask::<_CMP_GT_OQ>(z, v_zero)
+                    & f._mm512_cmp_pd_mask::<_CMP_LT_OQ>(z, v_inf);
+                let in_range = valid
+                    & !f._mm512_cmp_pd_mask::<_CMP_LT_OQ>(z, v_min_d)
+                    & !f._mm512_cmp_pd_mask::<_CMP_GT_OQ>(z, v_max_d);
+                let pz = f._mm512_add_pd(v_tz, f._mm512_mul_pd(z, dz));
+                let above = in_range & f._mm512_cmp_pd_mask::<_CMP_GT_OQ>(pz, v_ceil);
+                let keep = in_range & !above;
+                let px = f._mm512_add_pd(v_tx, f._mm512_mul_pd(z, dx));
+                let py = f._mm512_add_pd(v_ty, f._mm512_mul_pd(z, dy));
+                let colf = floor8(simd, v_lo, v_hi, f._mm512_mul_pd(f._mm512_add_pd(v_ox, px), v_inv));
+                let rowf = floor8(simd, v_lo, v_hi, f._mm512_mul_pd(f._mm512_sub_pd(v_oy, py), v_inv));
+                let floor = keep & f._mm512_cmp_pd_mask::<_CMP_LE_OQ>(pz, v_floor);
+                let obst = keep & !floor & f._mm512_cmp_pd_mask::<_CMP_LE_OQ>(pz, v_robot);
+                let high = keep & !floor & !obst;
+                lo_c = f._mm512_mask_min_pd(lo_c, keep, lo_c, colf);
+                lo_r = f._mm512_mask_min_pd(lo_r, keep, lo_r, rowf);
+                hi_c = f._mm512_mask_max_pd(hi_c, keep, hi_c, colf);
+                hi_r = f._mm512_mask_max_pd(hi_r, keep, hi_r, rowf);
+                n_invalid += (!valid).count_ones();
+                n_range += (valid & !in_range).count_ones();
+                n_above += above.count_ones();
+                n_floor += floor.count_ones();
+                n_obst += obst.count_ones();
+                n_high += high.count_ones();
+                let cols: [i32; N] = pulp::cast(f._mm512_cvttpd_epi32(colf));
+                let rows: [i32; N] = pulp::cast(f._mm512_cvttpd_epi32(rowf));
+                let zf: [f32; N] = pulp::cast(f._mm512_cvtpd_ps(pz));
+                for (i, rec) in points[idx..idx + N].iter_mut().enumerate() {
+                    let bit = 1u8 << i;
+                    let class = if valid & bit == 0 {
+                        INVALID
+                    } else if in_range & bit == 0 {
+                        OUT_OF_RANGE
+                    } else if above & bit != 0 {
+                        ABOVE_CEILING
+                    } else if floor & bit != 0 {
+                        FLOOR
+                    } else if obst & bit != 0 {
+                        OBSTACLE
+                    } else {
+                        HIGH
+                    };
+                    *rec = PointRec { col: cols[i], row: rows[i], z_m: zf[i], class };
+                }
+                u += N;
+            }
+            for u in u..w {
+                let idx = v * w + u;
+                let z = pixels.depth_m(idx);
                 let dir = row_dir + b * u as f64;
-                let pz = t.z + z * dir.z;
-                if pz > ceil_m {
-                    rec.class = ABOVE_CEILING;
-                    stats.above_ceiling += 1;
-                    continue;
-                }
-                let px = t.x + z * dir.x;
-                let py = t.y + z * dir.y;
-                let col = floor_i32((ox + px) * inv_res);
-                let row = floor_i32((oy - py) * inv_res);
-                rec.col = col;
-                rec.row = row;
-                rec.z_m = pz as f32;
-                rec.class = if pz <= floor_m {
-                    stats.floor_points += 1;
-                    FLOOR
-                } else if pz <= robot_m {
-                    stats.obstacle_points += 1;
-                    OBSTACLE
-                } else {
-                    stats.high_points += 1;
-                    HIGH
-                };
-                lo_c = lo_c.min(col);
-                lo_r = lo_r.min(row);
-                hi_c = hi_c.max(col);
-                hi_r = hi_r.max(row);
+                pixels.pixel(z, dir, &mut points[idx], &mut stats, &mut bbox);
             }
         }
-        let bbox = (lo_c <= hi_c).then_some((Cell { col: lo_c, row: lo_r }, Cell { col: hi_c, row: hi_r }));
-        (stats, bbox)
+        // The lanes hold integers in i32's range (or the initial extremes): exact casts.
+        let (lo_c, lo_r): ([f64; N], [f64; N]) = (pulp::cast(lo_c), pulp::cast(lo_r));
+        let (hi_c, hi_r): ([f64; N], [f64; N]) = (pulp::cast(hi_c), pulp::cast(hi_r));
+        for (((&lc, &lr), &hc), &hr) in lo_c.iter().zip(&lo_r).zip(&hi_c).zip(&hi_r) {
+            bbox[0] = bbox[0].min(lc as i32);
+            bbox[1] = bbox[1].min(lr as i32);
+            bbox[2] = bbox[2].max(hc as i32);
+            bbox[3] = bbox[3].max(hr as i32);
+        }
+        stats.invalid_pixels += n_invalid as usize;
+        stats.out_of_range += n_range as usize;
+        stats.above_ceiling += n_above as usize;
+        stats.floor_points += n_floor as usize;
+        stats.obstacle_points += n_obst as usize;
+        stats.high_points += n_high as usize;
+        (stats, bbox_cells(bbox))
     }
 }
 
@@ -253,9 +444,7 @@ impl VlMap {
             points.clear();
             points.resize(w * h, PointRec::default());
         }
-        // The per-pixel loop runs with the CPU's SIMD features (SSE4.1 floor, AVX), detected at
-        // run time; the same arithmetic on every path.
-        let (stats, bbox) = pulp::Arch::new().dispatch(PixelLoop {
+        let pixels = PixelLoop {
             depth: frame.depth,
             filtered,
             smoothed,
@@ -271,7 +460,8 @@ impl VlMap {
             heights_m: (floor_m, robot_m, ceil_m),
             map_origin: (ox, oy),
             inv_res,
-        });
+        };
+        let (stats, bbox) = pixels.run(true);
         let total = stats.pixels;
         if stats.invalid_pixels as f64 > cfg.max_invalid_depth_fraction * total as f64 {
             return Err(MapError::InvalidDepth {
@@ -430,46 +620,11 @@ impl VlMap {
             }
         }
 
-        // Sum the samples per cell in f32, reading the CHW image once, in order: CB channel planes
-        // at a time, walk the pairs (sorted by encoder pixel), gather each pair's CB values and
-        // add them, times the pair's count, to its cell (the order of the old per-pair sums, so
-        // the same f32 results). No branch on "same cell as the last pair": it mispredicts too
-        // often to pay off. The accumulator is block-major (block, cell, CB lanes), so one block's
-        // writes stay in a dense region instead of lines C x 4 bytes apart, which would all fall
-        // into the same few L1 sets.
+        // Sum the samples per cell in f32, reading the CHW image once (AVX-512 when the CPU has
+        // it; the same bits either way).
         let n_pixels = fw * fh;
         let touched = s.touched_cells.len();
-        let blocks = dim.div_ceil(CB);
-        reset(&mut s.acc, blocks * touched * CB, 0.0);
-        let data = features.data;
-        let pairs = &s.pairs;
-        let full = dim / CB;
-        for (b, acc) in s.acc.chunks_exact_mut(touched * CB).enumerate().take(full) {
-            let ch0 = b * CB;
-            let planes: [&[f32]; CB] =
-                std::array::from_fn(|j| &data[(ch0 + j) * n_pixels..(ch0 + j + 1) * n_pixels]);
-            for &(e, t, n) in pairs {
-                let e = e as usize;
-                let nf = n as f32;
-                let col: [f32; CB] = std::array::from_fn(|j| planes[j][e]);
-                let dst = &mut acc[t as usize * CB..t as usize * CB + CB];
-                for (d, &x) in dst.iter_mut().zip(&col) {
-                    *d += nf * x;
-                }
-            }
-        }
-        // The channels past the last full block (C not a multiple of CB) go to the last block's
-        // first lanes, one plane at a time.
-        if full < blocks {
-            let acc = &mut s.acc[full * touched * CB..];
-            for ch in full * CB..dim {
-                let j = ch - full * CB;
-                let plane = &data[ch * n_pixels..(ch + 1) * n_pixels];
-                for &(e, t, n) in pairs {
-                    acc[t as usize * CB + j] += n as f32 * plane[e as usize];
-                }
-            }
-        }
+        let lanes = sum_pairs(features.data, n_pixels, dim, &s.pairs, touched, &mut s.acc, true);
 
         // Merge: one running-mean update per cell.
         let before = self.arena.len;
@@ -477,14 +632,12 @@ impl VlMap {
         let mut mean = std::mem::take(&mut self.scratch.mean);
         let mut cell_sum = std::mem::take(&mut self.scratch.cell_sum);
         reset(&mut mean, dim, 0.0);
-        reset(&mut cell_sum, blocks * CB, 0.0);
+        reset(&mut cell_sum, dim, 0.0);
         let cells = std::mem::take(&mut self.scratch.touched_cells);
         let counts = std::mem::take(&mut self.scratch.touched_counts);
+        let sums = CellSums { lanes, cells: touched, acc: &acc };
         for (t, (&cell, &n)) in cells.iter().zip(&counts).enumerate() {
-            for (b, dst) in cell_sum.chunks_exact_mut(CB).enumerate() {
-                let src = (b * touched + t) * CB;
-                dst.copy_from_slice(&acc[src..src + CB]);
-            }
+            sums.copy_cell(t, &mut cell_sum);
             let r = self.record_index_or_insert(cell);
             self.add_feature_sum(r, &cell_sum[..dim], n, &mut mean);
         }
@@ -621,6 +774,83 @@ fn trace_line(c0: i32, r0: i32, c1: i32, r1: i32, mut visit: impl FnMut(i32, i32
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The AVX-512 pixel loop (when this CPU has it) gives the scalar loop's classes, cells,
+    /// heights, counts and bounds, on depth with every kind of invalid value, both encodings, the
+    /// smoothed path, widths off the 8-pixel blocks, and cells on both sides of zero.
+    #[test]
+    fn simd_and_scalar_pixel_loops_agree() {
+        let mut x = 987_654_321u32;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x as f64 / f64::from(u32::MAX)
+        };
+        for (w, h, kind) in [(37usize, 10usize, 0u8), (64, 9, 1), (19, 12, 2), (16, 12, 0)] {
+            let n = w * h;
+            let f32_depth: Vec<f32> = (0..n)
+                .map(|i| match i % 11 {
+                    0 => 0.0,
+                    1 => f32::NAN,
+                    2 => -1.0,
+                    3 => f32::INFINITY,
+                    4 => 0.05,
+                    5 => 9.0,
+                    _ => (0.2 + 3.5 * next()) as f32,
+                })
+                .collect();
+            let u16_depth: Vec<u16> =
+                (0..n).map(|i| if i % 7 == 0 { 0 } else { (next() * 5000.0) as u16 }).collect();
+            let depth = match kind {
+                1 => DepthImage::U16(&u16_depth),
+                _ => DepthImage::F32M(&f32_depth),
+            };
+            let smoothed: Vec<f32> = f32_depth.iter().map(|z| z * 1.01).collect();
+            let a = Vector3::new(0.9, -0.6, -0.1);
+            let b = Vector3::new(0.01, 0.02, -0.01);
+            let c = Vector3::new(-0.013, 0.008, 0.06);
+            let t = Vector3::new(-0.7, 0.45, 0.4);
+            let run = |allow_simd: bool| {
+                let mut points = vec![PointRec::default(); n];
+                let out = PixelLoop {
+                    depth,
+                    filtered: kind == 2,
+                    smoothed: &smoothed,
+                    points: &mut points,
+                    w,
+                    h,
+                    a,
+                    b,
+                    c,
+                    t,
+                    scale: 0.001,
+                    range_m: (0.1, 3.5),
+                    heights_m: (0.05, 0.65, 0.9),
+                    map_origin: (0.03, -0.02),
+                    inv_res: 20.0,
+                }
+                .run(allow_simd);
+                (out, points)
+            };
+            let ((stats, bbox), scalar) = run(false);
+            let ((simd_stats, simd_bbox), simd) = run(true);
+            assert_eq!(simd_stats, stats, "{w}x{h} kind {kind}");
+            assert_eq!(simd_bbox, bbox);
+            for (i, (p, q)) in scalar.iter().zip(&simd).enumerate() {
+                assert_eq!(p.class, q.class, "pixel {i}");
+                if p.class >= FLOOR {
+                    assert_eq!((p.col, p.row, p.z_m.to_bits()), (q.col, q.row, q.z_m.to_bits()), "pixel {i}");
+                }
+            }
+            // The test covers every class and negative and positive cells.
+            for class in [INVALID, OUT_OF_RANGE, ABOVE_CEILING, FLOOR, OBSTACLE, HIGH] {
+                assert!(scalar.iter().any(|p| p.class == class), "class {class} in {w}x{h} kind {kind}");
+            }
+            let (lo, hi) = bbox.unwrap();
+            assert!(lo.col < 0 && hi.col > 0 && lo.row < 0 && hi.row > 0, "{bbox:?}");
+        }
+    }
 
     #[test]
     fn coverage_partitions_the_source() {
