@@ -151,19 +151,24 @@ fn bench(c: &mut Criterion) {
         });
     }
     // The node's steady state: the mapper's label cache holds the labels of earlier queries, and
-    // CHANGED floor cells were re-fused since the last query (untimed), as half a second of
-    // frames between two of the localizer's 2 Hz queries would do.
-    const CHANGED: usize = 10_000;
+    // the floor cells of a PATCH x PATCH square (10,000 cells, 5 m x 5 m: more than a camera
+    // sees in half a second) were re-fused since the last query (untimed), as the frames between
+    // two of the localizer's 2 Hz queries would do. The square moves on every query.
+    const PATCH: usize = 100;
     let floor = text.embedding("floor").to_vec();
     let mut next = 0usize;
     let refuse = |map: &mut VlMap, next: &mut usize| {
-        for _ in 0..CHANGED {
-            let i = (*next * 7919) % occ.data.len();
-            if occ.data[i] == Occupancy::Free {
-                map.set_feature(occ.cell_at(i), &floor, 2).unwrap();
+        let side = SIDE as usize;
+        let (col0, row0) = ((*next * PATCH) % side, (*next * PATCH / side * PATCH) % side);
+        for row in row0..row0 + PATCH {
+            for col in col0..col0 + PATCH {
+                let i = row * side + col;
+                if occ.data[i] == Occupancy::Free {
+                    map.set_feature(occ.cell_at(i), &floor, 2).unwrap();
+                }
             }
-            *next += 1;
         }
+        *next += 1;
     };
     for (name, action, _) in &actions {
         localizer
@@ -186,7 +191,7 @@ fn bench(c: &mut Criterion) {
     }
     // A landmark the cache has never seen (a new step's "green chair", not among the defaults):
     // its column is scored on every cell. Each iteration names a new label and writes its
-    // embedding into the first chair's cells (untimed, on top of the CHANGED floor cells).
+    // embedding into the first chair's cells (untimed, on top of the re-fused floor square).
     let chair_cells: Vec<Cell> = (0..occ.data.len())
         .map(|i| occ.cell_at(i))
         .filter(|&cell| {
