@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{ActionSteps, ControllerError};
+use crate::{ActionSteps, ContactConfig, ControllerError};
 
 /// Everything the local controller needs to know.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +67,8 @@ pub struct PlannerConfig {
     pub border_m: f64,
     /// Largest planning area in cells; a goal so far away that the area would be bigger is refused.
     pub max_plan_cells: usize,
+    /// Obstacles learned from bumper contacts, laid over the map before inflation.
+    pub contact: ContactConfig,
 }
 
 impl Default for PlannerConfig {
@@ -84,6 +86,7 @@ impl Default for PlannerConfig {
             goal_snap_radius_m: 1.0,
             border_m: 1.0,
             max_plan_cells: 4_000_000,
+            contact: ContactConfig::default(),
         }
     }
 }
@@ -155,7 +158,7 @@ impl ControllerConfig {
         if p.max_plan_cells == 0 {
             return Err(ControllerError::InvalidConfig("planner.max_plan_cells must be at least 1".into()));
         }
-        Ok(())
+        p.contact.validate()
     }
 
     /// Length of the forward sweep checked before every `move_forward`, metres.

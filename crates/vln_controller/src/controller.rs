@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 use vln_core::{OccupancyGrid, Pose2};
 
+use crate::contact::{BumperSide, ContactLayer};
 use crate::costmap::forward_sweep_hit;
 use crate::planner::{plan, Path, PlanFailure};
 use crate::policy::DepthView;
@@ -165,6 +166,13 @@ pub trait LocalController {
     fn decide(&mut self, observation: &Observation<'_>) -> Result<Decision, ControllerError>;
     /// Moving actions issued since the last reset.
     fn steps_taken(&self) -> u32;
+    /// The last action ended against an obstacle (`side` of the bumper pressed) with the robot at
+    /// `pose`. Returns whether the contact will shape the next decisions: the map controller
+    /// remembers it for its next plans; a controller without a map ignores it.
+    fn on_contact(&mut self, pose: Pose2, side: BumperSide) -> Result<bool, ControllerError> {
+        let _ = (pose, side);
+        Ok(false)
+    }
 }
 
 /// One decision towards a heading goal (`heading_rad` in the odometry frame): turn the shorter
@@ -202,18 +210,48 @@ pub(crate) fn check_finite(pose: Pose2, goal_in_odom: [f64; 2]) -> Result<(), Co
 }
 
 /// The built-in controller: re-plans a path on the occupancy grid at every step and follows it.
+/// Bumper contacts ([`MapController::on_contact`]) are laid over the grid as obstacles.
 #[derive(Debug, Clone)]
 pub struct MapController {
     config: ControllerConfig,
     steps: u32,
     last_path: Option<Path>,
+    contacts: ContactLayer,
+    /// The resolution of the last grid decided on: contact arcs are sampled at it.
+    last_resolution_m: Option<f64>,
 }
 
 impl MapController {
     /// A controller with a validated config.
     pub fn new(config: ControllerConfig) -> Result<Self, ControllerError> {
         config.validate()?;
-        Ok(Self { config, steps: 0, last_path: None })
+        let contacts = ContactLayer::new(config.planner.contact.clone(), config.planner.robot_radius_m)?;
+        Ok(Self { config, steps: 0, last_path: None, contacts, last_resolution_m: None })
+    }
+
+    /// Remembers a bumper contact with the robot at `pose` (odometry frame): the next plans treat
+    /// the arc in front of the footprint as an obstacle (see [`crate::contact`]). Contacts outlive
+    /// [`LocalController::reset`]: the obstacle is still there for the next goal. Returns whether
+    /// it was marked (false when `planner.contact.enabled` is off).
+    pub fn on_contact(&mut self, pose: Pose2, side: BumperSide) -> Result<bool, ControllerError> {
+        let resolution_m = self
+            .last_resolution_m
+            .ok_or(ControllerError::MissingInput("an occupancy grid before a contact"))?;
+        let marked = self.contacts.record(pose, side, resolution_m)?;
+        tracing::info!(
+            x_m = pose.x_m,
+            y_m = pose.y_m,
+            ?side,
+            marked,
+            kept = self.contacts.len(),
+            "bumper contact"
+        );
+        Ok(marked)
+    }
+
+    /// The bumper contacts kept.
+    pub fn contacts(&self) -> &ContactLayer {
+        &self.contacts
     }
 
     /// The config in force.
@@ -234,9 +272,14 @@ impl MapController {
         occupancy: &OccupancyGrid,
     ) -> Result<Decision, ControllerError> {
         check_finite(pose, goal_in_odom)?;
-        let decision = self.decide_inner(pose, goal_in_odom, occupancy)?;
+        self.last_resolution_m = Some(occupancy.frame.resolution_m);
+        // The bumper's obstacles join the map's before inflation for the plan; the forward check
+        // tests the map's cells and the contact points themselves (see `ContactLayer::blocks_forward`).
+        let merged = self.contacts.overlay(occupancy);
+        let decision = self.decide_inner(pose, goal_in_odom, &merged, occupancy)?;
         if decision.action != DiscreteAction::Stop {
             self.steps += 1;
+            self.contacts.on_moving_action();
         }
         tracing::trace!(
             step = self.steps,
@@ -254,6 +297,7 @@ impl MapController {
         pose: Pose2,
         goal_in_odom: [f64; 2],
         occupancy: &OccupancyGrid,
+        mapped: &OccupancyGrid,
     ) -> Result<Decision, ControllerError> {
         let cfg = &self.config;
         let position = [pose.x_m, pose.y_m];
@@ -286,8 +330,8 @@ impl MapController {
             if heading_error_rad >= 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
         let decision = if heading_error_rad.abs() > tolerance_rad {
             Decision { action: turn, reason: Reason::TurnToPath { heading_error_rad } }
-        } else if forward_sweep_hit(occupancy, pose, cfg.forward_check_m(), cfg.planner.robot_radius_m)
-            .is_some()
+        } else if forward_sweep_hit(mapped, pose, cfg.forward_check_m(), cfg.planner.robot_radius_m).is_some()
+            || self.contacts.blocks_forward(pose, cfg.forward_check_m(), cfg.planner.robot_radius_m)
         {
             Decision { action: turn, reason: Reason::ForwardBlocked { heading_error_rad } }
         } else {
@@ -314,6 +358,10 @@ impl LocalController for MapController {
 
     fn steps_taken(&self) -> u32 {
         self.steps
+    }
+
+    fn on_contact(&mut self, pose: Pose2, side: BumperSide) -> Result<bool, ControllerError> {
+        MapController::on_contact(self, pose, side)
     }
 }
 

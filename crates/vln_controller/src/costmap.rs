@@ -336,7 +336,8 @@ fn segment_box_distance(a: [f64; 2], b: [f64; 2], lo: [f64; 2], hi: [f64; 2]) ->
 
 /// The first obstacle cell that a disc of `radius_m` would touch while driving `distance_m` straight
 /// ahead from `pose`, or `None` when the sweep is clear. Cells wholly behind the robot's centre are
-/// ignored: driving forward only moves away from them.
+/// ignored: driving forward only moves away from them; so are cells the footprint already overlaps
+/// unless the sweep comes more than half a cell closer to them.
 pub fn forward_sweep_hit(
     occupancy: &OccupancyGrid,
     pose: Pose2,
@@ -372,7 +373,14 @@ pub fn forward_sweep_hit(
             if ahead <= 0.0 {
                 continue;
             }
-            if segment_box_distance(a, b, lo, hi) < radius_m {
+            let swept = segment_box_distance(a, b, lo, hi);
+            let now = segment_box_distance(a, a, lo, hi);
+            // A cell the footprint already overlaps (a robot stopped against an obstacle: the
+            // cell's square reaches past the surface it touches) blocks only a motion that
+            // brings the robot closer to it than half a cell: moving along or away from it is
+            // how the robot leaves.
+            let blocks = if now < radius_m { swept < now - half } else { swept < radius_m };
+            if blocks {
                 return Some(cell);
             }
         }
@@ -388,6 +396,26 @@ mod tests {
     fn grid() -> OccupancyGrid {
         let frame = MapFrame::new(0.05, 4.0, 4.0).unwrap();
         OccupancyGrid::filled(frame, Cell { col: 0, row: 0 }, 80, 80, Occupancy::Free)
+    }
+
+    #[test]
+    fn a_robot_against_a_mapped_cell_may_drive_along_or_away_from_it_but_not_into_it() {
+        let mut g = grid();
+        let cell = g.frame.cell_of([0.2, 0.0]);
+        *g.get_mut(cell).unwrap() = Occupancy::Obstacle;
+        // The cell's square starts 0.175 m ahead: inside the 0.18 m footprint of a robot at 0.
+        let at = |deg: f64| Pose2::new(0.0, 0.0, f64::to_radians(deg));
+        assert_eq!(forward_sweep_hit(&g, at(0.0), 0.25, 0.18), Some(cell), "into it");
+        assert_eq!(
+            forward_sweep_hit(&g, at(30.0), 0.25, 0.18),
+            Some(cell),
+            "closer by more than half a cell"
+        );
+        assert_eq!(forward_sweep_hit(&g, at(85.0), 0.25, 0.18), None, "along it");
+        assert_eq!(forward_sweep_hit(&g, at(120.0), 0.25, 0.18), None, "away from it");
+        // A cell clear of the footprint still blocks a sweep that would touch it.
+        let far = Pose2::new(-0.2, 0.0, 0.0);
+        assert_eq!(forward_sweep_hit(&g, far, 0.25, 0.18), Some(cell));
     }
 
     #[test]

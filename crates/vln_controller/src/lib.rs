@@ -29,6 +29,7 @@
 
 pub mod action;
 pub mod config;
+pub mod contact;
 pub mod controller;
 pub mod costmap;
 pub mod planner;
@@ -36,6 +37,7 @@ pub mod policy;
 
 pub use action::{ActionSteps, DiscreteAction};
 pub use config::{ControllerConfig, PlannerConfig};
+pub use contact::{BumperSide, ContactConfig, ContactLayer};
 pub use controller::{turn_to_heading, Decision, LocalController, MapController, Observation, Reason};
 pub use costmap::{forward_sweep_hit, CellClass, Costmap};
 pub use planner::{plan, Path, PlanFailure};
