@@ -40,6 +40,21 @@ controller:
     goal_snap_radius_m: 1.0
     border_m: 1.0
     max_plan_cells: 4000000
+    # Bumper contacts: on a forward step that ends against something, an arc of cells just in
+    # front of the footprint becomes an obstacle for the next plans (laid over the map before
+    # inflation), so the robot goes round what the camera never saw.
+    contact:
+      enabled: true
+      # Radial depth of the marked band beyond the footprint's edge, metres.
+      depth_m: 0.05
+      # Half the marked arc around the pressed bumper's direction, degrees.
+      half_angle_deg: 30.0
+      # Direction of the left / right bumpers from straight ahead, degrees.
+      side_angle_deg: 45.0
+      # Forget a contact after this many further moving actions (0: keep until restart).
+      keep_actions: 300
+      # Keep at most this many contacts (the oldest goes first).
+      max_contacts: 100
 
 # The DD-PPO policy decides instead of the map planner when this section is present
 # (models/export_ddppo.py makes the file; turn_angle_deg / forward_step_m come from
@@ -58,6 +73,8 @@ topics:
   occupancy: /vln/vlmap/occupancy
   odom: /odom
   action_done: /vln/action_done
+  # kobuki_msgs/BumperEvent: a press during a forward step is marked on the contact layer.
+  bumper: /mobile_base/events/bumper
   action: /vln/action
   # std_msgs/String, latched: the last decision's reason.
   status: ~status

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use vln_controller::{
-    turn_to_heading, ControllerConfig, DepthView, LocalController, MapController, PolicyController,
-    PolicyInput,
+    turn_to_heading, BumperSide, ControllerConfig, DepthView, LocalController, MapController,
+    PolicyController, PolicyInput,
 };
 use vln_core::{DiscreteAction, LabelGrid, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor};
@@ -398,6 +398,11 @@ impl Runner {
             let outcome = sim.step(decision.action);
             if outcome.collision.is_some() {
                 result.collisions += 1;
+                // The simulator only says "contact" (as vln_sim's node does: the centre bumper);
+                // the map planner marks it where odometry puts the robot, as the node would.
+                if let Controller::Map(c) = controller {
+                    c.on_contact(outcome.odom_pose, BumperSide::Centre)?;
+                }
             }
             result.steps += 1;
             trajectory.push(sim.true_pose());

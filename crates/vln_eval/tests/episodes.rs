@@ -1,6 +1,6 @@
 //! The runner end to end on the shipped task files: the smoke tasks succeed with noise on, the
-//! same seed gives the same episode, another seed a different one, and task file errors name the
-//! field.
+//! same seed gives the same episode, another seed a different one, complex-4 of the paper goes
+//! round an obstacle it only finds with the bumper, and task file errors name the field.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
@@ -86,6 +86,25 @@ fn same_seed_same_episode_other_seed_other_noise() {
     assert_eq!(ra.trajectory_in_world, rb.trajectory_in_world);
     let (c, _) = run(&mut runner, 8);
     assert_ne!(a.final_pose, c.final_pose, "the seed must change the actuation noise");
+}
+
+/// complex-4 of the paper evaluation: on the way to the right of the red chair the path grazes the
+/// green chair's far corner, which the camera never saw. Without bumper feedback the robot pushed
+/// into it until the step's update limit (289 contacts); with the contact layer it goes round.
+#[test]
+fn complex_4_goes_round_the_chair_corner_the_camera_never_saw() {
+    let path = repo().join("tests/tasks/paper.yaml");
+    let tasks = TaskFile::from_path(&path).unwrap();
+    let world_path = TaskFile::resolve_world(tasks.world.as_deref().unwrap(), path.parent()).unwrap();
+    let world = World::from_path(&world_path).unwrap();
+    let i = tasks.tasks.iter().position(|t| t.id == "complex-4").unwrap();
+    let task = &tasks.tasks[i];
+    let (result, _) = runner()
+        .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), tasks.success_radius_m)
+        .unwrap();
+    assert_eq!(result.outcome, "succeeded", "{result:?}");
+    assert!(result.success && result.dist_to_goal_m < 0.5, "{result:?}");
+    assert!(result.collisions <= 10, "{} collisions", result.collisions);
 }
 
 #[test]
