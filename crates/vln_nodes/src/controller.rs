@@ -4,11 +4,12 @@
 //! frame newer than that completion before deciding again, so every decision sees the robot where
 //! it stopped. The map planner ([`vln_controller::MapController`]) decides by default; the DD-PPO
 //! policy ([`vln_models::PointGoalPolicy`]) when `policy` is configured. Heading-only goals (turns,
-//! `face`) are turned in place here. Every stop carries its reason in the action message.
+//! `face`) are turned in place here. Every stop carries its reason in the action message. A bumper
+//! press during a forward step goes to the planner's contact layer, and the goal is re-planned.
 
 use serde::{Deserialize, Serialize};
 use vln_controller::{
-    ControllerConfig, DepthView, DiscreteAction, LocalController, MapController, Observation,
+    BumperSide, ControllerConfig, DepthView, DiscreteAction, LocalController, MapController, Observation,
     PointGoalPolicy as PolicySeam, PolicyController, PolicyInput,
 };
 use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
@@ -29,6 +30,9 @@ pub struct ControllerTopics {
     pub odom: String,
     /// The bridge's completions in (vln_msgs/DiscreteAction).
     pub action_done: String,
+    /// Bumper events in (kobuki_msgs/BumperEvent): a press during a forward step is marked on the
+    /// map planner's contact layer and the goal is re-planned instead of stopped.
+    pub bumper: String,
     /// Actions out (vln_msgs/DiscreteAction).
     pub action: String,
     /// The last decision and its reason, latched (std_msgs/String).
@@ -43,6 +47,7 @@ impl Default for ControllerTopics {
             occupancy: "/vln/vlmap/occupancy".into(),
             odom: "/odom".into(),
             action_done: "/vln/action_done".into(),
+            bumper: "/mobile_base/events/bumper".into(),
             action: "/vln/action".into(),
             status: "~status".into(),
         }
@@ -177,7 +182,7 @@ enum Phase {
     /// A new goal: decide as soon as the inputs are there.
     Ready,
     /// An action is out; waiting for its completion.
-    Waiting { step: u32, sent: Stamp },
+    Waiting { step: u32, sent: Stamp, action: DiscreteAction },
     /// The action is done; waiting for a newer frame.
     Settling { done_at: Stamp },
     /// Stopped for this goal (reason in `last_reason`).
@@ -211,6 +216,8 @@ pub struct ControllerNode {
     heading_steps: u32,
     last_reason: String,
     waited_warned: bool,
+    /// The step whose forward motion ended in a bumper contact that the core marked.
+    contact_step: Option<u32>,
 }
 
 impl std::fmt::Debug for ControllerNode {
@@ -240,6 +247,7 @@ impl ControllerNode {
             heading_steps: 0,
             last_reason: "no goal yet".into(),
             waited_warned: false,
+            contact_step: None,
         })
     }
 
@@ -320,14 +328,43 @@ impl ControllerNode {
         Ok(())
     }
 
-    /// The bridge finished an action. A failed motion stops the controller for this goal; the
-    /// returned stop action tells the bridge and the localizer why.
+    /// A bumper event (kobuki_msgs/BumperEvent's `bumper` and whether it is pressed). A press
+    /// while a forward step is out is handed to the core with the newest pose; when the core marks
+    /// it (the map planner's contact layer), that step's failure re-plans instead of stopping.
+    pub fn on_bumper(&mut self, bumper: u8, pressed: bool) -> Result<(), String> {
+        if !pressed {
+            return Ok(());
+        }
+        let Phase::Waiting { step, action: DiscreteAction::MoveForward, .. } = self.phase else {
+            return Ok(());
+        };
+        let side = BumperSide::from_kobuki(bumper).ok_or_else(|| format!("unknown bumper {bumper}"))?;
+        let pose = self.pose.ok_or("a bumper press before any odometry")?;
+        if self.core.on_contact(pose, side).map_err(|e| e.to_string())? {
+            tracing::info!(
+                step,
+                ?side,
+                x_m = pose.x_m,
+                y_m = pose.y_m,
+                "bumper contact marked; will re-plan"
+            );
+            self.contact_step = Some(step);
+        }
+        Ok(())
+    }
+
+    /// The bridge finished an action. A failed motion stops the controller for this goal (the
+    /// returned stop action tells the bridge and the localizer why), except a forward step stopped
+    /// by a bumper contact that the planner marked: then it re-plans round the contact.
     pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> Option<vm::DiscreteAction> {
         let Phase::Waiting { step, .. } = self.phase else { return None };
         if msg.step != step {
             return None;
         }
-        if msg.success {
+        if !msg.success && self.contact_step == Some(step) {
+            tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
+        }
+        if msg.success || self.contact_step == Some(step) {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
@@ -350,7 +387,7 @@ impl ControllerNode {
         self.goal.as_ref()?;
         match self.phase {
             Phase::Stopped => return None,
-            Phase::Waiting { step, sent } => {
+            Phase::Waiting { step, sent, .. } => {
                 if now.secs_since(sent) > self.config.action_done_timeout_s {
                     let reason = format!(
                         "no action_done for step {step} within {} s (is the bridge running?)",
@@ -431,7 +468,8 @@ impl ControllerNode {
         let (forward_m, turn_rad) = decision.action.nominal_motion(&steps);
         self.step += 1;
         self.last_reason = decision.reason.to_string();
-        self.phase = Phase::Waiting { step: self.step, sent: now };
+        self.phase = Phase::Waiting { step: self.step, sent: now, action: decision.action };
+        self.contact_step = None;
         tracing::debug!(step = self.step, action = %decision.action, reason = %decision.reason, "decision");
         let reason = decision.reason.to_string();
         Some(action_msg(
@@ -476,6 +514,7 @@ fn action_msg(
 mod tests {
     use super::*;
     use vln_core::{Cell, MapFrame, Occupancy};
+    use vln_msgs::kobuki_msgs;
 
     fn node() -> ControllerNode {
         let cfg = ControllerNodeConfig::default();
@@ -528,6 +567,37 @@ mod tests {
         // A new step of the plan starts again.
         n.on_goal(&goal(0.0, 2.0, 1)).unwrap();
         assert_eq!(n.poll(t(4.0)).unwrap().action, 2, "goal to the left: turn left");
+    }
+
+    #[test]
+    fn a_bumper_press_during_a_forward_step_re_plans_round_the_contact() {
+        let mut n = node();
+        let t = |s: f64| Stamp::from_secs_f64(s);
+        n.on_odometry(Pose2::default());
+        n.on_goal(&goal(2.0, 0.0, 0)).unwrap();
+        n.on_occupancy(t(1.0), free_grid());
+        let a = n.poll(t(1.1)).unwrap();
+        assert_eq!(a.action, 1, "forward on the free floor");
+        n.on_odometry(Pose2::new(0.1, 0.0, 0.0));
+        assert!(n.on_bumper(9, true).is_err(), "an unknown bumper is refused");
+        n.on_bumper(kobuki_msgs::BumperEvent::CENTER, true).unwrap();
+        let failed = vm::DiscreteAction {
+            step: 1,
+            action: 1,
+            success: false,
+            reason: "safety stop: Bumper".into(),
+            ..Default::default()
+        };
+        assert!(n.on_action_done(&failed, t(2.0)).is_none(), "no stop: the contact is marked");
+        n.on_occupancy(t(2.2), free_grid());
+        let next = n.poll(t(2.3)).unwrap();
+        // Without the contact the free floor ahead would mean another forward.
+        assert!(next.action == 2 || next.action == 3, "turns away from the contact: {next:?}");
+        // A press during a turn is not a forward contact: that failure stops as before.
+        n.on_bumper(kobuki_msgs::BumperEvent::LEFT, true).unwrap();
+        let failed = vm::DiscreteAction { step: next.step, success: false, reason: "x".into(), ..failed };
+        let stop = n.on_action_done(&failed, t(3.0)).unwrap();
+        assert_eq!(stop.action, 0);
     }
 
     #[test]

@@ -12,8 +12,8 @@
 //! never exceeds its velocity limits; the planner reaches goals 2 m ahead, 1.5 m to the left
 //! behind a box and about 3 m across the lab within 0.25 m with no bumper contact and, by ground
 //! truth, no overlap of the robot's disk with any obstacle; and the faults — odometry stopping
-//! mid-action, a bumper press, a goal inside an obstacle, an unreachable goal — each end in a stop
-//! whose reason says what happened.
+//! mid-action, a bumper press (after a re-plan round the marked contact), a goal inside an
+//! obstacle, an unreachable goal — each end in a stop whose reason says what happened.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::io::Write;
@@ -449,6 +449,20 @@ fn a_bumper_press_and_lost_odometry_stop_the_robot_with_a_reason() {
         assert!(!stop.success && stop.reason.contains("Bumper"), "{stop:?}");
         let h = rig.heard.lock().unwrap();
         assert_eq!(h.twists.last().map(|t| (t.0, t.1)), Some((0.0, 0.0)), "the base was not stopped");
+        // The press during the forward step is marked on the planner's contact layer: the
+        // controller re-plans (it turns away) instead of stopping; the stop comes when the bridge
+        // refuses a later forward because this test never releases the bumper.
+        let bumped = h.dones.iter().find(|d| !d.success && d.action == vm::DiscreteAction::MOVE_FORWARD);
+        let bumped = bumped.map(|d| d.step).expect("the forward step stopped by the bumper");
+        let turned = h.actions.iter().any(|a| {
+            a.step > bumped
+                && (a.action == vm::DiscreteAction::TURN_LEFT || a.action == vm::DiscreteAction::TURN_RIGHT)
+        });
+        assert!(
+            turned,
+            "no re-plan after the contact: {:?}",
+            h.actions.iter().map(|a| (a.step, a.action)).collect::<Vec<_>>()
+        );
     }
     {
         // The bridge reads odometry through a relay that this test cuts mid-action.

@@ -1,6 +1,7 @@
-//! `vln_controller` node: `/vln/goal`, `/odom`, `/vln/vlmap/occupancy`, the depth camera and
-//! `/vln/action_done` in, one `/vln/action` per completed step out (map planner by default, the
-//! DD-PPO policy when `policy` is configured), `~status` with the last decision's reason.
+//! `vln_controller` node: `/vln/goal`, `/odom`, `/vln/vlmap/occupancy`, the depth camera,
+//! `/vln/action_done` and the bumper in, one `/vln/action` per completed step out (map planner by
+//! default, the DD-PPO policy when `policy` is configured), `~status` with the last decision's
+//! reason. A bumper press during a forward step is marked on the planner's contact layer.
 //! Config: `config/vln_controller.yaml` (see `vln_nodes::controller::ControllerNodeConfig`).
 
 use std::sync::{Arc, Mutex};
@@ -9,7 +10,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Context, Result};
 use tracing::{info, warn};
 use vln_core::Clock;
-use vln_msgs::{sensor_msgs, std_msgs, vln_msgs as vm};
+use vln_msgs::{kobuki_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
 use vln_nodes::controller::{build_core, ControllerNode, ControllerNodeConfig, DepthFrame};
 use vln_nodes::{subscribe_decoded, subscribe_occupancy, subscribe_odometry, WarnOnce};
 use vln_ros::RosClock;
@@ -80,6 +81,15 @@ fn main() -> Result<()> {
                 if let Err(e) = p.send(stop) {
                     warn!(error = %e, "could not publish the stop");
                 }
+            }
+        })
+        .map_err(ros_err)?;
+    let (n, w) = (Arc::clone(&node), Arc::clone(&warn));
+    let _bumper = ros
+        .subscribe(&topics.bumper, 10, move |msg: kobuki_msgs::BumperEvent| {
+            let Ok(mut n) = n.lock() else { return };
+            if let Err(e) = n.on_bumper(msg.bumper, msg.state == kobuki_msgs::BumperEvent::PRESSED) {
+                w.warn("bumper", &e);
             }
         })
         .map_err(ros_err)?;
