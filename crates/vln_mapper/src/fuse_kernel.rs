@@ -265,18 +265,7 @@ fn transpose16(simd: pulp::x86::V4, r: [std::arch::x86_64::__m512; 16]) -> [std:
 mod tests {
     use super::*;
 
-    /// Deterministic values in [-1, 1).
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        let mut x = seed.wrapping_mul(2_654_435_761).max(1);
-        (0..n)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                x as f32 / u32::MAX as f32 * 2.0 - 1.0
-            })
-            .collect()
-    }
+    use crate::test_values::values;
 
     /// Pairs over `n_pixels` pixels and `cells` cells: some pixels skipped, some with up to three
     /// cells, counts 1..=16, sorted by pixel.

@@ -104,3 +104,20 @@ pub enum MapError {
     #[error("bad map file: {0}")]
     BadFormat(String),
 }
+
+/// Test inputs shared by the unit tests of the SIMD kernels.
+#[cfg(test)]
+pub(crate) mod test_values {
+    /// Deterministic values in [-1, 1) (xorshift32).
+    pub(crate) fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut x = seed.wrapping_mul(2_654_435_761).max(1);
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as f32 / u32::MAX as f32 * 2.0 - 1.0
+            })
+            .collect()
+    }
+}

@@ -597,18 +597,7 @@ fn dot_fixed<S: Simd, const R: usize, const L: usize, const D: usize>(
 mod tests {
     use super::*;
 
-    /// Deterministic values in [-1, 1).
-    fn values(n: usize, seed: u32) -> Vec<f32> {
-        let mut x = seed.wrapping_mul(2_654_435_761).max(1);
-        (0..n)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 17;
-                x ^= x << 5;
-                x as f32 / u32::MAX as f32 * 2.0 - 1.0
-            })
-            .collect()
-    }
+    use crate::test_values::values;
 
     /// The C = 512 kernel, compiled for AVX-512 (when this CPU has it) and without SIMD (so CI
     /// machines without AVX-512 still check its indexing), gives the f64 dot products to f32
