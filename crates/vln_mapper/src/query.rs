@@ -133,56 +133,42 @@ impl VlMap {
         }
         cache.uses += 1;
         let now = cache.uses;
-        // The column of each label, found by its embedding's bits; then the missing ones made,
-        // evicting the least recently used columns that this query does not use.
+        // The column of each label, found by its embedding's bits, or made. The columns this
+        // query finds are marked first, so that making a missing one evicts none of them; a
+        // label repeated in the query finds the column made for its first occurrence.
         let keys: Vec<u64> = text.chunks_exact(dim).map(embedding_key).collect();
-        let mut cols: Vec<Option<usize>> = text
-            .chunks_exact(dim)
-            .zip(&keys)
-            .map(|(embedding, &key)| {
-                let found = cache.columns.iter().position(|c| {
-                    c.key == key
-                        && c.embedding.iter().map(|v| v.to_bits()).eq(embedding.iter().map(|v| v.to_bits()))
-                });
-                if let Some(ci) = found {
-                    cache.columns[ci].last_use = now;
-                }
-                found
-            })
-            .collect();
-        for l in 0..labels {
-            if cols[l].is_some() {
-                continue;
+        for (embedding, &key) in text.chunks_exact(dim).zip(&keys) {
+            if let Some(ci) = find_column(&cache.columns, key, embedding) {
+                cache.columns[ci].last_use = now;
             }
-            let embedding = &text[l * dim..(l + 1) * dim];
-            // A label repeated in this query and made just before.
-            if let Some(earlier) =
-                (0..l).find(|&e| keys[e] == keys[l] && text[e * dim..(e + 1) * dim] == *embedding)
-            {
-                cols[l] = cols[earlier];
-                continue;
-            }
-            let column = Column {
-                key: keys[l],
-                embedding: embedding.to_vec(),
-                scores: Vec::new(),
-                valid_through: None,
-                last_use: now,
-            };
-            let ci = if cache.columns.len() < self.config.query_cache_labels {
-                cache.columns.push(column);
-                cache.columns.len() - 1
-            } else {
-                // labels <= capacity, so some column is not used by this query.
-                let ci = (0..cache.columns.len())
-                    .filter(|&c| cache.columns[c].last_use != now)
-                    .min_by_key(|&c| cache.columns[c].last_use)?;
-                cache.columns[ci] = column;
-                ci
-            };
-            cols[l] = Some(ci);
         }
-        let cols: Vec<usize> = cols.into_iter().collect::<Option<_>>()?;
+        let mut cols = Vec::with_capacity(labels);
+        for (embedding, &key) in text.chunks_exact(dim).zip(&keys) {
+            let ci = match find_column(&cache.columns, key, embedding) {
+                Some(ci) => ci,
+                None => {
+                    let column = Column {
+                        key,
+                        embedding: embedding.to_vec(),
+                        scores: Vec::new(),
+                        valid_through: None,
+                        last_use: now,
+                    };
+                    if cache.columns.len() < self.config.query_cache_labels {
+                        cache.columns.push(column);
+                        cache.columns.len() - 1
+                    } else {
+                        // labels <= capacity, so some column is not used by this query.
+                        let ci = (0..cache.columns.len())
+                            .filter(|&c| cache.columns[c].last_use != now)
+                            .min_by_key(|&c| cache.columns[c].last_use)?;
+                        cache.columns[ci] = column;
+                        ci
+                    }
+                }
+            };
+            cols.push(ci);
+        }
         // Bring each used column up to date: new columns on every slot, the others on the slots
         // changed since they were last scored; columns last scored together are scored together.
         let mut used = cols.clone();
@@ -324,6 +310,13 @@ fn push_best(row: &[f32], out: &mut Vec<LabelScore>) {
         }
     }
     out.push(best);
+}
+
+/// The cached column of an embedding (same bits), if any.
+fn find_column(columns: &[Column], key: u64, embedding: &[f32]) -> Option<usize> {
+    columns.iter().position(|c| {
+        c.key == key && c.embedding.iter().map(|v| v.to_bits()).eq(embedding.iter().map(|v| v.to_bits()))
+    })
 }
 
 /// A hash of an embedding's bits, to find its cached column quickly.
