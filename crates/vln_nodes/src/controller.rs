@@ -182,7 +182,9 @@ enum Phase {
     /// A new goal: decide as soon as the inputs are there.
     Ready,
     /// An action is out; waiting for its completion.
-    Waiting { step: u32, sent: Stamp, action: DiscreteAction },
+    /// `contact`: a bumper press during this (forward) step was marked on the core's contact
+    /// layer, so its failure re-plans instead of stopping.
+    Waiting { step: u32, sent: Stamp, action: DiscreteAction, contact: bool },
     /// The action is done; waiting for a newer frame.
     Settling { done_at: Stamp },
     /// Stopped for this goal (reason in `last_reason`).
@@ -216,8 +218,6 @@ pub struct ControllerNode {
     heading_steps: u32,
     last_reason: String,
     waited_warned: bool,
-    /// The step whose forward motion ended in a bumper contact that the core marked.
-    contact_step: Option<u32>,
 }
 
 impl std::fmt::Debug for ControllerNode {
@@ -247,7 +247,6 @@ impl ControllerNode {
             heading_steps: 0,
             last_reason: "no goal yet".into(),
             waited_warned: false,
-            contact_step: None,
         })
     }
 
@@ -335,7 +334,8 @@ impl ControllerNode {
         if !pressed {
             return Ok(());
         }
-        let Phase::Waiting { step, action: DiscreteAction::MoveForward, .. } = self.phase else {
+        let Phase::Waiting { step, action: DiscreteAction::MoveForward, ref mut contact, .. } = self.phase
+        else {
             return Ok(());
         };
         let side = BumperSide::from_kobuki(bumper).ok_or_else(|| format!("unknown bumper {bumper}"))?;
@@ -348,7 +348,7 @@ impl ControllerNode {
                 y_m = pose.y_m,
                 "bumper contact marked; will re-plan"
             );
-            self.contact_step = Some(step);
+            *contact = true;
         }
         Ok(())
     }
@@ -357,14 +357,14 @@ impl ControllerNode {
     /// returned stop action tells the bridge and the localizer why), except a forward step stopped
     /// by a bumper contact that the planner marked: then it re-plans round the contact.
     pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> Option<vm::DiscreteAction> {
-        let Phase::Waiting { step, .. } = self.phase else { return None };
+        let Phase::Waiting { step, contact, .. } = self.phase else { return None };
         if msg.step != step {
             return None;
         }
-        if !msg.success && self.contact_step == Some(step) {
+        if !msg.success && contact {
             tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
         }
-        if msg.success || self.contact_step == Some(step) {
+        if msg.success || contact {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
@@ -468,8 +468,7 @@ impl ControllerNode {
         let (forward_m, turn_rad) = decision.action.nominal_motion(&steps);
         self.step += 1;
         self.last_reason = decision.reason.to_string();
-        self.phase = Phase::Waiting { step: self.step, sent: now, action: decision.action };
-        self.contact_step = None;
+        self.phase = Phase::Waiting { step: self.step, sent: now, action: decision.action, contact: false };
         tracing::debug!(step = self.step, action = %decision.action, reason = %decision.reason, "decision");
         let reason = decision.reason.to_string();
         Some(action_msg(
