@@ -12,10 +12,6 @@ wait_for_newer_frame: true
 frame_wait_timeout_s: 3.0
 # Stop (with the reason) when the bridge has not reported an action within this, seconds.
 action_done_timeout_s: 30.0
-# A goal that moves farther than this is a new goal (step count and policy state reset), metres.
-new_goal_distance_m: 0.5
-# Heading-only goals (turns, face) are reached within this, degrees (>= steps.turn_deg / 2).
-heading_tolerance_deg: 8.0
 
 controller:
   # The step sizes of the whole chain: the bridge executes what the action message asks.
@@ -26,6 +22,11 @@ controller:
   max_steps: 500
   # Stop with "goal reached" within this distance, metres.
   goal_radius_m: 0.2
+  # Heading-only goals (turns, face, look-around) are reached within this, degrees
+  # (>= steps.turn_deg / 2, and at most the localizer's executor.heading_tolerance_deg).
+  heading_tolerance_deg: 8.0
+  # A goal that moves farther than this is a new goal (step count and policy state reset), metres.
+  new_goal_distance_m: 0.5
   planner:
     robot_radius_m: 0.18
     inflation_margin_m: 0.06

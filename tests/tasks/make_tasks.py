@@ -1,18 +1,29 @@
 #!/usr/bin/env python3
-"""Writes the task files of tests/tasks/ from the world files, so every goal is computed from the
-world's geometry with the localizer's conventions (crates/vln_localizer/src/goals.rs):
+"""Writes the task files of tests/tasks/ from the world files. Every goal follows from the world's
+geometry by a definition a person would accept; nothing here comes from the localizer's
+configuration (crates/vln_eval/tests/task_files.rs checks that no constant of this script equals
+one of the localizer's goal or choice constants, and that no task starts in its own goal).
 
-- pure motion: the start position plus `dist` along the start heading;
-- a landmark is the object whose label is the phrase or ends with it ("chair" -> "green chair",
-  "red chair"); of several, the nearest whose centre lies within 45 deg of the start heading,
-  else the nearest overall (ChoiceConfig defaults);
-- u = unit vector from the robot's position to the landmark's centre; left = u turned +90 deg
-  (the robot's left when it faces the landmark), right = u turned -90 deg, back = -u;
-- move_to_left / move_to_right: centre + dir * (extent(dir) + 0.5 m side clearance);
-  move_to_front: centre + back * (extent(back) + 0.75 m); extent(dir) is the footprint's support
-  function along dir (box: hx |dir . ax| + hy |dir . ay|; cylinder: radius);
-- move_in_between: midpoint of the two landmarks' centres (the closest pair);
-- the complex instruction ends with move_in_between, so its goal is that midpoint.
+Which object "the X" is: an object whose label is X or ends with " X" ("chair" -> "green chair").
+With several, the one the robot sees nearest: among those whose centre is inside the camera's
+horizontal field of view from where the step starts (the D435 colour stream the simulator renders,
+640 px at fx 615 px: 55 deg), the nearest; when none is in view, the nearest overall. A start from
+which two candidates are in view at nearly the same distance (AMBIGUOUS_M) is refused: a person
+could not tell which one is meant.
+
+Where the robot must end (the goal region, scored by crates/vln_eval/src/score.rs):
+- "left / right of X": beside X, i.e. within REACH_M of X's footprint and past its edge on that
+  side, left and right as seen from where the robot stands when the step starts (u = unit vector
+  from there to X's centre; left = u turned +90 deg);
+- "front of X": past X's edge on the side facing the robot (-u), within REACH_M of the footprint;
+- "between A and B": in the gap between the two footprints: between their facing edges, and off
+  the line joining their centres by at most the narrower one's half-width plus REACH_M / 2;
+- pure motion "forward D": within half of D of the point D ahead of the start (a robot that does
+  not move is D away, so it fails).
+The point goal, to which the tables measure the distance, is the middle of the region: for a side,
+X's centre plus the direction times (X's extent that way + REACH_M / 2); for "between", the middle
+of the gap on the line joining the centres. Multi-step instructions check each landmark step where
+it ends (checkpoints), each step's side seen from where the previous one's point goal is.
 
 Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, office.yaml,
 living_room.yaml next to this script; needs PyYAML).
@@ -25,9 +36,12 @@ import yaml
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 WORLDS = os.path.join(HERE, "..", "..", "config", "worlds")
-SIDE_CLEARANCE_M = 0.5
-FRONT_DISTANCE_M = 0.75
-CONE_DEG = 45.0
+# "Beside" an object: within a metre of its footprint (about three robot diameters).
+REACH_M = 1.0
+# The simulated D435 colour stream: 640 px wide, fx = 615 px (vln_core::Intrinsics::D435_640X480).
+CAMERA_HALF_FOV_DEG = math.degrees(math.atan(320.0 / 615.0))
+# Two candidates in view whose distances differ by less than this are ambiguous.
+AMBIGUOUS_M = 0.3
 
 
 def load_world(name):
@@ -40,25 +54,15 @@ def matches(obj, landmark):
     return label == landmark or label.endswith(" " + landmark)
 
 
-def choose(world, landmark, start):
-    x, y, yaw_deg = start
-    yaw = math.radians(yaw_deg)
-    cands = [o for o in world["objects"] if matches(o, landmark)]
-    if not cands:
-        raise SystemExit(f"no {landmark!r} in {world['name']}")
-
-    def dist(o):
-        return math.hypot(o["centre"][0] - x, o["centre"][1] - y)
-
-    def bearing(o):
-        b = math.atan2(o["centre"][1] - y, o["centre"][0] - x) - yaw
-        return abs((b + math.pi) % (2 * math.pi) - math.pi)
-
-    front = [o for o in cands if bearing(o) <= math.radians(CONE_DEG)]
-    return min(front or cands, key=dist)
+def footprint(obj):
+    if obj["shape"] == "cylinder":
+        return {"shape": "cylinder", "centre": list(obj["centre"]), "radius": obj["radius"]}
+    return {"shape": "box", "centre": list(obj["centre"]), "size": list(obj["size"][:2]),
+            "yaw_deg": obj.get("yaw_deg", 0.0)}
 
 
 def support(obj, d):
+    """How far the footprint reaches from its centre along the unit direction d."""
     if obj["shape"] == "cylinder":
         return obj["radius"]
     yaw = math.radians(obj.get("yaw_deg", 0.0))
@@ -68,46 +72,90 @@ def support(obj, d):
     return hx * abs(d[0] * ax[0] + d[1] * ax[1]) + hy * abs(d[0] * ay[0] + d[1] * ay[1])
 
 
-def relation_goal(world, relation, landmark, start):
-    o = choose(world, landmark, start)
+def resolve(world, landmark, pose):
+    """The object "the <landmark>" means for a robot at pose (x, y, yaw_deg)."""
+    x, y, yaw_deg = pose
+    cands = [o for o in world["objects"] if matches(o, landmark)]
+    if not cands:
+        raise SystemExit(f"no {landmark!r} in {world['name']}")
+    if len(cands) == 1:
+        return cands[0]
+
+    def dist(o):
+        return math.hypot(o["centre"][0] - x, o["centre"][1] - y)
+
+    def bearing(o):
+        b = math.atan2(o["centre"][1] - y, o["centre"][0] - x) - math.radians(yaw_deg)
+        return abs(math.degrees((b + math.pi) % (2 * math.pi) - math.pi))
+
+    seen = sorted((o for o in cands if bearing(o) <= CAMERA_HALF_FOV_DEG), key=dist)
+    if len(seen) >= 2 and dist(seen[1]) - dist(seen[0]) < AMBIGUOUS_M:
+        raise SystemExit(f"'the {landmark}' is ambiguous from {pose} in {world['name']}")
+    return seen[0] if seen else min(cands, key=dist)
+
+
+def r3(v):
+    return [round(v[0], 3), round(v[1], 3)]
+
+
+def side_goal(world, relation, landmark, pose):
+    """(point goal, region) of "left / right / front of the <landmark>" from pose."""
+    o = resolve(world, landmark, pose)
     c = o["centre"]
-    dx, dy = c[0] - start[0], c[1] - start[1]
+    dx, dy = c[0] - pose[0], c[1] - pose[1]
     n = math.hypot(dx, dy)
     u = (dx / n, dy / n)
-    d, gap = {
-        "left": ((-u[1], u[0]), SIDE_CLEARANCE_M),
-        "right": ((u[1], -u[0]), SIDE_CLEARANCE_M),
-        "front": ((-u[0], -u[1]), FRONT_DISTANCE_M),
-    }[relation]
-    r = support(o, d) + gap
-    return [round(c[0] + d[0] * r, 3), round(c[1] + d[1] * r, 3)]
+    d = {"left": (-u[1], u[0]), "right": (u[1], -u[0]), "front": (-u[0], -u[1])}[relation]
+    r = support(o, d) + REACH_M / 2
+    region = {"kind": "beside", "object": o["label"], "footprint": footprint(o),
+              "dir": [round(d[0], 4), round(d[1], 4)], "reach_m": REACH_M}
+    return r3([c[0] + d[0] * r, c[1] + d[1] * r]), region
 
 
-def between_goal(world, a, b):
-    best = None
-    for oa in world["objects"]:
-        for ob in world["objects"]:
-            if oa is ob or not matches(oa, a) or not matches(ob, b):
-                continue
-            d = math.hypot(oa["centre"][0] - ob["centre"][0], oa["centre"][1] - ob["centre"][1])
-            if best is None or d < best[0]:
-                best = (d, oa, ob)
-    if best is None:
-        raise SystemExit(f"no pair {a!r} / {b!r} in {world['name']}")
-    _, oa, ob = best
-    return [round((oa["centre"][0] + ob["centre"][0]) / 2, 3), round((oa["centre"][1] + ob["centre"][1]) / 2, 3)]
+def between_goal(world, a, b, pose):
+    oa, ob = resolve(world, a, pose), resolve(world, b, pose)
+    ca, cb = oa["centre"], ob["centre"]
+    length = math.hypot(cb[0] - ca[0], cb[1] - ca[1])
+    d = ((cb[0] - ca[0]) / length, (cb[1] - ca[1]) / length)
+    start, end = support(oa, d), length - support(ob, (-d[0], -d[1]))
+    t = (start + end) / 2
+    region = {"kind": "between", "objects": [oa["label"], ob["label"]],
+              "footprints": [footprint(oa), footprint(ob)], "margin_m": REACH_M / 2}
+    return r3([ca[0] + d[0] * t, ca[1] + d[1] * t]), region
 
 
 def forward_goal(start, dist):
     yaw = math.radians(start[2])
-    return [round(start[0] + dist * math.cos(yaw), 3), round(start[1] + dist * math.sin(yaw), 3)]
+    return r3([start[0] + dist * math.cos(yaw), start[1] + dist * math.sin(yaw)])
 
 
-def task(tid, group, instruction, start, goal, max_steps=None):
+def task(tid, group, instruction, start, goal, max_steps=None, region=None, checkpoints=None,
+         distance=None):
     t = {"id": tid, "group": group, "instruction": instruction, "start": list(start), "goal": goal}
+    if region:
+        t["region"] = region
+    if checkpoints:
+        t["checkpoints"] = checkpoints
+    if distance is not None:
+        t["distance_m"] = distance
+        t["success_radius_m"] = distance / 2
     if max_steps:
         t["max_steps"] = max_steps
     return t
+
+
+def pure(tid, group, instruction, start, dist, max_steps):
+    return task(tid, group, instruction, start, forward_goal(start, dist), max_steps, distance=dist)
+
+
+def relation_task(world, tid, group, instruction, relation, landmark, start, max_steps):
+    goal, region = side_goal(world, relation, landmark, start)
+    return task(tid, group, instruction, start, goal, max_steps, region=region)
+
+
+def between_task(world, tid, group, instruction, a, b, start, max_steps):
+    goal, region = between_goal(world, a, b, start)
+    return task(tid, group, instruction, start, goal, max_steps, region=region)
 
 
 def write(name, header, world, tasks, extra=None):
@@ -117,7 +165,7 @@ def write(name, header, world, tasks, extra=None):
     with open(os.path.join(HERE, name), "w") as f:
         f.write(header)
         f.write("# Generated by tests/tasks/make_tasks.py from config/worlds/" + world + ".yaml; see that\n")
-        f.write("# script's docstring for how each goal is computed. Do not edit by hand.\n")
+        f.write("# script's docstring for how each goal and region is defined. Do not edit by hand.\n")
         f.write(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120))
 
 
@@ -135,27 +183,36 @@ COMPLEX = ("Go to the left side of the green chair. Then, navigate to the right 
            "Turn right by 45 degrees and then navigate in between the box and the counter.")
 
 
+def complex_task(lab, i, start):
+    # Step 0: left of the green chair, seen from the start.
+    g0, r0 = side_goal(lab, "left", "green chair", start)
+    # Step 1: right of the red chair, seen from where step 0 ends (heading: towards the red chair).
+    g1, r1 = side_goal(lab, "right", "red chair", [g0[0], g0[1], 0.0])
+    # Step 3 (after the turn): between the box and the counter (both unique in the lab).
+    g3, r3_ = between_goal(lab, "box", "counter", [g1[0], g1[1], 0.0])
+    checkpoints = [{"after_step": 0, "region": r0}, {"after_step": 1, "region": r1}]
+    return task(f"complex-{i + 1}", "complex", COMPLEX, start, g3, 500, region=r3_, checkpoints=checkpoints)
+
+
 def paper():
     lab = load_world("lab")
     tasks = []
     pure_starts = [[1.5, 3.0, 0], [2.0, 2.5, 0], [1.5, 3.5, 0], [2.5, 3.0, 10], [1.8, 2.8, -10]]
     for dist in (0.5, 1.0, 2.0):
         for i, phrase in enumerate(PURE_PHRASINGS):
-            start = pure_starts[i]
             text = phrase.format(d=("%g" % dist))
-            tasks.append(task(f"pure-{dist:g}m-{i + 1}", f"pure_motion_{dist:g}m", text, start,
-                              forward_goal(start, dist), 100))
+            tasks.append(pure(f"pure-{dist:g}m-{i + 1}", f"pure_motion_{dist:g}m", text, pure_starts[i], dist, 100))
     for relation, text in (("left", "Navigate to the left side of the chair"),
                            ("right", "Go to the right of the chair"),
                            ("front", "Move to the front of the chair")):
         for i, start in enumerate(LANDMARK_STARTS):
-            tasks.append(task(f"{relation}-of-chair-{i + 1}", f"landmark_{relation}", text, start,
-                              relation_goal(lab, relation, "chair", start), 300))
+            tasks.append(relation_task(lab, f"{relation}-of-chair-{i + 1}", f"landmark_{relation}", text,
+                                       relation, "chair", start, 300))
     for i, start in enumerate(LANDMARK_STARTS):
-        tasks.append(task(f"between-box-chair-{i + 1}", "landmark_between",
-                          "Go in between the box and the chair", start, between_goal(lab, "box", "chair"), 300))
+        tasks.append(between_task(lab, f"between-box-chair-{i + 1}", "landmark_between",
+                                  "Go in between the box and the chair", "box", "chair", start, 300))
     for i, start in enumerate(COMPLEX_STARTS):
-        tasks.append(task(f"complex-{i + 1}", "complex", COMPLEX, start, between_goal(lab, "box", "counter"), 500))
+        tasks.append(complex_task(lab, i, start))
     write("paper.yaml",
           "# The paper's three experiments in the simulated lab: pure motion (Table I), landmark-\n"
           "# associated navigation (Table II) and the complex instruction (Table III).\n",
@@ -164,38 +221,42 @@ def paper():
 
 def smoke():
     lab = load_world("lab")
-    start = [3.0, 3.0, 0]
     tasks = [
-        task("smoke-forward-1", "pure_motion", "Move forward 1 meter", [2.0, 3.0, 0], forward_goal([2.0, 3.0, 0], 1.0), 40),
-        task("smoke-left-of-chair-1", "landmark", "Navigate to the left side of the chair", start,
-             relation_goal(lab, "left", "chair", start), 200),
+        pure("smoke-forward-1", "pure_motion", "Move forward 1 meter", [2.0, 3.0, 0], 1.0, 40),
+        relation_task(lab, "smoke-left-of-chair-1", "landmark", "Navigate to the left side of the chair", "left",
+                      "chair", [3.0, 3.0, 0], 200),
     ]
     write("smoke.yaml", "# Two quick tasks for the tests and CI.\n", "lab", tasks)
 
 
+def printer_task(office):
+    # "Turn around" first: the printer is seen from the start position facing the other way.
+    goal, region = side_goal(office, "front", "printer", [3.5, 3.2, 180])
+    return task("office-front-of-printer-1", "landmark", "Turn around and go to the front of the printer",
+                [3.5, 3.2, 0], goal, 300, region=region)
+
+
 def other_rooms():
     office = load_world("office")
-    s1, s2 = [3.0, 2.5, 0], [2.0, 3.0, -20]
     tasks = [
-        task("office-forward-1", "pure_motion", "Go forward 1.5 meters", [3.5, 2.5, 90], forward_goal([3.5, 2.5, 90], 1.5), 60),
-        task("office-left-of-desk-1", "landmark", "Go to the left side of the desk", s1, relation_goal(office, "left", "desk", s1), 300),
-        task("office-front-of-printer-1", "landmark", "Turn around and go to the front of the printer",
-             [3.5, 3.2, 0], relation_goal(office, "front", "printer", [3.5, 3.2, 180]), 300),
-        task("office-between-1", "landmark", "Navigate in between the filing cabinet and the trash can", [4.0, 2.0, -60],
-             between_goal(office, "filing cabinet", "trash can"), 300),
+        pure("office-forward-1", "pure_motion", "Go forward 1.5 meters", [3.5, 2.5, 90], 1.5, 60),
+        relation_task(office, "office-left-of-desk-1", "landmark", "Go to the left side of the desk", "left", "desk",
+                      [3.0, 2.5, 0], 300),
+        printer_task(office),
+        between_task(office, "office-between-1", "landmark", "Navigate in between the filing cabinet and the trash can",
+                     "filing cabinet", "trash can", [4.0, 2.0, -60], 300),
     ]
     write("office.yaml", "# A few tasks in the office world (not the lab: nothing may depend on its layout).\n",
           "office", tasks)
     living = load_world("living_room")
-    s1, s2 = [3.5, 2.5, 0], [4.5, 2.0, 180]
     tasks = [
-        task("living-forward-1", "pure_motion", "Move forward 1 meter", s1, forward_goal(s1, 1.0), 60),
-        task("living-right-of-armchair-1", "landmark", "Go to the right of the armchair", [6.0, 3.5, -110],
-             relation_goal(living, "right", "armchair", [6.0, 3.5, -110]), 300),
-        task("living-front-of-sofa-1", "landmark", "Move to the front of the sofa", s2,
-             relation_goal(living, "front", "sofa", s2), 300),
-        task("living-between-1", "landmark", "Go in between the armchair and the tv stand", s1,
-             between_goal(living, "armchair", "tv stand"), 300),
+        pure("living-forward-1", "pure_motion", "Move forward 1 meter", [3.5, 2.5, 0], 1.0, 60),
+        relation_task(living, "living-right-of-armchair-1", "landmark", "Go to the right of the armchair", "right",
+                      "armchair", [6.0, 3.5, -110], 300),
+        relation_task(living, "living-front-of-sofa-1", "landmark", "Move to the front of the sofa", "front", "sofa",
+                      [4.5, 2.0, 180], 300),
+        between_task(living, "living-between-1", "landmark", "Go in between the armchair and the tv stand",
+                     "armchair", "tv stand", [3.5, 2.5, 0], 300),
     ]
     write("living_room.yaml", "# A few tasks in the living room world.\n", "living_room", tasks)
 

@@ -11,7 +11,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use vln_eval::{summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
+use vln_eval::{error_result, summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
 use vln_models::PolicyConfig;
 use vln_sim::World;
 
@@ -111,7 +111,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         bar.set_message(task.id.clone());
         let started = std::time::Instant::now();
         let stem = file_stem(&task.id);
-        let (result, trajectory) = match &mut backend {
+        let radius = tasks.success_radius_of(i);
+        let ran = match &mut backend {
             Backend::Ros(ros) => {
                 // The graph's own outputs (map.png, summary.json, logs) go into one folder per task.
                 let work_dir = match &args.out {
@@ -119,23 +120,25 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                     None => std::env::temp_dir().join(format!("vln_eval_{}", std::process::id())).join(&stem),
                 };
                 eval_ros::run_task(ros, &tasks, i, &work_dir)
-                    .with_context(|| format!("task {} over ROS", task.id))?
+                    .with_context(|| format!("task {} over ROS", task.id))
             }
-            Backend::InProcess(runner) => {
-                let (result, record) = runner
-                    .run_task(
-                        &world,
-                        &tasks.sim,
-                        task,
-                        tasks.seed_of(i),
-                        tasks.max_steps_of(i),
-                        tasks.success_radius_m,
-                    )
-                    .with_context(|| format!("task {}", task.id))?;
-                if let Some(out) = &args.out {
-                    write_map_png(&out.join(format!("{stem}_map.png")), &record)?;
-                }
-                (result, record.trajectory_in_world)
+            Backend::InProcess(runner) => runner
+                .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), radius)
+                .with_context(|| format!("task {}", task.id))
+                .and_then(|(result, record)| {
+                    if let Some(out) = &args.out {
+                        write_map_png(&out.join(format!("{stem}_map.png")), &record)?;
+                    }
+                    Ok((result, record.trajectory_in_world))
+                }),
+        };
+        // One task that cannot run is recorded as an error; the run goes on to the summary.
+        let (result, trajectory) = match ran {
+            Ok(r) => r,
+            Err(e) => {
+                let reason = format!("{e:#}");
+                tracing::error!(task = %task.id, %reason, "task failed to run");
+                (error_result(task, tasks.seed_of(i), radius, reason), Vec::new())
             }
         };
         let mut line = serde_json::to_value(&result)?;
@@ -147,7 +150,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                 &world,
                 &trajectory,
                 task.goal,
-                tasks.success_radius_m,
+                radius,
             )?;
         }
         results.push(line);

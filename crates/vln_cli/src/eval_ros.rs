@@ -15,7 +15,7 @@ use anyhow::{bail, Context, Result};
 use nix::sys::signal::{kill, killpg, Signal};
 use nix::unistd::Pid;
 use vln_core::Pose2;
-use vln_eval::{Task, TaskFile, TaskResult};
+use vln_eval::{score, EpisodeEnd, Task, TaskFile, TaskResult};
 use vln_nodes::sim_node::SimNodeConfig;
 
 use crate::instruct::Summary;
@@ -79,19 +79,35 @@ pub fn run_task(
     let Some(end) = trajectory.last().copied() else {
         bail!("no ground truth from the simulator (see {})", work_dir.join("roslaunch.log").display());
     };
-    let dist_to_goal_m = (end.x_m - task.goal[0]).hypot(end.y_m - task.goal[1]);
+    let success_radius_m = tasks.success_radius_of(index);
+    let arrivals: Vec<(usize, Pose2)> =
+        summary.step_arrivals_in_world.iter().map(|(i, p)| (*i, Pose2::new(p[0], p[1], p[2]))).collect();
+    let verdict = score(
+        task.goal,
+        task.region.as_ref(),
+        success_radius_m,
+        &task.checkpoints,
+        &EpisodeEnd { outcome: &summary.outcome, final_pose: end, arrivals: &arrivals },
+    );
+    let start = Pose2::new(task.start[0], task.start[1], task.start[2].to_radians());
     let result = TaskResult {
         task: task.id.clone(),
         group: task.group(),
         instruction: task.instruction.clone(),
-        success: dist_to_goal_m <= tasks.success_radius_m,
-        success_0_5m: dist_to_goal_m <= 0.5,
-        dist_to_goal_m,
+        success: verdict.success,
+        success_0_5m: verdict.success_0_5m,
+        success_0_1m: verdict.success_0_1m,
+        in_region: verdict.in_region,
+        checkpoints: verdict.checkpoints,
+        dist_to_goal_m: verdict.dist_to_goal_m,
+        asked_m: task.distance_m,
+        travelled_m: task.distance_m.map(|_| (end.x_m - start.x_m).hypot(end.y_m - start.y_m)),
         steps: summary.steps,
-        success_radius_m: tasks.success_radius_m,
+        success_radius_m,
         final_pose: [end.x_m, end.y_m, end.yaw_rad.to_degrees()],
         goal: task.goal,
-        outcome: summary.outcome,
+        // vln instruct says "refused" where the in-process run says "parse_failed"
+        outcome: if summary.outcome == "refused" { "parse_failed".into() } else { summary.outcome },
         reason: summary.reason,
         plan: serde_json::json!(summary.plan),
         collisions: summary.collisions,

@@ -69,6 +69,10 @@ pub struct Summary {
     /// Ground-truth poses in the world frame when a simulator publishes them (the last one is
     /// the pose at the end, whatever it moved).
     pub trajectory_in_world: Vec<[f64; 3]>,
+    /// Where the ground truth put the robot when each step of the plan finished: (step index,
+    /// `[x_m, y_m, yaw_rad]`), from `/vln/status` moving on to the next step (or succeeding).
+    #[serde(default)]
+    pub step_arrivals_in_world: Vec<(usize, [f64; 3])>,
 }
 
 /// Runs the command; the exit code says how the episode ended.
@@ -147,6 +151,14 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
                     && plan_stamp.is_some_and(|t| status.header.stamp >= t) =>
             {
                 summary.steps = status.step;
+                let index = status.action_index as usize;
+                let finished = if status.state == vm::EpisodeStatus::SUCCEEDED { index + 1 } else { index };
+                if let Some(pose) = last_ground_truth {
+                    let recorded = summary.step_arrivals_in_world.last().map_or(0, |(i, _)| i + 1);
+                    for step in recorded..finished {
+                        summary.step_arrivals_in_world.push((step, pose));
+                    }
+                }
                 let line = status_line(&status);
                 if line != last_line {
                     println!("{line}");

@@ -20,6 +20,13 @@ pub struct ControllerConfig {
     /// landmarks in `vln eval`, but then the robot circles a goal snapped to the nearest free cell
     /// (tests/closed_loop.rs): not adopted until that stop is fixed.
     pub goal_radius_m: f64,
+    /// Heading-only goals (turns, `face`, look-around) are reached within this, degrees (at least
+    /// half the turn step, the tightest tolerance a discrete turn can always meet). It must not
+    /// exceed the localizer's `executor.heading_tolerance_deg`, which judges the step done.
+    pub heading_tolerance_deg: f64,
+    /// A goal whose target moves farther than this from the current one is a new goal (step count
+    /// and recurrent state reset), metres; smaller moves just update the target.
+    pub new_goal_distance_m: f64,
 }
 
 impl Default for ControllerConfig {
@@ -29,6 +36,8 @@ impl Default for ControllerConfig {
             planner: PlannerConfig::default(),
             max_steps: 500,
             goal_radius_m: 0.2,
+            heading_tolerance_deg: 8.0,
+            new_goal_distance_m: 0.5,
         }
     }
 }
@@ -112,6 +121,17 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), ControllerError> {
         self.steps.validate().map_err(|e| ControllerError::InvalidConfig(e.to_string()))?;
         positive("goal_radius_m", self.goal_radius_m)?;
+        positive("new_goal_distance_m", self.new_goal_distance_m)?;
+        let half = self.steps.turn_deg / 2.0;
+        if !(self.heading_tolerance_deg.is_finite()
+            && self.heading_tolerance_deg >= half
+            && self.heading_tolerance_deg < 90.0)
+        {
+            return Err(ControllerError::InvalidConfig(format!(
+                "heading_tolerance_deg must be in [turn_deg / 2 = {half}, 90), got {}",
+                self.heading_tolerance_deg
+            )));
+        }
         if self.max_steps == 0 {
             return Err(ControllerError::InvalidConfig("max_steps must be at least 1".into()));
         }

@@ -32,6 +32,7 @@ pub mod config;
 pub mod contact;
 pub mod controller;
 pub mod costmap;
+pub mod follower;
 pub mod planner;
 pub mod policy;
 
@@ -40,6 +41,7 @@ pub use config::{ControllerConfig, PlannerConfig};
 pub use contact::{BumperSide, ContactConfig, ContactLayer};
 pub use controller::{turn_to_heading, Decision, LocalController, MapController, Observation, Reason};
 pub use costmap::{forward_sweep_hit, CellClass, Costmap};
+pub use follower::{FollowGoal, GoalFollower, Outcome};
 pub use planner::{plan, Path, PlanFailure};
 pub use policy::{DepthView, PointGoalPolicy, PolicyController, PolicyInput};
 

@@ -6,10 +6,12 @@
 
 pub mod output;
 pub mod runner;
+pub mod score;
 pub mod task;
 
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
-pub use runner::{EpisodeRecord, EvalConfig, InProcessQuery, OnnxPolicy, Runner, TaskResult};
+pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, Runner, TaskResult};
+pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
 pub use task::{Task, TaskFile};
 
 /// Errors of the evaluation.

@@ -17,18 +17,26 @@ use vln_sim::{Shape, World};
 use crate::runner::{EpisodeRecord, TaskResult};
 use crate::EvalError;
 
-/// The results of one experiment group.
+/// The results of one experiment group. Every rate is outcome-aware: a task counts only when its
+/// episode said it succeeded *and* the robot really is there ([`crate::score`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GroupSummary {
     /// The group.
     pub group: String,
     /// Tasks in it.
     pub tasks: usize,
-    /// Fraction within each task's success radius (1.0 m by default).
+    /// Fraction that succeeded: in the goal region (or the task's success radius) and every
+    /// checkpoint held.
     pub success_rate: f64,
-    /// Fraction within 0.5 m.
+    /// Fraction that succeeded within 0.5 m of the point goal.
     pub success_rate_0_5m: f64,
-    /// Mean distance from the final position to the goal, metres.
+    /// Fraction that succeeded within 0.1 m of the point goal.
+    pub success_rate_0_1m: f64,
+    /// Fraction whose episode said it succeeded (wherever the robot was).
+    pub said_succeeded: f64,
+    /// Tasks that could not be run (outcome `error`); they count as failures.
+    pub errors: usize,
+    /// Mean distance from the final position to the point goal, metres (tasks that ran).
     pub mean_dist_m: f64,
     /// Its standard deviation (population), metres.
     pub std_dist_m: f64,
@@ -36,6 +44,12 @@ pub struct GroupSummary {
     pub max_dist_m: f64,
     /// Mean moving actions.
     pub mean_steps: f64,
+    /// Pure motion: the mean asked distance, metres.
+    pub asked_m: Option<f64>,
+    /// Pure motion: the mean distance really travelled, metres (the paper's Table I).
+    pub mean_travelled_m: Option<f64>,
+    /// Pure motion: the mean of |travelled - asked|, metres.
+    pub mean_motion_error_m: Option<f64>,
 }
 
 /// Every group and all tasks together.
@@ -47,20 +61,36 @@ pub struct Summary {
     pub overall: GroupSummary,
 }
 
+fn mean_of(values: &[f64]) -> Option<f64> {
+    (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+}
+
 fn group_summary(group: &str, results: &[&TaskResult]) -> GroupSummary {
     let n = results.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&TaskResult) -> f64| results.iter().map(|r| f(r)).sum::<f64>() / n;
-    let mean_dist = mean(&|r| r.dist_to_goal_m);
-    let var = mean(&|r| (r.dist_to_goal_m - mean_dist).powi(2));
+    let rate = |f: &dyn Fn(&TaskResult) -> bool| results.iter().filter(|r| f(r)).count() as f64 / n;
+    let ran: Vec<&TaskResult> = results.iter().copied().filter(|r| r.dist_to_goal_m.is_finite()).collect();
+    let dists: Vec<f64> = ran.iter().map(|r| r.dist_to_goal_m).collect();
+    let mean_dist = mean_of(&dists).unwrap_or(f64::NAN);
+    let var = mean_of(&dists.iter().map(|d| (d - mean_dist).powi(2)).collect::<Vec<_>>()).unwrap_or(f64::NAN);
+    let motion: Vec<(f64, f64)> = ran.iter().filter_map(|r| Some((r.asked_m?, r.travelled_m?))).collect();
+    let asked: Vec<f64> = motion.iter().map(|m| m.0).collect();
+    let travelled: Vec<f64> = motion.iter().map(|m| m.1).collect();
+    let errors: Vec<f64> = motion.iter().map(|(a, t)| (t - a).abs()).collect();
     GroupSummary {
         group: group.to_owned(),
         tasks: results.len(),
-        success_rate: mean(&|r| f64::from(u8::from(r.success))),
-        success_rate_0_5m: mean(&|r| f64::from(u8::from(r.success_0_5m))),
+        success_rate: rate(&|r| r.success),
+        success_rate_0_5m: rate(&|r| r.success_0_5m),
+        success_rate_0_1m: rate(&|r| r.success_0_1m),
+        said_succeeded: rate(&|r| r.outcome == "succeeded"),
+        errors: results.iter().filter(|r| r.outcome == "error").count(),
         mean_dist_m: mean_dist,
         std_dist_m: var.sqrt(),
-        max_dist_m: results.iter().map(|r| r.dist_to_goal_m).fold(0.0, f64::max),
-        mean_steps: mean(&|r| f64::from(r.steps)),
+        max_dist_m: dists.iter().copied().fold(0.0, f64::max),
+        mean_steps: mean_of(&ran.iter().map(|r| f64::from(r.steps)).collect::<Vec<_>>()).unwrap_or(0.0),
+        asked_m: mean_of(&asked),
+        mean_travelled_m: mean_of(&travelled),
+        mean_motion_error_m: mean_of(&errors),
     }
 }
 
@@ -84,23 +114,42 @@ pub fn summarise(results: &[TaskResult]) -> Summary {
 }
 
 impl Summary {
-    /// The summary as a text table.
+    /// The summary as a text table: SR (goal region or radius), SR within 0.5 m and 0.1 m, the
+    /// share of episodes that said they succeeded, distances, steps, and for pure motion the
+    /// travelled distance and its error.
     pub fn table(&self) -> String {
         let mut out = format!(
-            "{:<28} {:>5} {:>8} {:>8} {:>10} {:>9} {:>9} {:>7}\n",
-            "group", "tasks", "SR@1.0m", "SR@0.5m", "dist_m", "std_m", "max_m", "steps"
+            "{:<26} {:>5} {:>6} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>6} {:>9} {:>8}\n",
+            "group",
+            "tasks",
+            "SR",
+            "SR@0.5",
+            "SR@0.1",
+            "said_ok",
+            "dist_m",
+            "std_m",
+            "max_m",
+            "steps",
+            "travel_m",
+            "error_m"
         );
+        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"));
         for g in self.groups.iter().chain(std::iter::once(&self.overall)) {
             out.push_str(&format!(
-                "{:<28} {:>5} {:>7.0}% {:>7.0}% {:>10.3} {:>9.3} {:>9.3} {:>7.1}\n",
+                "{:<26} {:>5} {:>5.0}% {:>6.0}% {:>6.0}% {:>6.0}% {:>8.3} {:>7.3} {:>7.3} {:>6.1} {:>9} {:>8}{}\n",
                 g.group,
                 g.tasks,
                 100.0 * g.success_rate,
                 100.0 * g.success_rate_0_5m,
+                100.0 * g.success_rate_0_1m,
+                100.0 * g.said_succeeded,
                 g.mean_dist_m,
                 g.std_dist_m,
                 g.max_dist_m,
-                g.mean_steps
+                g.mean_steps,
+                opt(g.mean_travelled_m),
+                opt(g.mean_motion_error_m),
+                if g.errors > 0 { format!("  ({} errors)", g.errors) } else { String::new() },
             ));
         }
         out
@@ -267,7 +316,12 @@ mod tests {
             instruction: String::new(),
             success: dist <= 1.0,
             success_0_5m: dist <= 0.5,
+            success_0_1m: dist <= 0.1,
+            in_region: dist <= 1.0,
+            checkpoints: Vec::new(),
             dist_to_goal_m: dist,
+            asked_m: None,
+            travelled_m: None,
             steps,
             success_radius_m: 1.0,
             final_pose: [0.0; 3],
@@ -292,6 +346,30 @@ mod tests {
         assert!((b.std_dist_m - 0.6).abs() < 1e-12);
         assert!((b.mean_steps - 20.0).abs() < 1e-12);
         assert!((s.overall.success_rate_0_5m - 1.0 / 3.0).abs() < 1e-12);
-        assert!(s.table().lines().count() == 4 && s.table().contains("SR@0.5m"));
+        assert!(s.table().lines().count() == 4 && s.table().contains("SR@0.5"));
+        assert_eq!(b.asked_m, None);
+    }
+
+    #[test]
+    fn pure_motion_reports_travelled_distance_and_errors_count_as_failures() {
+        let mut a = result("pure", 0.05, 4);
+        a.asked_m = Some(1.0);
+        a.travelled_m = Some(0.9);
+        let mut b = result("pure", 0.3, 4);
+        b.asked_m = Some(1.0);
+        b.travelled_m = Some(1.2);
+        let mut failed = result("pure", f64::NAN, 0);
+        failed.outcome = "error".into();
+        failed.success = false;
+        failed.success_0_5m = false;
+        failed.success_0_1m = false;
+        let s = summarise(&[a, b, failed]);
+        let g = &s.groups[0];
+        assert_eq!((g.tasks, g.errors), (3, 1));
+        assert!((g.success_rate - 2.0 / 3.0).abs() < 1e-12);
+        assert!((g.mean_travelled_m.unwrap() - 1.05).abs() < 1e-12);
+        assert!((g.mean_motion_error_m.unwrap() - 0.15).abs() < 1e-12);
+        assert!((g.mean_dist_m - 0.175).abs() < 1e-12, "errors have no distance");
+        assert!(s.table().contains("(1 errors)"));
     }
 }

@@ -6,19 +6,22 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use vln_controller::{
-    turn_to_heading, BumperSide, ControllerConfig, DepthView, LocalController, MapController,
-    PolicyController, PolicyInput,
+    BumperSide, ControllerConfig, DepthView, FollowGoal, GoalFollower, LocalController, MapController,
+    Observation, Outcome,
 };
-use vln_core::{DiscreteAction, LabelGrid, OccupancyGrid, Pose2, Stamp};
-use vln_localizer::{ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor};
+use vln_core::{LabelGrid, OccupancyGrid, Pose2, Stamp};
+use vln_localizer::{
+    ControllerReport, ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor,
+};
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
 use vln_models::{
-    CameraFrame, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, OnnxTextEncoder, PointGoalPolicy,
-    PolicyConfig, TextEncoder, TextEncoderConfig, VisualEncoder,
+    CameraFrame, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, OnnxTextEncoder, PolicyConfig,
+    TextEncoder, TextEncoderConfig, VisualEncoder,
 };
 use vln_parser::{MacroAction, RuleParser};
 use vln_sim::{SimConfig, Simulator, World, LABEL_FLOOR, LABEL_WALL};
 
+use crate::score::{score, EpisodeEnd};
 use crate::task::Task;
 use crate::EvalError;
 
@@ -69,12 +72,29 @@ pub struct TaskResult {
     pub group: String,
     /// The instruction.
     pub instruction: String,
-    /// Stopped within the file's success radius of the goal.
+    /// The episode said it succeeded and the robot really ended in the goal region (within the
+    /// success radius of the goal for tasks without a region) and passed every checkpoint
+    /// ([`crate::score`]).
     pub success: bool,
-    /// Stopped within 0.5 m of the goal.
+    /// Succeeded (by its own outcome) and ended within 0.5 m of the point goal.
     pub success_0_5m: bool,
-    /// Distance from the true final position to the goal, metres.
+    /// Succeeded (by its own outcome) and ended within 0.1 m of the point goal.
+    #[serde(default)]
+    pub success_0_1m: bool,
+    /// The true final position is in the goal region (or within the radius), whatever the outcome.
+    #[serde(default)]
+    pub in_region: bool,
+    /// Per checkpoint of the task: the robot was in its region when that step finished.
+    #[serde(default)]
+    pub checkpoints: Vec<bool>,
+    /// Distance from the true final position to the point goal, metres.
     pub dist_to_goal_m: f64,
+    /// Pure motion: the distance the instruction asked for, metres.
+    #[serde(default)]
+    pub asked_m: Option<f64>,
+    /// Pure motion: the distance really travelled from the start, metres.
+    #[serde(default)]
+    pub travelled_m: Option<f64>,
     /// Moving actions executed (forward and turns).
     pub steps: u32,
     /// The success radius used, metres.
@@ -83,7 +103,8 @@ pub struct TaskResult {
     pub final_pose: [f64; 3],
     /// The goal in the world, metres.
     pub goal: [f64; 2],
-    /// How the plan ended: succeeded, failed, running (cut at the step limit) or parse_failed.
+    /// How the episode ended: succeeded, failed, parse_failed, step_limit, iteration_limit, or
+    /// error (the task could not be run; the reason says why).
     pub outcome: String,
     /// The executor's (or parser's) last status text.
     pub reason: String,
@@ -126,27 +147,6 @@ impl MapQuery for InProcessQuery<'_> {
     }
 }
 
-/// The DD-PPO policy of `vln_models` behind the controller's seam.
-pub struct OnnxPolicy(pub PointGoalPolicy);
-
-impl vln_controller::PointGoalPolicy for OnnxPolicy {
-    type Error = vln_models::ModelError;
-
-    fn act(&mut self, input: &PolicyInput<'_>) -> Result<DiscreteAction, Self::Error> {
-        let depth = vln_models::DepthImage {
-            width: input.depth.width,
-            height: input.depth.height,
-            depth_m: input.depth.depth_m,
-        };
-        Ok(self.0.step_after(&depth, input.goal, input.prev_action)?.action)
-    }
-}
-
-enum Controller {
-    Map(Box<MapController>),
-    Policy(Box<PolicyController<OnnxPolicy>>),
-}
-
 /// Runs tasks; holds the text encoder (its cache spans tasks) and the policy model.
 pub struct Runner {
     config: EvalConfig,
@@ -167,6 +167,12 @@ impl Runner {
         // Checked here so a bad config fails before the first task.
         LocalizerConfig::validate(&config.localizer)?;
         MapController::new(config.controller.clone())?;
+        if config.controller.heading_tolerance_deg > config.localizer.executor.heading_tolerance_deg {
+            return Err(EvalError::Config(
+                "controller.heading_tolerance_deg must not exceed localizer.executor.heading_tolerance_deg"
+                    .into(),
+            ));
+        }
         if config.iterations_per_step == 0 {
             return Err(EvalError::Config("iterations_per_step must be at least 1".into()));
         }
@@ -183,20 +189,8 @@ impl Runner {
         &self.config
     }
 
-    fn controller(&self) -> Result<Controller, EvalError> {
-        Ok(match &self.config.policy {
-            None => Controller::Map(Box::new(MapController::new(self.config.controller.clone())?)),
-            Some(p) => {
-                let policy = PointGoalPolicy::load(p)?;
-                Controller::Policy(Box::new(PolicyController::new(
-                    OnnxPolicy(policy),
-                    self.config.controller.clone(),
-                )?))
-            }
-        })
-    }
-
-    /// Runs one task closed-loop in `world` with `sim` settings (seed replaced by `seed`).
+    /// Runs one task closed-loop in `world` with `sim` settings (seed replaced by `seed`), with
+    /// the configured decision core (the map planner, or the DD-PPO policy).
     pub fn run_task(
         &mut self,
         world: &World,
@@ -205,6 +199,23 @@ impl Runner {
         seed: u64,
         max_steps: u32,
         success_radius_m: f64,
+    ) -> Result<(TaskResult, EpisodeRecord), EvalError> {
+        let core =
+            vln_models::policy::build_controller(&self.config.controller, self.config.policy.as_ref())?;
+        self.run_task_with(world, sim, task, seed, max_steps, success_radius_m, core)
+    }
+
+    /// [`Runner::run_task`] with another decision core (a baseline, or a robot that does nothing).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_task_with(
+        &mut self,
+        world: &World,
+        sim: &SimConfig,
+        task: &Task,
+        seed: u64,
+        max_steps: u32,
+        success_radius_m: f64,
+        core: Box<dyn LocalController + Send>,
     ) -> Result<(TaskResult, EpisodeRecord), EvalError> {
         let start = Pose2::new(task.start[0], task.start[1], task.start[2].to_radians());
         let sim_config = SimConfig { seed, ..sim.clone() };
@@ -215,7 +226,7 @@ impl Runner {
         mapper_config.camera_mount = sim.config().camera.mount;
         let mut map = VlMap::new(mapper_config)?;
         let mut semantics = ground_truth_encoder(world, &self.config.semantics, &mut self.text)?;
-        let mut controller = self.controller()?;
+        let mut follower = GoalFollower::new(&self.config.controller, core)?;
         let mut trajectory = vec![sim.true_pose()];
         let mut result = TaskResult {
             task: task.id.clone(),
@@ -223,7 +234,12 @@ impl Runner {
             instruction: task.instruction.clone(),
             success: false,
             success_0_5m: false,
+            success_0_1m: false,
+            in_region: false,
+            checkpoints: Vec::new(),
             dist_to_goal_m: f64::NAN,
+            asked_m: task.distance_m,
+            travelled_m: None,
             steps: 0,
             success_radius_m,
             final_pose: [0.0; 3],
@@ -235,6 +251,7 @@ impl Runner {
             seed,
         };
         let mut landmarks: Vec<String> = Vec::new();
+        let mut arrivals: Vec<(usize, Pose2)> = Vec::new();
         match self.parser.parse(&task.instruction) {
             Err(e) => {
                 result.outcome = "parse_failed".into();
@@ -246,23 +263,40 @@ impl Runner {
                 landmarks = plan_landmarks(&actions);
                 let mut executor = PlanExecutor::new(self.config.localizer.clone())?;
                 executor.start(actions)?;
-                self.episode(
-                    &mut sim,
-                    &mut map,
-                    &mut semantics,
-                    &mut controller,
-                    &mut executor,
+                let mut episode = Episode {
+                    sim: &mut sim,
+                    map: &mut map,
+                    semantics: &mut semantics,
+                    follower: &mut follower,
+                    executor: &mut executor,
+                    trajectory: &mut trajectory,
+                    arrivals: &mut arrivals,
+                    result: &mut result,
+                };
+                episode.run(
+                    &mut self.text,
                     max_steps,
-                    &mut trajectory,
-                    &mut result,
+                    self.config.iterations_per_step,
+                    self.config.policy.is_some(),
                 )?;
             }
         }
         let end = sim.true_pose();
         result.final_pose = [end.x_m, end.y_m, end.yaw_rad.to_degrees()];
-        result.dist_to_goal_m = (end.x_m - task.goal[0]).hypot(end.y_m - task.goal[1]);
-        result.success = result.dist_to_goal_m <= success_radius_m;
-        result.success_0_5m = result.dist_to_goal_m <= 0.5;
+        result.travelled_m = task.distance_m.map(|_| (end.x_m - start.x_m).hypot(end.y_m - start.y_m));
+        let verdict = score(
+            task.goal,
+            task.region.as_ref(),
+            success_radius_m,
+            &task.checkpoints,
+            &EpisodeEnd { outcome: &result.outcome, final_pose: end, arrivals: &arrivals },
+        );
+        result.success = verdict.success;
+        result.success_0_5m = verdict.success_0_5m;
+        result.success_0_1m = verdict.success_0_1m;
+        result.in_region = verdict.in_region;
+        result.checkpoints = verdict.checkpoints;
+        result.dist_to_goal_m = verdict.dist_to_goal_m;
         let labels = if landmarks.is_empty() {
             None
         } else {
@@ -279,37 +313,80 @@ impl Runner {
         };
         Ok((result, record))
     }
+}
 
-    #[allow(clippy::too_many_arguments)]
-    fn episode(
+/// The result of a task that could not be run: outcome `error`, the reason, no success.
+pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: String) -> TaskResult {
+    TaskResult {
+        task: task.id.clone(),
+        group: task.group(),
+        instruction: task.instruction.clone(),
+        success: false,
+        success_0_5m: false,
+        success_0_1m: false,
+        in_region: false,
+        checkpoints: vec![false; task.checkpoints.len()],
+        dist_to_goal_m: f64::NAN,
+        asked_m: task.distance_m,
+        travelled_m: None,
+        steps: 0,
+        success_radius_m,
+        final_pose: [f64::NAN; 3],
+        goal: task.goal,
+        outcome: "error".into(),
+        reason,
+        plan: serde_json::Value::Null,
+        collisions: 0,
+        seed,
+    }
+}
+
+/// One episode in lockstep: render, map, execute the plan, follow the goal, act. The plan
+/// executor and the goal follower are the cores the `vln_localizer` and `vln_controller` nodes
+/// run; only the transport differs (function calls instead of topics).
+struct Episode<'a> {
+    sim: &'a mut Simulator,
+    map: &'a mut VlMap,
+    semantics: &'a mut GroundTruthSemanticEncoder,
+    follower: &'a mut GoalFollower,
+    executor: &'a mut PlanExecutor,
+    trajectory: &'a mut Vec<Pose2>,
+    arrivals: &'a mut Vec<(usize, Pose2)>,
+    result: &'a mut TaskResult,
+}
+
+impl Episode<'_> {
+    fn wait(&mut self) -> Result<(), EvalError> {
+        self.sim
+            .advance(0.1)
+            .map_err(|e| EvalError::Task { task: self.result.task.clone(), reason: e.to_string() })
+    }
+
+    fn run(
         &mut self,
-        sim: &mut Simulator,
-        map: &mut VlMap,
-        semantics: &mut GroundTruthSemanticEncoder,
-        controller: &mut Controller,
-        executor: &mut PlanExecutor,
+        text: &mut OnnxTextEncoder,
         max_steps: u32,
-        trajectory: &mut Vec<Pose2>,
-        result: &mut TaskResult,
+        iterations_per_step: u32,
+        uses_depth: bool,
     ) -> Result<(), EvalError> {
-        let turn_deg = self.config.controller.steps.turn_deg;
-        let max_iterations = max_steps.saturating_mul(self.config.iterations_per_step);
-        let mut controller_stopped = false;
-        let mut current_goal: Option<(usize, bool)> = None;
+        let max_iterations = max_steps.saturating_mul(iterations_per_step);
+        // The controller's stop since the last update, as the localizer node hears it on
+        // /vln/action_done: reached, or given up with the reason.
+        let mut stop: Option<Result<(), String>> = None;
         let mut last_reason = String::new();
         for _ in 0..max_iterations {
-            let frame = sim.render_robot_view();
-            let odom = sim.odometry();
+            let frame = self.sim.render_robot_view();
+            let odom = self.sim.odometry();
             let intrinsics = frame.intrinsics;
             let depth_frame = DepthFrame::with_mount(
                 frame.stamp,
                 DepthImage::U16(frame.depth_mm.as_raw()),
                 intrinsics,
-                &sim.config().camera.mount,
+                &self.sim.config().camera.mount,
                 odom.odom_from_base,
             );
             // A frame the mapper refuses (all depth lost against a wall) is skipped, as the node does.
-            match map.integrate_depth(&depth_frame) {
+            match self.map.integrate_depth(&depth_frame) {
                 Ok(_) => {
                     let ids: Vec<u32> = frame.labels.as_raw().iter().map(|&v| u32::from(v)).collect();
                     let camera = CameraFrame {
@@ -318,102 +395,106 @@ impl Runner {
                         rgb: frame.rgb.as_raw(),
                         object_ids: Some(&ids),
                     };
-                    let features = semantics.encode(&camera)?;
+                    let features = self.semantics.encode(&camera)?;
                     let view = FeatureImage {
                         channels: features.c,
                         height: features.h,
                         width: features.w,
                         data: &features.data,
                     };
-                    if let Err(e) = map.fuse_features(&depth_frame, &view) {
+                    if let Err(e) = self.map.fuse_features(&depth_frame, &view) {
                         tracing::debug!(error = %e, "features skipped");
                     }
                 }
                 Err(e) => tracing::debug!(error = %e, "depth frame skipped"),
             }
-            let occupancy = map.occupancy_grid();
+            let occupancy = self.map.occupancy_grid();
+            let pose = odom.odom_from_base;
+            let report = stop.take();
             let input = ExecutorInput {
-                now: sim.now(),
-                pose: odom.odom_from_base,
-                controller_stopped,
+                now: self.sim.now(),
+                pose,
+                controller: report.as_ref().map(|r| match r {
+                    Ok(()) => ControllerReport::Reached,
+                    Err(why) => ControllerReport::Failed(why),
+                }),
                 occupancy: Some(&occupancy),
             };
             let update = {
-                let mut query = InProcessQuery { map, text: &mut self.text };
-                executor.update(&input, &mut query)
+                let mut query = InProcessQuery { map: self.map, text: &mut *text };
+                self.executor.update(&input, &mut query)
             };
             let update = match update {
                 Ok(u) => u,
                 Err(e) => {
                     tracing::warn!(error = %e, "map query failed; waiting");
-                    sim.advance(0.1)
-                        .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
+                    self.wait()?;
                     continue;
                 }
             };
-            last_reason = update.status.reason.clone();
-            match update.status.state {
-                ExecutionState::Succeeded | ExecutionState::Failed => {
-                    result.outcome = format!("{:?}", update.status.state).to_lowercase();
-                    result.reason = last_reason;
-                    return Ok(());
-                }
-                _ => {}
+            if let Some((index, _)) = update.completed {
+                self.arrivals.push((index, self.sim.true_pose()));
+            }
+            last_reason.clone_from(&update.status.reason);
+            if matches!(update.status.state, ExecutionState::Succeeded | ExecutionState::Failed) {
+                self.result.outcome = format!("{:?}", update.status.state).to_lowercase();
+                self.result.reason = last_reason;
+                return Ok(());
             }
             let Some(goal) = update.goal else {
-                controller_stopped = false;
-                sim.advance(0.1)
-                    .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
+                self.wait()?;
                 continue;
             };
-            let key = (goal.action_index, goal.searching);
-            if current_goal != Some(key) {
-                match controller {
-                    Controller::Map(c) => c.reset(),
-                    Controller::Policy(c) => c.reset(),
+            let index = u32::try_from(goal.action_index).unwrap_or(u32::MAX);
+            self.follower.set_goal(FollowGoal {
+                action_index: index,
+                target_in_odom: goal.target_in_odom,
+                heading_rad: goal.heading_rad,
+            })?;
+            let depth_m: Vec<f32> = if uses_depth {
+                frame.depth_mm.as_raw().iter().map(|&mm| f32::from(mm) * 0.001).collect()
+            } else {
+                Vec::new()
+            };
+            let depth = if uses_depth {
+                Some(DepthView::new(intrinsics.width, intrinsics.height, &depth_m)?)
+            } else {
+                None
+            };
+            let observation =
+                Observation { pose, goal_in_odom: goal.target_in_odom, occupancy: Some(&occupancy), depth };
+            let decision = match self.follower.decide(&observation) {
+                Some(Outcome::Act(d)) => d,
+                Some(Outcome::Stopped { success, reason }) => {
+                    tracing::debug!(step = self.result.steps, success, %reason, index, "controller stopped");
+                    stop = Some(if success { Ok(()) } else { Err(reason) });
+                    self.wait()?;
+                    continue;
                 }
-                current_goal = Some(key);
-            }
-            let pose = odom.odom_from_base;
-            let decision = match goal.heading_rad {
-                Some(h) => turn_to_heading(pose, h, turn_deg / 2.0)?,
-                None => match controller {
-                    Controller::Map(c) => c.decide(pose, goal.target_in_odom, &occupancy)?,
-                    Controller::Policy(c) => {
-                        let depth_m: Vec<f32> =
-                            frame.depth_mm.as_raw().iter().map(|&mm| f32::from(mm) * 0.001).collect();
-                        let depth = DepthView::new(intrinsics.width, intrinsics.height, &depth_m)?;
-                        c.decide(pose, goal.target_in_odom, depth, Some(&occupancy))?
-                    }
-                },
+                None => {
+                    self.wait()?;
+                    continue;
+                }
             };
-            tracing::debug!(step = result.steps, action = %decision.action, reason = %decision.reason,
-                index = goal.action_index, "decision");
-            controller_stopped = decision.action == DiscreteAction::Stop;
-            if controller_stopped {
-                sim.advance(0.1)
-                    .map_err(|e| EvalError::Task { task: result.task.clone(), reason: e.to_string() })?;
-                continue;
-            }
-            let outcome = sim.step(decision.action);
+            tracing::debug!(step = self.result.steps, action = %decision.action, reason = %decision.reason,
+                index, "decision");
+            let outcome = self.sim.step(decision.action);
             if outcome.collision.is_some() {
-                result.collisions += 1;
+                self.result.collisions += 1;
                 // The simulator only says "contact" (as vln_sim's node does: the centre bumper);
-                // the map planner marks it where odometry puts the robot, as the node would.
-                if let Controller::Map(c) = controller {
-                    c.on_contact(outcome.odom_pose, BumperSide::Centre)?;
-                }
+                // the core marks it where odometry puts the robot, as the node does.
+                self.follower.on_contact(outcome.odom_pose, BumperSide::Centre)?;
             }
-            result.steps += 1;
-            trajectory.push(sim.true_pose());
-            if result.steps >= max_steps {
-                result.outcome = "step_limit".into();
-                result.reason = format!("{max_steps} steps taken; last status: {last_reason}");
+            self.result.steps += 1;
+            self.trajectory.push(self.sim.true_pose());
+            if self.result.steps >= max_steps {
+                self.result.outcome = "step_limit".into();
+                self.result.reason = format!("{max_steps} steps taken; last status: {last_reason}");
                 return Ok(());
             }
         }
-        result.outcome = "iteration_limit".into();
-        result.reason = format!("loop ran {max_iterations} iterations; last status: {last_reason}");
+        self.result.outcome = "iteration_limit".into();
+        self.result.reason = format!("loop ran {max_iterations} iterations; last status: {last_reason}");
         Ok(())
     }
 }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use vln_sim::SimConfig;
 
+use crate::score::{Checkpoint, GoalRegion};
 use crate::EvalError;
 
 /// A task file.
@@ -44,8 +45,23 @@ pub struct Task {
     pub instruction: String,
     /// Start pose in the world: x (m), y (m), yaw (deg, counter-clockwise from +x).
     pub start: [f64; 3],
-    /// Goal position in the world, metres.
+    /// The point goal in the world, metres: the distance the tables report is measured to it.
     pub goal: [f64; 2],
+    /// Where the robot must end ([`GoalRegion`], world frame); without one, within the success
+    /// radius of `goal`.
+    #[serde(default)]
+    pub region: Option<GoalRegion>,
+    /// Steps of the plan whose end is checked too (multi-step instructions).
+    #[serde(default)]
+    pub checkpoints: Vec<Checkpoint>,
+    /// This task's success radius around `goal` (tasks without a region), metres; default the
+    /// file's.
+    #[serde(default)]
+    pub success_radius_m: Option<f64>,
+    /// Pure motion: the distance the instruction asks for, metres; the result then reports the
+    /// distance really travelled and its error, as the paper's Table I does.
+    #[serde(default)]
+    pub distance_m: Option<f64>,
     /// Step limit (moving actions) of this task.
     #[serde(default)]
     pub max_steps: Option<u32>,
@@ -128,6 +144,12 @@ impl TaskFile {
             if t.max_steps == Some(0) {
                 return err(at("max_steps"), "must be at least 1");
             }
+            if t.success_radius_m.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
+                return err(at("success_radius_m"), "must be positive");
+            }
+            if t.distance_m.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
+                return err(at("distance_m"), "must be positive");
+            }
         }
         Ok(())
     }
@@ -155,6 +177,11 @@ impl TaskFile {
     /// Seed of task `index`.
     pub fn seed_of(&self, index: usize) -> u64 {
         self.tasks.get(index).and_then(|t| t.seed).unwrap_or(self.seed.wrapping_add(index as u64))
+    }
+
+    /// Success radius of task `index` (its own, else the file's).
+    pub fn success_radius_of(&self, index: usize) -> f64 {
+        self.tasks.get(index).and_then(|t| t.success_radius_m).unwrap_or(self.success_radius_m)
     }
 
     /// Step limit of task `index`.

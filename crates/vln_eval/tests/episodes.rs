@@ -43,7 +43,7 @@ fn smoke_tasks_succeed_and_write_their_images() {
                 task,
                 tasks.seed_of(i),
                 tasks.max_steps_of(i),
-                tasks.success_radius_m,
+                tasks.success_radius_of(i),
             )
             .unwrap();
         assert_eq!(result.outcome, "succeeded", "{result:?}");
@@ -58,7 +58,7 @@ fn smoke_tasks_succeed_and_write_their_images() {
             &world,
             &record.trajectory_in_world,
             task.goal,
-            tasks.success_radius_m,
+            tasks.success_radius_of(i),
         )
         .unwrap();
         let img = image::open(&trajectory).unwrap();
@@ -77,7 +77,7 @@ fn same_seed_same_episode_other_seed_other_noise() {
     let task = &tasks.tasks[0];
     let run = |runner: &mut Runner, seed| {
         runner
-            .run_task(&world, &tasks.sim, task, seed, tasks.max_steps_of(0), tasks.success_radius_m)
+            .run_task(&world, &tasks.sim, task, seed, tasks.max_steps_of(0), tasks.success_radius_of(0))
             .unwrap()
     };
     let (a, ra) = run(&mut runner, 7);

@@ -24,12 +24,22 @@ pub struct ExecutorInput<'a> {
     pub now: Stamp,
     /// Robot pose in the odometry frame.
     pub pose: Pose2,
-    /// The controller reported a stop since the last update. Counts only for position goals and
-    /// only once the current step's goal has been sent at least once (a stop meant for the
-    /// previous step does not finish this one).
-    pub controller_stopped: bool,
+    /// The controller's stop since the last update, if it stopped. Counts only once the current
+    /// step's goal has been sent at least once (a stop meant for the previous step does not
+    /// finish this one). A stop that reached its goal finishes a position step (a heading step
+    /// finishes by tolerance only); a stop that gave up fails the plan with its reason.
+    pub controller: Option<ControllerReport<'a>>,
     /// The latest occupancy grid, if any (waypoints are moved out of obstacles on it).
     pub occupancy: Option<&'a OccupancyGrid>,
+}
+
+/// How the controller ended its work on the current goal (`vln_controller::Outcome::Stopped`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ControllerReport<'a> {
+    /// It reached the goal, the nearest free cell to it, or the heading.
+    Reached,
+    /// It gave up (unreachable, goal in an obstacle, step limit, failed motion), with the reason.
+    Failed(&'a str),
 }
 
 /// The coarse state, as `vln_msgs/EpisodeStatus` has it.
@@ -320,6 +330,16 @@ impl PlanExecutor {
                 StepGoal::Fail(reason) => return Ok(self.fail(active.index, reason, completed)),
                 StepGoal::Search(goal) => (goal, Vec::new(), true),
                 StepGoal::Goal(goal, landmarks) => {
+                    if let (true, true, Some(ControllerReport::Failed(why))) =
+                        (first_pass, active.goals_sent > 0, input.controller)
+                    {
+                        let reason = format!(
+                            "step {} ({}): the controller gave up: {why}",
+                            active.index + 1,
+                            action.name()
+                        );
+                        return Ok(self.fail(active.index, reason, completed));
+                    }
                     if first_pass && active.goals_sent > 0 {
                         if let Some(how) = completion(&goal, input, &cfg) {
                             tracing::info!(index = active.index, ?how, "step done");
@@ -447,7 +467,7 @@ fn completion(
             let d = (goal.target_in_odom[0] - input.pose.x_m).hypot(goal.target_in_odom[1] - input.pose.y_m);
             if d <= cfg.position_tolerance_m {
                 Some(Completion::Reached)
-            } else if input.controller_stopped {
+            } else if input.controller == Some(ControllerReport::Reached) {
                 Some(Completion::ControllerStopped)
             } else {
                 None

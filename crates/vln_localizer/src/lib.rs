@@ -17,7 +17,8 @@ pub mod snap;
 pub use cluster::{choose_cluster, find_clusters, ChoiceReason, Cluster};
 pub use config::{ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, LabelConfig, LocalizerConfig};
 pub use executor::{
-    Completion, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor, Update,
+    Completion, ControllerReport, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor,
+    Update,
 };
 pub use goals::SpatialGoal;
 pub use ground::{FixedAnswer, Grounding, LandmarkFix, Localizer, MapQuery};

@@ -9,8 +9,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use common::{blob, label_grid, occupancy, Recorder};
 use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{
-    Completion, ExecutionState, ExecutorInput, GoalCommand, LocalizerConfig, LocalizerError, PlanExecutor,
-    Update,
+    Completion, ControllerReport, ExecutionState, ExecutorInput, GoalCommand, LocalizerConfig,
+    LocalizerError, PlanExecutor, Update,
 };
 use vln_parser::MacroAction;
 
@@ -48,7 +48,12 @@ impl Sim {
     }
 
     fn input<'a>(&self, occupancy: Option<&'a OccupancyGrid>) -> ExecutorInput<'a> {
-        ExecutorInput { now: self.now, pose: self.pose, controller_stopped: self.stopped, occupancy }
+        ExecutorInput {
+            now: self.now,
+            pose: self.pose,
+            controller: self.stopped.then_some(ControllerReport::Reached),
+            occupancy,
+        }
     }
 }
 
@@ -150,7 +155,7 @@ fn a_stop_sent_before_the_steps_goal_does_not_finish_it() {
     let input = ExecutorInput {
         now: Stamp::default(),
         pose: Pose2::default(),
-        controller_stopped: true,
+        controller: Some(ControllerReport::Reached),
         occupancy: None,
     };
     let u = exec.update(&input, &mut q).unwrap();
@@ -163,16 +168,28 @@ fn a_stop_sent_before_the_steps_goal_does_not_finish_it() {
 }
 
 #[test]
+fn a_stop_that_gave_up_fails_the_plan_with_its_reason() {
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveForward { dist: 2.0 }, MacroAction::TurnLeft { angle: 90.0 }]).unwrap();
+    let mut q = Recorder::new(label_grid(&[]));
+    let mut input =
+        ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
+    assert_eq!(exec.update(&input, &mut q).unwrap().status.state, ExecutionState::Running);
+    input.controller = Some(ControllerReport::Failed("goal is unreachable on the current map"));
+    let u = exec.update(&input, &mut q).unwrap();
+    assert_eq!(u.status.state, ExecutionState::Failed);
+    assert_eq!(u.completed, None);
+    assert!(u.status.reason.contains("step 1 (move_forward)"), "{}", u.status.reason);
+    assert!(u.status.reason.contains("unreachable"), "{}", u.status.reason);
+}
+
+#[test]
 fn landmark_goals_are_regrounded_as_the_map_improves() {
     let mut exec = executor();
     exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();
     let mut q = Recorder::new(label_grid(&[blob(0, [4.0, 0.0], 0.25)]));
-    let input = ExecutorInput {
-        now: Stamp::default(),
-        pose: Pose2::default(),
-        controller_stopped: false,
-        occupancy: None,
-    };
+    let input =
+        ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
     let first = exec.update(&input, &mut q).unwrap().goal.unwrap();
     // The mapper now sees the chair 0.4 m further and another chair to the side (not tracked).
     q.answer = label_grid(&[blob(0, [4.4, 0.0], 0.25), blob(0, [2.0, 1.5], 0.25)]);
@@ -291,12 +308,8 @@ fn a_step_that_never_finishes_fails_by_updates_or_by_time() {
     let mut exec = PlanExecutor::new(cfg).unwrap();
     exec.start(vec![MacroAction::MoveForward { dist: 2.0 }]).unwrap();
     let mut q = Recorder::new(label_grid(&[]));
-    let input = ExecutorInput {
-        now: Stamp::default(),
-        pose: Pose2::default(),
-        controller_stopped: false,
-        occupancy: None,
-    };
+    let input =
+        ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
     let states: Vec<_> = (0..4).map(|_| exec.update(&input, &mut q).unwrap().status).collect();
     assert!(states[..3].iter().all(|s| s.state == ExecutionState::Running));
     assert_eq!(states[3].state, ExecutionState::Failed);
@@ -320,12 +333,8 @@ fn a_query_failure_changes_nothing_and_is_retried() {
     exec.start(vec![MacroAction::MoveTo { landmark: "chair".into() }]).unwrap();
     let mut q = Recorder::new(label_grid(&[blob(0, [3.0, 0.0], 0.25)]));
     q.fail = true;
-    let input = ExecutorInput {
-        now: Stamp::default(),
-        pose: Pose2::default(),
-        controller_stopped: false,
-        occupancy: None,
-    };
+    let input =
+        ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
     let err = exec.update(&input, &mut q).unwrap_err();
     assert!(matches!(err, LocalizerError::Query(_)));
     assert_eq!(exec.status().state, ExecutionState::Running);
@@ -350,12 +359,8 @@ fn bad_plans_are_rejected_and_the_running_one_is_kept() {
     assert_eq!(exec.plan(), [MacroAction::MoveForward { dist: 1.0 }]);
     exec.cancel();
     let mut q = Recorder::new(label_grid(&[]));
-    let input = ExecutorInput {
-        now: Stamp::default(),
-        pose: Pose2::default(),
-        controller_stopped: false,
-        occupancy: None,
-    };
+    let input =
+        ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
     let u = exec.update(&input, &mut q).unwrap();
     assert_eq!(u.status.state, ExecutionState::Idle);
     assert!(u.goal.is_none());
@@ -372,7 +377,7 @@ fn a_pure_motion_of_whole_steps_is_not_cut_one_step_short() {
     let now = Stamp::from_secs_f64(1.0);
     let mut forward_steps = 0;
     for _ in 0..10 {
-        let input = ExecutorInput { now, pose, controller_stopped: false, occupancy: None };
+        let input = ExecutorInput { now, pose, controller: None, occupancy: None };
         let update = exec.update(&input, &mut q).unwrap();
         if update.status.state == ExecutionState::Succeeded {
             break;

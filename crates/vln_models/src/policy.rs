@@ -408,6 +408,44 @@ fn sample(logits: &[f32; 4], rng: &mut ChaCha8Rng) -> Result<usize, ModelError> 
     Ok(dist.sample(rng))
 }
 
+/// The policy as the controller's decision seam: `vln_controller::PolicyController` asks it for
+/// an action, saying which action the robot really executed before (a vetoed forward is a turn).
+impl vln_controller::PointGoalPolicy for PointGoalPolicy {
+    type Error = ModelError;
+
+    fn act(&mut self, input: &vln_controller::PolicyInput<'_>) -> Result<DiscreteAction, ModelError> {
+        let depth =
+            DepthImage { width: input.depth.width, height: input.depth.height, depth_m: input.depth.depth_m };
+        Ok(self.step_after(&depth, input.goal, input.prev_action)?.action)
+    }
+}
+
+/// The decision core the controller node and `vln eval` both drive: the DD-PPO policy when
+/// `policy` is set (its step sizes taken from `controller.steps`, the chain's), else the map
+/// planner.
+pub fn build_controller(
+    controller: &vln_controller::ControllerConfig,
+    policy: Option<&PolicyConfig>,
+) -> Result<Box<dyn vln_controller::LocalController + Send>, ModelError> {
+    let config_error = |e: vln_controller::ControllerError| ModelError::Config(e.to_string());
+    match policy {
+        Some(policy) => {
+            let steps = controller.steps;
+            let policy = PolicyConfig {
+                turn_angle_deg: steps.turn_deg,
+                forward_step_m: steps.forward_m,
+                ..policy.clone()
+            };
+            let loaded = PointGoalPolicy::load(&policy)?;
+            tracing::info!(model = %policy.model_path.display(), "DD-PPO policy loaded");
+            Ok(Box::new(
+                vln_controller::PolicyController::new(loaded, controller.clone()).map_err(config_error)?,
+            ))
+        }
+        None => Ok(Box::new(vln_controller::MapController::new(controller.clone()).map_err(config_error)?)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

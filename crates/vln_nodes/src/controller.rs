@@ -9,11 +9,11 @@
 
 use serde::{Deserialize, Serialize};
 use vln_controller::{
-    BumperSide, ControllerConfig, DepthView, DiscreteAction, LocalController, MapController, Observation,
-    PointGoalPolicy as PolicySeam, PolicyController, PolicyInput,
+    BumperSide, ControllerConfig, DepthView, DiscreteAction, FollowGoal, GoalFollower, LocalController,
+    Observation, Outcome,
 };
-use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
-use vln_models::{DepthImage, ModelError, PointGoalPolicy, PolicyConfig};
+use vln_core::{OccupancyGrid, Pose2, Stamp};
+use vln_models::PolicyConfig;
 use vln_msgs::vln_msgs as vm;
 
 /// Topic names of the controller.
@@ -79,11 +79,6 @@ pub struct ControllerNodeConfig {
     pub frame_wait_timeout_s: f64,
     /// Stop with a reason when the bridge has not reported an action within this, seconds.
     pub action_done_timeout_s: f64,
-    /// A goal whose target moves farther than this from the current one is a new goal (step count
-    /// and recurrent state reset), metres; smaller moves just update the target.
-    pub new_goal_distance_m: f64,
-    /// Heading-only goals are reached within this, degrees (at least half the turn step).
-    pub heading_tolerance_deg: f64,
 }
 
 impl Default for ControllerNodeConfig {
@@ -97,8 +92,6 @@ impl Default for ControllerNodeConfig {
             wait_for_newer_frame: true,
             frame_wait_timeout_s: 3.0,
             action_done_timeout_s: 30.0,
-            new_goal_distance_m: 0.5,
-            heading_tolerance_deg: 8.0,
         }
     }
 }
@@ -111,70 +104,21 @@ impl ControllerNodeConfig {
             ("poll_rate_hz", self.poll_rate_hz),
             ("frame_wait_timeout_s", self.frame_wait_timeout_s),
             ("action_done_timeout_s", self.action_done_timeout_s),
-            ("new_goal_distance_m", self.new_goal_distance_m),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{name} must be positive and finite, got {v}"));
             }
         }
-        let half = self.controller.steps.turn_deg / 2.0;
-        if !(self.heading_tolerance_deg.is_finite()
-            && self.heading_tolerance_deg >= half
-            && self.heading_tolerance_deg < 90.0)
-        {
-            return Err(format!(
-                "heading_tolerance_deg must be in [turn_deg / 2 = {half}, 90), got {}",
-                self.heading_tolerance_deg
-            ));
-        }
         Ok(())
     }
 }
 
-/// The DD-PPO wrapper behind the controller core's policy seam.
-#[derive(Debug)]
-pub struct DdppoPolicy(pub PointGoalPolicy);
-
-impl PolicySeam for DdppoPolicy {
-    type Error = ModelError;
-    fn act(&mut self, input: &PolicyInput<'_>) -> Result<DiscreteAction, ModelError> {
-        let depth =
-            DepthImage { width: input.depth.width, height: input.depth.height, depth_m: input.depth.depth_m };
-        Ok(self.0.step_after(&depth, input.goal, input.prev_action)?.action)
-    }
-}
-
-/// Builds the configured decision core: the DD-PPO policy when `policy` is set, else the planner.
+/// Builds the configured decision core: the DD-PPO policy when `policy` is set, else the planner
+/// (`vln_models::policy::build_controller`, as `vln eval` builds it).
 pub fn build_core(config: &ControllerNodeConfig) -> Result<Box<dyn LocalController + Send>, String> {
-    match &config.policy {
-        Some(policy) => {
-            let mut policy = policy.clone();
-            let steps = config.controller.steps;
-            if policy.turn_angle_deg != steps.turn_deg || policy.forward_step_m != steps.forward_m {
-                tracing::info!(
-                    turn_deg = steps.turn_deg,
-                    forward_m = steps.forward_m,
-                    "policy step sizes taken from controller.steps"
-                );
-            }
-            policy.turn_angle_deg = steps.turn_deg;
-            policy.forward_step_m = steps.forward_m;
-            let loaded = PointGoalPolicy::load(&policy).map_err(|e| e.to_string())?;
-            tracing::info!(model = %policy.model_path.display(), "DD-PPO policy loaded");
-            let core = PolicyController::new(DdppoPolicy(loaded), config.controller.clone())
-                .map_err(|e| e.to_string())?;
-            Ok(Box::new(core))
-        }
-        None => Ok(Box::new(MapController::new(config.controller.clone()).map_err(|e| e.to_string())?)),
-    }
-}
-
-#[derive(Debug, Clone, PartialEq)]
-struct Goal {
-    action_index: u32,
-    target_in_odom: [f64; 2],
-    heading_rad: Option<f64>,
+    vln_models::policy::build_controller(&config.controller, config.policy.as_ref())
+        .map_err(|e| e.to_string())
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -207,15 +151,13 @@ pub struct DepthFrame {
 /// The controller's state between callbacks.
 pub struct ControllerNode {
     config: ControllerNodeConfig,
-    core: Box<dyn LocalController + Send>,
+    follower: GoalFollower,
     uses_policy: bool,
     pose: Option<Pose2>,
     occupancy: Option<(Stamp, OccupancyGrid)>,
     depth: Option<DepthFrame>,
-    goal: Option<Goal>,
     phase: Phase,
     step: u32,
-    heading_steps: u32,
     last_reason: String,
     waited_warned: bool,
 }
@@ -234,17 +176,16 @@ impl ControllerNode {
     pub fn new(config: ControllerNodeConfig, core: Box<dyn LocalController + Send>) -> Result<Self, String> {
         config.validate()?;
         let uses_policy = config.policy.is_some();
+        let follower = GoalFollower::new(&config.controller, core).map_err(|e| e.to_string())?;
         Ok(Self {
             config,
-            core,
+            follower,
             uses_policy,
             pose: None,
             occupancy: None,
             depth: None,
-            goal: None,
             phase: Phase::Stopped,
             step: 0,
-            heading_steps: 0,
             last_reason: "no goal yet".into(),
             waited_warned: false,
         })
@@ -300,30 +241,13 @@ impl ControllerNode {
         } else {
             None
         };
-        let goal = Goal { action_index: msg.action_index, target_in_odom, heading_rad };
-        let is_new = match &self.goal {
-            None => true,
-            Some(old) => {
-                old.action_index != goal.action_index
-                    || old.heading_rad.is_some() != goal.heading_rad.is_some()
-                    || (old.target_in_odom[0] - target_in_odom[0])
-                        .hypot(old.target_in_odom[1] - target_in_odom[1])
-                        > self.config.new_goal_distance_m
-                    || match (old.heading_rad, goal.heading_rad) {
-                        (Some(a), Some(b)) => wrap_angle(a - b).abs() > 1e-3,
-                        _ => false,
-                    }
-            }
-        };
-        if is_new {
+        let goal = FollowGoal { action_index: msg.action_index, target_in_odom, heading_rad };
+        if self.follower.set_goal(goal).map_err(|e| e.to_string())? {
             tracing::info!(action_index = goal.action_index, x = target_in_odom[0], y = target_in_odom[1], heading = ?heading_rad, "new goal");
-            self.core.reset();
-            self.heading_steps = 0;
             if matches!(self.phase, Phase::Stopped) {
                 self.phase = Phase::Ready;
             }
         }
-        self.goal = Some(goal);
         Ok(())
     }
 
@@ -340,7 +264,7 @@ impl ControllerNode {
         };
         let side = BumperSide::from_kobuki(bumper).ok_or_else(|| format!("unknown bumper {bumper}"))?;
         let pose = self.pose.ok_or("a bumper press before any odometry")?;
-        if self.core.on_contact(pose, side).map_err(|e| e.to_string())? {
+        if self.follower.on_contact(pose, side).map_err(|e| e.to_string())? {
             tracing::info!(
                 step,
                 ?side,
@@ -378,13 +302,13 @@ impl ControllerNode {
         self.phase = Phase::Stopped;
         self.step += 1;
         self.last_reason = reason.clone();
-        let index = self.goal.as_ref().map_or(0, |g| g.action_index);
+        let index = self.follower.goal().map_or(0, |g| g.action_index);
         action_msg(self.step, index, DiscreteAction::Stop, 0.0, 0.0, success, reason, now)
     }
 
     /// Decides when it is time to: returns the action to publish, if any.
     pub fn poll(&mut self, now: Stamp) -> Option<vm::DiscreteAction> {
-        self.goal.as_ref()?;
+        self.follower.goal()?;
         match self.phase {
             Phase::Stopped => return None,
             Phase::Waiting { step, sent, .. } => {
@@ -422,49 +346,29 @@ impl ControllerNode {
     }
 
     fn decide(&mut self, now: Stamp) -> Option<vm::DiscreteAction> {
-        let goal = self.goal.clone()?;
+        let goal = *self.follower.goal()?;
         let pose = self.pose?;
-        let (steps, max_steps) = (self.config.controller.steps, self.config.controller.max_steps);
-        let decision = if let Some(heading) = goal.heading_rad {
-            let turn = match vln_controller::turn_to_heading(pose, heading, self.config.heading_tolerance_deg)
-            {
-                Ok(d) => d,
-                Err(e) => return Some(self.stop(now, false, format!("controller error: {e}"))),
-            };
-            if turn.action == DiscreteAction::Stop {
-                return Some(self.stop(now, true, turn.reason.to_string()));
-            }
-            if self.heading_steps >= max_steps {
-                return Some(self.stop(
-                    now,
-                    false,
-                    format!("step limit reached after {} steps", self.heading_steps),
-                ));
-            }
-            self.heading_steps += 1;
-            turn
-        } else {
-            let depth = match &self.depth {
-                Some(d) => Some(DepthView::new(d.width, d.height, &d.depth_m).ok()?),
-                None => None,
-            };
-            if (self.uses_policy && depth.is_none()) || (!self.uses_policy && self.occupancy.is_none()) {
-                return None; // inputs not there yet
-            }
-            let obs = Observation {
-                pose,
-                goal_in_odom: goal.target_in_odom,
-                occupancy: self.occupancy.as_ref().map(|o| &o.1),
-                depth,
-            };
-            match self.core.decide(&obs) {
-                Ok(d) => d,
-                Err(e) => return Some(self.stop(now, false, format!("controller error: {e}"))),
-            }
+        let steps = self.config.controller.steps;
+        let depth = match &self.depth {
+            Some(d) => Some(DepthView::new(d.width, d.height, &d.depth_m).ok()?),
+            None => None,
         };
-        if decision.action == DiscreteAction::Stop {
-            return Some(self.stop(now, decision.reason.is_success(), decision.reason.to_string()));
+        let position_goal = goal.heading_rad.is_none();
+        if position_goal
+            && ((self.uses_policy && depth.is_none()) || (!self.uses_policy && self.occupancy.is_none()))
+        {
+            return None; // inputs not there yet
         }
+        let obs = Observation {
+            pose,
+            goal_in_odom: goal.target_in_odom,
+            occupancy: self.occupancy.as_ref().map(|o| &o.1),
+            depth,
+        };
+        let decision = match self.follower.decide(&obs)? {
+            Outcome::Stopped { success, reason } => return Some(self.stop(now, success, reason)),
+            Outcome::Act(d) => d,
+        };
         let (forward_m, turn_rad) = decision.action.nominal_motion(&steps);
         self.step += 1;
         self.last_reason = decision.reason.to_string();

@@ -8,8 +8,8 @@
 use serde::{Deserialize, Serialize};
 use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{
-    ExecutionState, ExecutionStatus, ExecutorInput, LandmarkFix, LocalizerConfig, LocalizerError, MapQuery,
-    PlanExecutor, Update,
+    ControllerReport, ExecutionState, ExecutionStatus, ExecutorInput, LandmarkFix, LocalizerConfig,
+    LocalizerError, MapQuery, PlanExecutor, Update,
 };
 use vln_models::{TextEncoder, TextEncoderConfig};
 use vln_msgs::{geometry_msgs, std_msgs, visualization_msgs as viz, vln_msgs as vm};
@@ -202,9 +202,11 @@ pub struct LocalizerNode<Q> {
     query: Q,
     pose: Option<Pose2>,
     occupancy: Option<OccupancyGrid>,
-    controller_stopped: bool,
+    /// The controller's stop for the current step since the last update: reached, or the reason
+    /// it gave up (the executor decides what it means).
+    controller_stop: Option<Result<(), String>>,
     instruction: String,
-    /// A failure the executor cannot know of (the controller gave up, the map service is gone).
+    /// A failure the executor cannot know of (the map service is gone).
     failure: Option<(usize, String)>,
     query_failures: u32,
     last_status: Option<(u8, u32, String)>,
@@ -224,7 +226,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             query,
             pose: None,
             occupancy: None,
-            controller_stopped: false,
+            controller_stop: None,
             instruction: String::new(),
             failure: None,
             query_failures: 0,
@@ -260,7 +262,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
                 self.instruction = msg.instruction.clone();
                 self.failure = None;
                 self.query_failures = 0;
-                self.controller_stopped = false;
+                self.controller_stop = None;
                 self.last_status = None;
                 self.moving_steps = 0;
                 self.update(now)
@@ -285,8 +287,9 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     }
 
     /// A completion from the bridge. A stop for the current step tells the executor that the
-    /// controller is done with it; a stop that reports a failure (unreachable goal, goal inside an
-    /// obstacle, step limit, a failed motion) fails the plan with that reason.
+    /// controller is done with it: reached, or given up with a reason (unreachable goal, goal
+    /// inside an obstacle, step limit, a failed motion), which fails the plan
+    /// (`vln_localizer::ControllerReport`).
     pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> LocalizerOut {
         let status = self.executor.status();
         let active = matches!(status.state, ExecutionState::Running | ExecutionState::Searching);
@@ -297,18 +300,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             && active
             && msg.action_index as usize == status.action_index
         {
-            if msg.success {
-                self.controller_stopped = true;
-            } else if status.state == ExecutionState::Running {
-                let reason = format!(
-                    "step {} ({}): the robot stopped: {}",
-                    status.action_index + 1,
-                    status.action.as_ref().map_or("?", |a| a.name()),
-                    msg.reason
-                );
-                tracing::warn!(%reason, "plan failed");
-                self.failure = Some((status.action_index, reason));
-            }
+            self.controller_stop = Some(if msg.success { Ok(()) } else { Err(msg.reason.clone()) });
         }
         self.update(now)
     }
@@ -326,10 +318,14 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             }
             return LocalizerOut { status: self.changed(status), ..LocalizerOut::default() };
         };
+        let stop = self.controller_stop.take();
         let input = ExecutorInput {
             now,
             pose,
-            controller_stopped: std::mem::take(&mut self.controller_stopped),
+            controller: stop.as_ref().map(|s| match s {
+                Ok(()) => ControllerReport::Reached,
+                Err(why) => ControllerReport::Failed(why),
+            }),
             occupancy: self.occupancy.as_ref(),
         };
         let result = self.executor.update(&input, &mut self.query);

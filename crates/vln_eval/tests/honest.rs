@@ -1,0 +1,184 @@
+//! The benchmark cannot be passed by doing nothing: no shipped task starts in its own goal, a
+//! robot that never moves (its controller claims every goal reached at once) scores 0% on every
+//! shipped task file, a refused instruction is a failure, and the task generator shares no
+//! constant with the localizer whose results it judges.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+
+use vln_controller::{Decision, LocalController, Observation, Reason};
+use vln_core::DiscreteAction;
+use vln_eval::{EvalConfig, Runner, Task, TaskFile};
+use vln_localizer::LocalizerConfig;
+use vln_sim::World;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn runner() -> Runner {
+    let models = std::env::var_os("VLN_TEST_MODELS_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("models/generated"));
+    let mut config = EvalConfig::default();
+    config.text_encoder.model_path = models.join("text_encoder.onnx");
+    Runner::new(config).unwrap()
+}
+
+fn shipped_task_files() -> Vec<(PathBuf, TaskFile, World)> {
+    let dir = repo().join("tests/tasks");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 4, "{files:?}");
+    files
+        .into_iter()
+        .map(|path| {
+            let tasks = TaskFile::from_path(&path).unwrap();
+            let world = TaskFile::resolve_world(tasks.world.as_deref().unwrap(), path.parent()).unwrap();
+            let world = World::from_path(&world).unwrap();
+            (path, tasks, world)
+        })
+        .collect()
+}
+
+fn starts_in_goal(tasks: &TaskFile, index: usize) -> bool {
+    let task: &Task = &tasks.tasks[index];
+    let start = [task.start[0], task.start[1]];
+    let near = (start[0] - task.goal[0]).hypot(start[1] - task.goal[1]) <= tasks.success_radius_of(index);
+    match &task.region {
+        Some(region) => region.contains(start),
+        None => near,
+    }
+}
+
+#[test]
+fn no_shipped_task_starts_in_its_goal() {
+    for (path, tasks, _) in shipped_task_files() {
+        for (i, task) in tasks.tasks.iter().enumerate() {
+            assert!(!starts_in_goal(&tasks, i), "{}: {} starts in its goal", path.display(), task.id);
+            // the point goal is inside its own region: the distance and the verdict agree
+            if let Some(region) = &task.region {
+                assert!(
+                    region.contains(task.goal),
+                    "{}: {} goal outside its region",
+                    path.display(),
+                    task.id
+                );
+            }
+            for c in &task.checkpoints {
+                assert!(
+                    !c.region.contains([task.start[0], task.start[1]]),
+                    "{}: {}",
+                    path.display(),
+                    task.id
+                );
+            }
+        }
+    }
+}
+
+/// A robot that never drives: every position goal is "reached" at once (turns in place are
+/// still turned, by the goal follower).
+struct DoNothing;
+
+impl LocalController for DoNothing {
+    fn reset(&mut self) {}
+    fn decide(&mut self, _: &Observation<'_>) -> Result<Decision, vln_controller::ControllerError> {
+        Ok(Decision { action: DiscreteAction::Stop, reason: Reason::GoalReached { distance_m: 0.0 } })
+    }
+    fn steps_taken(&self) -> u32 {
+        0
+    }
+}
+
+#[test]
+fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
+    let mut runner = runner();
+    let mut total = 0;
+    for (path, tasks, world) in shipped_task_files() {
+        for (i, task) in tasks.tasks.iter().enumerate() {
+            let (result, record) = runner
+                .run_task_with(
+                    &world,
+                    &tasks.sim,
+                    task,
+                    tasks.seed_of(i),
+                    tasks.max_steps_of(i),
+                    tasks.success_radius_of(i),
+                    Box::new(DoNothing),
+                )
+                .unwrap();
+            let start = record.trajectory_in_world[0];
+            let end = record.trajectory_in_world.last().copied().unwrap_or(start);
+            assert!((end.x_m - start.x_m).hypot(end.y_m - start.y_m) < 1e-9, "{}: it moved", task.id);
+            assert!(
+                !result.success,
+                "{}: {} succeeded by doing nothing: {result:?}",
+                path.display(),
+                task.id
+            );
+            assert!(!result.success_0_5m || result.dist_to_goal_m <= 0.5);
+            total += 1;
+        }
+    }
+    assert!(total >= 50, "{total} tasks");
+}
+
+#[test]
+fn a_refused_instruction_is_a_failure_even_at_the_goal() {
+    let (_, tasks, world) =
+        shipped_task_files().into_iter().find(|(p, ..)| p.ends_with("smoke.yaml")).unwrap();
+    let mut task = tasks.tasks[0].clone();
+    task.instruction = "Sing me a song.".into();
+    // the goal 0.4 m from the start, inside a 1 m radius: only the outcome can fail it
+    task.goal = [task.start[0] + 0.4, task.start[1]];
+    task.distance_m = None;
+    task.success_radius_m = Some(1.0);
+    let (result, _) = runner().run_task(&world, &tasks.sim, &task, 1, 40, 1.0).unwrap();
+    assert_eq!(result.outcome, "parse_failed");
+    assert!(result.in_region && !result.success && !result.success_0_5m, "{result:?}");
+}
+
+/// Every number of a YAML value's leaves.
+fn numbers(value: &serde_yaml::Value, out: &mut Vec<f64>) {
+    match value {
+        serde_yaml::Value::Number(n) => out.extend(n.as_f64()),
+        serde_yaml::Value::Mapping(m) => m.values().for_each(|v| numbers(v, out)),
+        serde_yaml::Value::Sequence(s) => s.iter().for_each(|v| numbers(v, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn the_task_generator_shares_no_constant_with_the_localizer() {
+    let source = std::fs::read_to_string(repo().join("tests/tasks/make_tasks.py")).unwrap();
+    let config = serde_yaml::to_value(LocalizerConfig::default()).unwrap();
+    let mut judged = Vec::new();
+    // what decides where the robot goes: the goal geometry and which landmark it chooses
+    numbers(&config["goals"], &mut judged);
+    numbers(&config["choice"]["front_cone_half_angle_deg"], &mut judged);
+    assert!(judged.len() >= 6, "{judged:?}");
+    // the generator's module constants: NAME = number
+    let mut constants = Vec::new();
+    for line in source.lines() {
+        let Some((name, value)) = line.split_once('=') else { continue };
+        let name = name.trim();
+        if !name.is_empty() && name.chars().all(|c| c.is_ascii_uppercase() || c == '_') {
+            if let Ok(v) = value.trim().parse::<f64>() {
+                constants.push((name.to_owned(), v));
+            }
+        }
+    }
+    assert!(constants.iter().any(|(n, _)| n == "REACH_M"), "{constants:?}");
+    for (name, v) in &constants {
+        assert!(!judged.iter().any(|j| (j - v).abs() < 1e-9), "{name} = {v} is a localizer constant");
+    }
+    // and it never reads the localizer's config or names its fields
+    for field in ["side_clearance", "front_distance", "front_cone", "vln_localizer"] {
+        assert!(!source.contains(field), "make_tasks.py mentions {field}");
+    }
+}
