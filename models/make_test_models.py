@@ -5,10 +5,11 @@ The models have exactly the inputs and outputs of the model contract (DESIGN.md,
 the Rust loading, checking and running code is tested on them as it would run on the real exported
 checkpoints. Everything is deterministic (fixed seeds): running this twice gives identical files.
 
-Usage: python3 models/make_test_models.py [--out models/generated] [--channels 32]
+Usage: python3 models/make_test_models.py [--out models/generated] [--channels 32] [--wordnet DIR]
 
 Needs only the PyPI packages `onnx`, `numpy` and `onnxruntime` (the reference outputs are computed by
-Python onnxruntime on fixed inputs and written to reference.json).
+Python onnxruntime on fixed inputs and written to reference.json), and, for the lexical text encoder,
+the WordNet 3.0 database of the Debian package wordnet-base (/usr/share/wordnet).
 """
 
 import argparse
@@ -124,6 +125,267 @@ def text_encoder(channels, seed):
     graph = helper.make_graph(
         nodes,
         "text_encoder",
+        [helper.make_tensor_value_info("token_ids", TensorProto.INT64, ["num_texts", CONTEXT_LENGTH])],
+        [helper.make_tensor_value_info("embeddings", TensorProto.FLOAT, ["num_texts", channels])],
+        inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
+# --- the lexical text encoder -------------------------------------------------------------------
+# A stand-in for CLIP's text tower whose similarities behave like CLIP ViT-B/32's on short labels:
+# every embedding shares a common component (CLIP puts unrelated short labels at cosine 0.6-0.9), and
+# a word's remaining direction comes from WordNet (Debian package wordnet-base), so synonyms coincide
+# and near kinds are close. See models/README.md, "The lexical text encoder".
+
+LEXICAL_CHANNELS = 64  # small, so evaluation maps stay cheap
+# Share of a word vector's squared norm in the common direction: single words that share no WordNet
+# ancestor land near this cosine (CLIP ViT-B/32: 0.6-0.9 for short unrelated labels).
+LEXICAL_SHARED = 0.68
+# Weight of ancestor k of a word's synset in its WordNet vector: decay**k. Siblings (one common parent)
+# then share about decay**2 of their semantic part, parent and child about decay.
+LEXICAL_DECAY = 0.72
+# Weight of every word token but the last (the head noun in English noun phrases) when summing.
+LEXICAL_MODIFIER_WEIGHT = 0.4
+WORDNET_DIR = "/usr/share/wordnet"
+PHYSICAL_ENTITY = ("n", 1930)  # physical_entity.n.01: things a camera can see
+# open_clip's vocabulary: 49152 - 256 - 2 merges are used (SimpleTokenizer).
+CLIP_NUM_MERGES = 49152 - 256 - 2
+# PLATFORM.md's reference ids, to prove the vocabulary is rebuilt as open_clip builds it.
+CLIP_REFERENCE_WORD_IDS = {"chair": 4269, "box": 2063, "counter": 7352, "green": 1901}
+
+
+def clip_bytes_to_unicode():
+    """GPT-2's byte -> printable character map, as open_clip's bytes_to_unicode."""
+    bs = list(range(ord("!"), ord("~") + 1)) + list(range(ord("¡"), ord("¬") + 1)) + \
+        list(range(ord("®"), ord("ÿ") + 1))
+    cs = bs[:]
+    n = 0
+    for b in range(256):
+        if b not in bs:
+            bs.append(b)
+            cs.append(256 + n)
+            n += 1
+    return [chr(c) for c in cs]
+
+
+def clip_vocabulary(vocab_gz):
+    """open_clip's token list (index = token id): 256 byte tokens, the same with </w>, the merges
+    joined, then the start and end tokens."""
+    import gzip
+    with gzip.open(vocab_gz, "rt", encoding="utf-8") as f:
+        merges = f.read().split("\n")[1:CLIP_NUM_MERGES + 1]
+    vocab = clip_bytes_to_unicode()
+    vocab = vocab + [v + "</w>" for v in vocab]
+    vocab += ["".join(m.split()) for m in merges]
+    vocab += ["<|startoftext|>", "<|endoftext|>"]
+    assert len(vocab) == EOT_ID + 1, len(vocab)
+    ids = {token: i for i, token in enumerate(vocab)}
+    for word, expected in CLIP_REFERENCE_WORD_IDS.items():
+        got = ids.get(word + "</w>")
+        assert got == expected, f"vocabulary rebuilt wrongly: {word!r} -> {got}, expected {expected}"
+    assert vocab[SOT_ID] == "<|startoftext|>" and vocab[EOT_ID] == "<|endoftext|>"
+    return vocab
+
+
+class WordNet:
+    """The noun and adjective parts of WordNet 3.0, read from the database files (`man 5 wndb`)."""
+
+    def __init__(self, folder):
+        for name in ("index.noun", "index.adj", "data.noun", "data.adj", "noun.exc"):
+            if not os.path.isfile(os.path.join(folder, name)):
+                sys.exit(f"WordNet file {folder}/{name} is missing: install the Debian package "
+                         "wordnet-base (scripts/setup.sh does)")
+        self.index = {"n": self._index(os.path.join(folder, "index.noun")),
+                      "a": self._index(os.path.join(folder, "index.adj"))}
+        self.synsets = {}
+        self._data(os.path.join(folder, "data.noun"), "n")
+        self._data(os.path.join(folder, "data.adj"), "a")
+        self.noun_exceptions = {}
+        with open(os.path.join(folder, "noun.exc"), encoding="utf-8") as f:
+            for line in f:
+                parts = line.split()
+                if len(parts) >= 2:
+                    self.noun_exceptions.setdefault(parts[0], parts[1])
+
+    @staticmethod
+    def _index(path):
+        """lemma -> synset offsets, most frequent sense first.
+        Line: lemma pos synset_cnt p_cnt [ptr_symbol...] sense_cnt tagsense_cnt synset_offset..."""
+        out = {}
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                if line.startswith(" "):  # the licence header
+                    continue
+                parts = line.split()
+                synset_cnt, p_cnt = int(parts[2]), int(parts[3])
+                offsets = parts[6 + p_cnt:6 + p_cnt + synset_cnt]
+                out[parts[0]] = [int(o) for o in offsets]
+        return out
+
+    def _data(self, path, pos):
+        """offset -> (ss_type, first lemma, [(pointer_symbol, (pos, offset))]).
+        Line: offset lex_filenum ss_type w_cnt(hex) [word lex_id]... p_cnt [ptr offset pos st]... | gloss"""
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                if line.startswith(" "):
+                    continue
+                parts = line.split(" | ")[0].split()
+                offset, ss_type, w_cnt = int(parts[0]), parts[2], int(parts[3], 16)
+                lemma = parts[4]
+                at = 4 + 2 * w_cnt
+                p_cnt = int(parts[at])
+                pointers = []
+                for i in range(p_cnt):
+                    symbol, target, target_pos = parts[at + 1 + 4 * i:at + 4 + 4 * i]
+                    pointers.append((symbol, ("a" if target_pos == "s" else target_pos, int(target))))
+                self.synsets[(pos, offset)] = (ss_type, lemma, pointers)
+
+    def lemma(self, word):
+        """The base form WordNet indexes (its morphy rules for nouns: exceptions, then suffixes)."""
+        if word in self.index["n"] or word in self.index["a"]:
+            return word
+        if word in self.noun_exceptions:
+            return self.noun_exceptions[word]
+        for suffix, ending in (("ses", "s"), ("xes", "x"), ("zes", "z"), ("ches", "ch"), ("shes", "sh"),
+                               ("men", "man"), ("ies", "y"), ("s", "")):
+            if word.endswith(suffix) and word[:-len(suffix)] + ending in self.index["n"]:
+                return word[:-len(suffix)] + ending
+        return None
+
+    def chain(self, synset):
+        """The synset, then its ancestors, nearest first. Nouns: the first hypernym (`@`, or `@i` for
+        instances) at each step. Adjectives have no hypernyms: a satellite adjective goes to its head
+        (`&`), a head to the noun it is an attribute of (`=`), whose hypernyms follow."""
+        out = [synset]
+        while len(out) < 32:
+            ss_type, _, pointers = self.synsets[out[-1]]
+            if out[-1][0] == "n":
+                wanted = ("@", "@i")
+            elif ss_type == "s":
+                wanted = ("&",)
+            else:
+                wanted = ("=",)
+            nxt = next((t for s, t in pointers if s in wanted and t in self.synsets and t not in out), None)
+            if nxt is None:
+                break
+            out.append(nxt)
+        return out
+
+    def sense(self, word):
+        """The synset a label word stands for. WordNet lists senses most frequent first; labels name
+        things a camera sees, so: the first noun sense if it is a physical entity, else the first
+        adjective sense (colours, sizes: "green" the colour noun is abstract), else the first physical
+        noun sense ("table" the piece of furniture, not the tabular array), else the first noun sense."""
+        lemma = self.lemma(word)
+        if lemma is None:
+            return None
+        nouns = [("n", o) for o in self.index["n"].get(lemma, [])]
+        adjectives = [("a", o) for o in self.index["a"].get(lemma, [])]
+        physical = [s for s in nouns if PHYSICAL_ENTITY in self.chain(s)]
+        if nouns and nouns[0] in physical:
+            return nouns[0]
+        if adjectives:
+            return adjectives[0]
+        if physical:
+            return physical[0]
+        return nouns[0] if nouns else None
+
+
+def seeded_unit(channels, *key):
+    """A unit vector drawn from a generator seeded by `key` (stable whatever else is drawn)."""
+    v = np.random.default_rng(list(key)).normal(size=channels)
+    return v / np.linalg.norm(v)
+
+
+def lexical_token_table(vocab, wordnet, channels, seed):
+    """[49408, C] token vectors: sqrt(shared) * s + sqrt(1 - shared) * u, s the common direction, u a
+    unit vector orthogonal to s. For a token `word</w>` that WordNet knows, u is the normalised sum of
+    decay**k * R[ancestor k] over its synset's chain (R: a seeded random unit vector per synset); for
+    any other token (word pieces without </w>, names, numbers) u is a seeded random vector, so a word
+    made of several tokens is the sum of unrelated pieces and shares nothing with its synonyms."""
+    shared = seeded_unit(channels, seed, 0)
+
+    def orthogonal(v):
+        v = v - np.dot(v, shared) * shared
+        return v / np.linalg.norm(v)
+
+    synset_vectors = {}
+
+    def synset_vector(s):
+        if s not in synset_vectors:
+            synset_vectors[s] = seeded_unit(channels, seed, 1, 0 if s[0] == "n" else 1, s[1])
+        return synset_vectors[s]
+
+    table = np.zeros((len(vocab), channels), dtype=np.float64)
+    semantic = 0
+    for token_id, token in enumerate(vocab):
+        synset = None
+        if token.endswith("</w>") and token[:-4].isalpha():
+            synset = wordnet.sense(token[:-4])
+        if synset is not None:
+            u = sum(LEXICAL_DECAY ** k * synset_vector(a) for k, a in enumerate(wordnet.chain(synset)))
+            semantic += 1
+        else:
+            u = seeded_unit(channels, seed, 2, token_id)
+        table[token_id] = np.sqrt(LEXICAL_SHARED) * shared + np.sqrt(1.0 - LEXICAL_SHARED) * orthogonal(u)
+    return table.astype(np.float32), semantic
+
+
+def lexical_text_encoder(vocab_gz, wordnet_dir, channels=LEXICAL_CHANNELS, seed=11):
+    """token ids i64 [K,77] -> embeddings f32 [K,C], L2-normalised, similarities like CLIP's.
+
+    Each token id looks up its row of `lexical_token_table`; word tokens are weighted 1 for the last
+    one (the token followed by the end token: the head noun of a label such as "green chair") and
+    LEXICAL_MODIFIER_WEIGHT for the others, so "green chair" != "chair green" and the head dominates;
+    padding, start and end are masked; the weighted sum is normalised.
+    """
+    vocab = clip_vocabulary(vocab_gz)
+    table, semantic = lexical_token_table(vocab, WordNet(wordnet_dir), channels, seed)
+    print(f"lexical text encoder: {semantic} of {len(vocab)} tokens carry WordNet vectors", file=sys.stderr)
+    norm_nodes, norm_inits = l2_normalise_nodes("summed", "embeddings", 1, "l2")
+    nodes = [
+        helper.make_node("Gather", ["table", "token_ids"], ["vectors"], axis=0),  # [K,77,C]
+        helper.make_node("Equal", ["token_ids", "pad_id"], ["is_pad"]),
+        helper.make_node("Equal", ["token_ids", "sot_id"], ["is_sot"]),
+        helper.make_node("Equal", ["token_ids", "eot_id"], ["is_eot"]),
+        helper.make_node("Or", ["is_pad", "is_sot"], ["is_pad_or_sot"]),
+        helper.make_node("Or", ["is_pad_or_sot", "is_eot"], ["is_special"]),
+        helper.make_node("Not", ["is_special"], ["is_word"]),
+        helper.make_node("Cast", ["is_word"], ["word_mask"], to=TensorProto.FLOAT),  # [K,77]
+        # next[:, i] = ids[:, i + 1] (0 past the end): the head token is the one whose next is the end.
+        helper.make_node("Slice", ["token_ids", "one", "context", "axis_tokens"], ["ids_after"]),
+        helper.make_node("Slice", ["token_ids", "zero", "one", "axis_tokens"], ["first_ids"]),
+        helper.make_node("Mul", ["first_ids", "zero_i64"], ["zero_column"]),  # [K,1] of 0
+        helper.make_node("Concat", ["ids_after", "zero_column"], ["next_ids"], axis=1),
+        helper.make_node("Equal", ["next_ids", "eot_id"], ["before_eot"]),
+        helper.make_node("Cast", ["before_eot"], ["head_mask"], to=TensorProto.FLOAT),
+        # weight = word * (modifier + (1 - modifier) * head)
+        helper.make_node("Mul", ["head_mask", "head_extra"], ["head_boost"]),
+        helper.make_node("Add", ["head_boost", "modifier_weight"], ["token_weight"]),
+        helper.make_node("Mul", ["token_weight", "word_mask"], ["weights"]),
+        helper.make_node("Unsqueeze", ["weights", "axis_last"], ["weights3"]),  # [K,77,1]
+        helper.make_node("Mul", ["vectors", "weights3"], ["weighted"]),
+        helper.make_node("ReduceSum", ["weighted", "axis_tokens"], ["summed"], keepdims=0),  # [K,C]
+    ] + norm_nodes
+    inits = [
+        numpy_helper.from_array(table, "table"),
+        numpy_helper.from_array(np.array(PAD_ID, dtype=np.int64), "pad_id"),
+        numpy_helper.from_array(np.array(SOT_ID, dtype=np.int64), "sot_id"),
+        numpy_helper.from_array(np.array(EOT_ID, dtype=np.int64), "eot_id"),
+        numpy_helper.from_array(np.array(0, dtype=np.int64), "zero_i64"),
+        numpy_helper.from_array(np.array([0], dtype=np.int64), "zero"),
+        numpy_helper.from_array(np.array([1], dtype=np.int64), "one"),
+        numpy_helper.from_array(np.array([CONTEXT_LENGTH], dtype=np.int64), "context"),
+        numpy_helper.from_array(np.array(LEXICAL_MODIFIER_WEIGHT, dtype=np.float32), "modifier_weight"),
+        numpy_helper.from_array(np.array(1.0 - LEXICAL_MODIFIER_WEIGHT, dtype=np.float32), "head_extra"),
+        numpy_helper.from_array(np.array([2], dtype=np.int64), "axis_last"),
+        numpy_helper.from_array(np.array([1], dtype=np.int64), "axis_tokens"),
+    ] + norm_inits
+    graph = helper.make_graph(
+        nodes,
+        "text_encoder_lexical",
         [helper.make_tensor_value_info("token_ids", TensorProto.INT64, ["num_texts", CONTEXT_LENGTH])],
         [helper.make_tensor_value_info("embeddings", TensorProto.FLOAT, ["num_texts", channels])],
         inits,
@@ -400,11 +662,12 @@ def reference_outputs(out_dir, channels):
     ids = np.zeros((len(labels), CONTEXT_LENGTH), dtype=np.int64)
     for row, label in enumerate(labels):
         ids[row, :len(REFERENCE_LABEL_IDS[label])] = REFERENCE_LABEL_IDS[label]
-    embeddings = session("text_encoder.onnx").run(None, {"token_ids": ids})[0]
-    ref["text_encoder"] = {
-        "labels": labels, "token_ids": [[int(v) for v in row] for row in ids],
-        "embeddings_shape": list(embeddings.shape), "embeddings": flat(embeddings),
-    }
+    for name in ("text_encoder", "text_encoder_lexical"):
+        embeddings = session(name + ".onnx").run(None, {"token_ids": ids})[0]
+        ref[name] = {
+            "labels": labels, "token_ids": [[int(v) for v in row] for row in ids],
+            "embeddings_shape": list(embeddings.shape), "embeddings": flat(embeddings),
+        }
 
     # Policy: one episode of 5 steps, the wrapper's view (metres, rho/phi) and the raw inputs fed.
     for name, goal_dims in (("point_goal_policy", 3), ("point_goal_policy_goal2", 2)):
@@ -443,6 +706,8 @@ def main():
     parser.add_argument("--out", default=os.path.join(here, "generated"), help="output folder")
     parser.add_argument("--channels", type=int, default=32,
                         help="feature / text-embedding dimension C of the default test encoders")
+    parser.add_argument("--wordnet", default=WORDNET_DIR,
+                        help="folder of the WordNet 3.0 database (Debian package wordnet-base)")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     c = args.channels
@@ -453,6 +718,9 @@ def main():
         # C = 512 (as LSeg / CLIP ViT-B/32) for benchmarks.
         "visual_encoder_c512.onnx": visual_encoder(512, stride=8, seed=3),
         "text_encoder_c512.onnx": text_encoder(512, seed=4),
+        # CLIP-like similarities from WordNet (C = 64): for the LSeg-like semantics stand-in.
+        "text_encoder_lexical.onnx": lexical_text_encoder(
+            os.path.join(here, "clip", "bpe_simple_vocab_16e6.txt.gz"), args.wordnet),
         "point_goal_policy.onnx": point_goal_policy(seed=5, goal_dims=3),
         "point_goal_policy_goal2.onnx": point_goal_policy(seed=6, goal_dims=2),
         # DD-PPO-sized (ResNet-50 + 2-layer LSTM 512), random weights: for timing only.

@@ -31,6 +31,8 @@ APT_PACKAGES=(
   libstd-msgs-dev libgeometry-msgs-dev ros-std-srvs libstd-srvs-dev python3-std-srvs
   # rviz and a virtual X server: the rviz screenshot test and headless users.
   rviz xvfb imagemagick
+  # WordNet 3.0 (/usr/share/wordnet): the word neighbourhoods of the lexical test text encoder.
+  wordnet-base
 )
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
