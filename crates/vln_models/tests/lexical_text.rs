@@ -38,9 +38,10 @@ fn lexical_encoder_matches_python_onnxruntime() {
     let e = text.encode(&refs).unwrap();
     let diff = max_abs_diff(&e.data, &f32s(&r["embeddings"]));
     assert!(diff < 1e-5, "max difference to Python onnxruntime {diff}");
-    for i in 0..e.len() {
+    assert_eq!(e.len(), labels.len());
+    for (i, label) in labels.iter().enumerate() {
         let row = e.row(i).unwrap();
-        assert!((dot(row, row) - 1.0).abs() < 1e-4, "{:?} is not unit length", labels[i]);
+        assert!((dot(row, row) - 1.0).abs() < 1e-4, "{label:?} is not unit length");
     }
 }
 
