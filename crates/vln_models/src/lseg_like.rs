@@ -170,8 +170,8 @@ impl LsegLikeConfig {
 struct Class {
     /// Unit vector: noun + attribute_weight * attributes.
     embedding: Vec<f32>,
-    /// Unit embeddings of the confusable nouns, most similar first.
-    confusables: Vec<Vec<f32>>,
+    /// The confusable nouns, most similar first: (noun, cosine with the object's noun, unit embedding).
+    confusables: Vec<(String, f32, Vec<f32>)>,
 }
 
 /// The LSeg-like semantics stand-in (simulator only; needs the object-id image).
@@ -265,7 +265,10 @@ impl LsegLikeSemanticEncoder {
                 confusables = ?scored.iter().map(|(c, i)| format!("{} {c:.3}", vocabulary[*i])).collect::<Vec<_>>(),
                 "lseg_like classes"
             );
-            let confusables = scored.iter().map(|(_, i)| vocabulary_embeddings[*i].clone()).collect();
+            let confusables = scored
+                .iter()
+                .map(|(c, i)| (vocabulary[*i].clone(), *c, vocabulary_embeddings[*i].clone()))
+                .collect();
             by_id.insert(*id, Class { embedding, confusables });
         }
         let mut unknown = embed(text, &[config.unknown_label.as_str()])?.remove(0);
@@ -273,9 +276,9 @@ impl LsegLikeSemanticEncoder {
         Ok(Self { config, dim, by_id, unknown, frame: 0 })
     }
 
-    /// The nouns an id may be confused with, as unit embeddings (most similar first); for tests.
-    pub fn confusables(&self, id: u32) -> Option<&[Vec<f32>]> {
-        self.by_id.get(&id).map(|c| c.confusables.as_slice())
+    /// The nouns an id may be confused with and their text cosine with its noun, most similar first.
+    pub fn confusables(&self, id: u32) -> Option<Vec<(&str, f32)>> {
+        self.by_id.get(&id).map(|c| c.confusables.iter().map(|(n, cos, _)| (n.as_str(), *cos)).collect())
     }
 
     /// This frame's embedding of a kept id: its class (sometimes partly a confusable one) or unknown.
@@ -289,7 +292,7 @@ impl LsegLikeSemanticEncoder {
         if class.confusables.is_empty() || rng.gen::<f32>() >= self.config.confusion_prob {
             return class.embedding.clone();
         }
-        let other = &class.confusables[rng.gen_range(0..class.confusables.len())];
+        let (_, _, other) = &class.confusables[rng.gen_range(0..class.confusables.len())];
         let m = self.config.confusion_mix;
         let mut e: Vec<f32> = class.embedding.iter().zip(other).map(|(a, b)| (1.0 - m) * a + m * b).collect();
         l2_normalise(&mut e);

@@ -219,16 +219,46 @@ fn a_three_pixel_object_vanishes() {
 #[test]
 fn confusable_classes_come_from_text_similarity() {
     let mut text = text();
-    let objects = [(10, "armchair"), (11, "printer")];
+    // the labels of config/worlds/*.yaml
+    let world = [
+        "armchair",
+        "bookshelf",
+        "box",
+        "cabinet",
+        "coffee table",
+        "counter",
+        "desk",
+        "door",
+        "filing cabinet",
+        "floor lamp",
+        "green chair",
+        "office chair",
+        "potted plant",
+        "printer",
+        "shelf",
+        "side table",
+        "sofa",
+        "stool",
+        "table",
+        "trash can",
+        "tv",
+        "tv stand",
+        "whiteboard",
+    ];
+    let objects: Vec<(u32, &str)> = world.iter().enumerate().map(|(i, l)| (10 + i as u32, *l)).collect();
     let encoder =
         LsegLikeSemanticEncoder::new(LsegLikeConfig::default(), &labels(&objects), &mut text).unwrap();
-    let chair = embed(&mut text, "chair");
-    let confusables = encoder.confusables(10).unwrap();
-    let cosines: Vec<f32> = confusables.iter().map(|c| dot(c, &chair)).collect();
-    println!("armchair's confusables' cosine with \"chair\": {cosines:.3?}");
-    // "chair" (an mpcat40 noun, the armchair's hypernym) is the first confusable
-    assert!(cosines.first().is_some_and(|c| *c > 0.999), "{cosines:?}");
-    assert!(confusables.len() <= 3);
+    for (id, label) in objects.iter().chain(&[(FLOOR, "floor"), (WALL, "wall")]) {
+        let c = encoder.confusables(*id).unwrap();
+        let shown: Vec<String> = c.iter().map(|(n, cos)| format!("{n} {cos:.3}")).collect();
+        println!("| {label} | {} |", shown.join(", "));
+        assert!(c.len() <= 3 && c.iter().all(|(_, cos)| *cos > 0.8));
+        assert!(c.windows(2).all(|w| w[0].1 >= w[1].1), "most similar first");
+    }
+    // the armchair's hypernym "chair" (an mpcat40 noun) is its first confusable
+    assert_eq!(encoder.confusables(10).unwrap().first().map(|(n, _)| *n), Some("chair"));
+    // a noun is not its own confusable
+    assert!(encoder.confusables(28).unwrap().iter().all(|(n, _)| *n != "table"));
 }
 
 #[test]
