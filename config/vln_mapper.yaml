@@ -27,7 +27,11 @@ text_encoder:
     device_id: 0
     intra_threads: 0
   max_batch: 64
-ground_truth:
+# The simulator's semantic stand-in for encoder: ground_truth (an evaluation profile's `semantics`
+# replaces it when the launch file passes profile:=): kind ground_truth (exact label embeddings)
+# or lseg_like (coarse, noisy, confusable; docs/semantics.md lists its fields).
+semantics:
+  kind: ground_truth
   # Resolution of the ground-truth feature image (an encoder works below camera resolution).
   output_width: 160
   output_height: 120

@@ -1,7 +1,10 @@
 <!-- vln-ros on the simulated LoCoBot: vln_sim stands in for the Kobuki and RealSense drivers
      (same topics, frames and sim time on /clock), and the five vln nodes run as on the robot.
        roslaunch vln sim.launch world:=lab seed:=7 start_x:=1.0 start_y:=1.0 start_yaw_deg:=45 rviz:=true
-     (world:=NAME is config/worlds/NAME.yaml; world_file:=PATH takes any world file)
+     (world:=NAME is config/worlds/NAME.yaml; world_file:=PATH takes any world file;
+     profile:=NAME is config/profiles/NAME.yaml: ideal, paper_locobot (default) or slippery, the
+     simulator's noise and the semantic stand-in, laid over config/vln_sim.yaml and vln_mapper.yaml;
+     profile_file:=PATH takes any profile file)
      then give an instruction:  vln instruct "Go to the left side of the green chair."
      (or rostopic pub -1 /vln/instruction std_msgs/String "data: '...'"). -->
 <launch>
@@ -13,19 +16,24 @@
   <arg name="start_yaw_deg" default="0.0"/>
   <arg name="real_time_factor" default="1.0"/>
   <arg name="sim_config" default="$(find vln)/config/vln_sim.yaml"/>
+  <arg name="profile" default="paper_locobot"/>
+  <arg name="profile_file" default="$(find vln)/config/profiles/$(arg profile).yaml"/>
   <arg name="rviz" default="false"/>
   <arg name="mapper_host" default=""/>
-  <!-- Ground-truth semantics and the generated bag-of-words text encoder by default (no real
-       model weights needed); encoder:=onnx with visual_encoder:= / text_encoder:= for real ones. -->
+  <!-- The simulator's semantics (the profile's stand-in: exact ground truth or LSeg-like) and the
+       generated lexical text encoder (CLIP-like similarities from WordNet) by default: no real
+       model weights needed. encoder:=onnx with visual_encoder:= / text_encoder:= for real ones
+       (the generated visual encoder pairs with the generated bag-of-words text encoder). -->
   <arg name="encoder" default="ground_truth"/>
   <arg name="visual_encoder" default="$(find vln)/../../models/generated/visual_encoder.onnx"/>
-  <arg name="text_encoder" default="$(find vln)/../../models/generated/text_encoder.onnx"/>
+  <arg name="text_encoder" default="$(eval find('vln') + '/../../models/generated/' + ('text_encoder_lexical.onnx' if arg('encoder') == 'ground_truth' else 'text_encoder.onnx'))"/>
   <arg name="policy" default=""/>
 
   <param name="/use_sim_time" value="true"/>
 
   <node pkg="vln" type="vln_sim" name="vln_sim" output="screen" required="true">
     <rosparam file="$(arg sim_config)" command="load"/>
+    <param name="profile" value="$(arg profile_file)"/>
     <param name="world" value="$(arg world_file)"/>
     <param name="sim/seed" value="$(arg seed)" type="int"/>
     <param name="start/x_m" value="$(arg start_x)" type="double"/>
@@ -37,6 +45,7 @@
   <include file="$(find vln)/launch/vln_nodes.launch">
     <arg name="mapper_host" value="$(arg mapper_host)"/>
     <arg name="encoder" value="$(arg encoder)"/>
+    <arg name="profile_file" value="$(arg profile_file)"/>
     <arg name="visual_encoder" value="$(arg visual_encoder)"/>
     <arg name="text_encoder" value="$(arg text_encoder)"/>
     <arg name="policy" value="$(arg policy)"/>

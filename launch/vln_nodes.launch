@@ -19,6 +19,9 @@
   <arg name="visual_encoder" default="$(find vln)/../../models/lseg_vit_l16_480.onnx"/>
   <!-- The CLIP text tower shared by mapper and localizer (sizes must match the visual encoder). -->
   <arg name="text_encoder" default="$(find vln)/../../models/clip_text_vit_b32.onnx"/>
+  <!-- An evaluation profile (config/profiles/*.yaml, sim.launch's profile:=) whose `semantics` the
+       mapper uses for encoder ground_truth; empty on the real robot. -->
+  <arg name="profile_file" default=""/>
   <!-- Empty: the map planner decides. A path: the DD-PPO policy (models/export_ddppo.py). -->
   <arg name="policy" default=""/>
   <!-- Where the mapper runs: empty = this machine. -->
@@ -37,6 +40,7 @@
         machine="$(eval 'mapper_host' if mapper_host != '' else '')">
     <rosparam file="$(arg mapper_config)" command="load"/>
     <param name="encoder" value="$(arg encoder)"/>
+    <param name="profile" value="$(arg profile_file)"/>
     <param name="visual_encoder/model_path" value="$(arg visual_encoder)"/>
     <param name="text_encoder/model_path" value="$(arg text_encoder)"/>
   </node>

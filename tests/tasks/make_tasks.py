@@ -16,17 +16,18 @@ Where the robot must end (the goal region, scored by crates/vln_eval/src/score.r
   side, left and right as seen from where the robot stands when the step starts (u = unit vector
   from there to X's centre; left = u turned +90 deg);
 - "front of X": past X's edge on the side facing the robot (-u), within REACH_M of the footprint;
+- "go to X": near X, within REACH_M of its footprint on any side;
 - "between A and B": in the gap between the two footprints: between their facing edges, and off
   the line joining their centres by at most the narrower one's half-width plus REACH_M / 2;
 - pure motion "forward D": within half of D of the point D ahead of the start (a robot that does
   not move is D away, so it fails).
 The point goal, to which the tables measure the distance, is the middle of the region: for a side,
-X's centre plus the direction times (X's extent that way + REACH_M / 2); for "between", the middle
-of the gap on the line joining the centres. Multi-step instructions check each landmark step where
+X's centre plus the direction times (X's extent that way + REACH_M / 2); for "go to X", the same on
+the side facing the robot; for "between", the middle of the gap on the line joining the centres. Multi-step instructions check each landmark step where
 it ends (checkpoints), each step's side seen from where the previous one's point goal is.
 
-Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, office.yaml,
-living_room.yaml next to this script; needs PyYAML).
+Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, agreement.yaml,
+office.yaml, living_room.yaml next to this script; needs PyYAML).
 """
 
 import math
@@ -110,6 +111,11 @@ def side_goal(world, relation, landmark, pose):
     region = {"kind": "beside", "object": o["label"], "footprint": footprint(o),
               "dir": [round(d[0], 4), round(d[1], 4)], "reach_m": REACH_M}
     return r3([c[0] + d[0] * r, c[1] + d[1] * r]), region
+
+
+def near_goal(world, landmark, pose):
+    goal, region = side_goal(world, "front", landmark, pose)
+    return goal, {"kind": "near", "object": region["object"], "footprint": region["footprint"], "reach_m": REACH_M}
 
 
 def between_goal(world, a, b, pose):
@@ -236,6 +242,26 @@ def printer_task(office):
                 [3.5, 3.2, 0], goal, 300, region=region)
 
 
+def agreement():
+    # Five short tasks of different kinds for `vln eval --ros` against the in-process run.
+    lab = load_world("lab")
+    turn_start = [3.0, 2.5, 0]
+    turned = [turn_start[0], turn_start[1], 90]
+    goal, region = near_goal(lab, "box", [3.0, 3.0, 0])
+    tasks = [
+        pure("agree-forward-1", "pure_motion", "Move forward 1 meter", [2.0, 3.0, 0], 1.0, 40),
+        task("agree-turn-forward-1", "pure_motion", "Turn left by 90 degrees and then move forward 1 meter",
+             turn_start, forward_goal(turned, 1.0), 60, distance=1.0),
+        relation_task(lab, "agree-front-of-chair-1", "landmark", "Move to the front of the chair", "front", "chair",
+                      [3.0, 3.0, 0], 200),
+        task("agree-box-1", "landmark", "Go to the box.", [3.0, 3.0, 0], goal, 200, region=region),
+        relation_task(lab, "agree-right-of-chair-1", "landmark", "Go to the right of the chair", "right", "chair",
+                      [3.0, 3.0, 0], 200),
+    ]
+    write("agreement.yaml", "# Five short tasks of different kinds: vln eval --ros against the in-process run.\n",
+          "lab", tasks)
+
+
 def other_rooms():
     office = load_world("office")
     tasks = [
@@ -264,4 +290,5 @@ def other_rooms():
 if __name__ == "__main__":
     paper()
     smoke()
+    agreement()
     other_rooms()

@@ -11,7 +11,9 @@ use std::process::ExitCode;
 use anyhow::{bail, Context};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use vln_eval::{error_result, summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
+use vln_eval::{
+    error_result, summarise, write_map_png, write_trajectory_png, EvalConfig, Profile, Runner, TaskFile,
+};
 use vln_models::PolicyConfig;
 use vln_sim::World;
 
@@ -38,6 +40,10 @@ pub struct EvalArgs {
     /// The text encoder model (ONNX); overrides the config.
     #[arg(long)]
     text_model: Option<PathBuf>,
+    /// The profile (`config/profiles/NAME.yaml`, or a path): the simulator's noise, the semantic
+    /// stand-in and the text encoder; the task file's `sim:` is laid over its `sim`.
+    #[arg(long, default_value = vln_eval::DEFAULT_PROFILE)]
+    profile: String,
     /// Run only the tasks whose id contains this.
     #[arg(long)]
     only: Option<String>,
@@ -59,6 +65,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         (None, None) => bail!("no world: give --world or set `world:` in {}", args.tasks.display()),
     };
     let world = World::from_path(&world_path)?;
+    let profile = Profile::load(&args.profile, args.tasks.parent())?;
+    let sim = tasks.sim_config(Some(&profile)).with_context(|| format!("{}", args.tasks.display()))?;
+    eprintln_profile(&profile);
     if args.ros && args.config.is_some() {
         bail!("--config sets the in-process cores; with --ros the nodes read config/*.yaml");
     }
@@ -75,6 +84,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         config.policy =
             Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
     }
+    // The profile chooses the semantic stand-in.
+    config.semantics = profile.file.semantics.clone();
     if let Some(model) = &args.text_model {
         config.text_encoder.model_path = model.clone();
     }
@@ -82,6 +93,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let mut backend = if args.ros {
         Backend::Ros(RosEval {
             world_path: std::path::absolute(&world_path)?,
+            profile: profile.file.clone(),
+            sim: sim.clone(),
             policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
             text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
             wait_s: args.wait_s,
@@ -123,7 +136,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                     .with_context(|| format!("task {} over ROS", task.id))
             }
             Backend::InProcess(runner) => runner
-                .run_task(&world, &tasks.sim, task, tasks.seed_of(i), tasks.max_steps_of(i), radius)
+                .run_task(&world, &sim, task, tasks.seed_of(i), tasks.max_steps_of(i), radius)
                 .with_context(|| format!("task {}", task.id))
                 .and_then(|(result, record)| {
                     if let Some(out) = &args.out {
@@ -164,6 +177,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     if let Some(out) = &args.out {
         let doc = serde_json::json!({
             "tasks_file": args.tasks.display().to_string(),
+            "profile": profile.name,
             "world": world_path.display().to_string(),
             "summary": summary,
             "results": results,
@@ -171,6 +185,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         write_json(&out.join("summary.json"), &doc)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Says on stderr which profile runs (the tables on stdout depend on it).
+fn eprintln_profile(profile: &Profile) {
+    tracing::info!(profile = %profile.name, path = %profile.path.display(), "profile");
 }
 
 /// What runs the tasks.

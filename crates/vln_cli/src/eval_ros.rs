@@ -16,7 +16,6 @@ use nix::sys::signal::{kill, killpg, Signal};
 use nix::unistd::Pid;
 use vln_core::Pose2;
 use vln_eval::{score, EpisodeEnd, Task, TaskFile, TaskResult};
-use vln_nodes::sim_node::SimNodeConfig;
 
 use crate::instruct::Summary;
 
@@ -25,6 +24,10 @@ use crate::instruct::Summary;
 pub struct RosEval {
     /// The world file (absolute, so the launched nodes find it from ROS_HOME).
     pub world_path: PathBuf,
+    /// The profile: its semantics go to the mapper.
+    pub profile: vln_eval::ProfileFile,
+    /// The simulator's config: the profile's and the task file's `sim:` over the defaults.
+    pub sim: vln_sim::SimConfig,
     /// `policy:=` for the controller; the map planner when unset.
     pub policy: Option<PathBuf>,
     /// `text_encoder:=` for mapper and localizer; the launch file's default when unset.
@@ -44,11 +47,11 @@ pub fn run_task(
     let seed = tasks.seed_of(index);
     let max_steps = tasks.max_steps_of(index);
     std::fs::create_dir_all(work_dir).with_context(|| format!("creating {}", work_dir.display()))?;
-    let sim_config = work_dir.join("vln_sim.yaml");
-    write_sim_config(&sim_config, tasks, seed)?;
+    let profile = work_dir.join("profile.yaml");
+    write_profile(&profile, eval, seed)?;
 
     let mut launch =
-        Launch::start(&launch_args(eval, task, seed, &sim_config), &work_dir.join("roslaunch.log"))?;
+        Launch::start(&launch_args(eval, task, seed, &profile), &work_dir.join("roslaunch.log"))?;
     let exe = std::env::current_exe().context("locating the vln executable")?;
     // A generous wall-clock bound: the step limit ends a wandering episode first.
     let timeout_s = 120.0 + 5.0 * f64::from(max_steps);
@@ -116,28 +119,18 @@ pub fn run_task(
     Ok((result, trajectory))
 }
 
-/// The simulator node's config (config/vln_sim.yaml of the `vln` package) with the task file's
-/// robot settings and the task's seed: the same simulated robot as the in-process run.
-fn write_sim_config(path: &Path, tasks: &TaskFile, seed: u64) -> Result<()> {
-    let package =
-        Command::new("rospack").args(["find", "vln"]).output().context("running rospack find vln")?;
-    if !package.status.success() {
-        bail!(
-            "rospack cannot find the vln package (source scripts/env.sh): {}",
-            String::from_utf8_lossy(&package.stderr)
-        );
-    }
-    let base = PathBuf::from(String::from_utf8_lossy(&package.stdout).trim()).join("config/vln_sim.yaml");
-    let text = std::fs::read_to_string(&base).with_context(|| format!("reading {}", base.display()))?;
-    let mut config: SimNodeConfig =
-        serde_yaml::from_str(&text).with_context(|| format!("parsing {}", base.display()))?;
-    config.sim = tasks.sim.clone();
-    config.sim.seed = seed;
-    std::fs::write(path, serde_yaml::to_string(&config)?)
-        .with_context(|| format!("writing {}", path.display()))
+/// The task's profile for the launched nodes: the profile's semantics, and as its `sim` the whole
+/// simulator config of the in-process run (profile and task file `sim:` over the defaults) with
+/// the task's seed. sim.launch lays a profile over config/vln_sim.yaml, so this is the same
+/// simulated robot as in process.
+fn write_profile(path: &Path, eval: &RosEval, seed: u64) -> Result<()> {
+    let mut sim = eval.sim.clone();
+    sim.seed = seed;
+    let profile = vln_eval::ProfileFile { sim: serde_yaml::to_value(&sim)?, ..eval.profile.clone() };
+    std::fs::write(path, serde_yaml::to_string(&profile)?).with_context(|| format!("writing {}", path.display()))
 }
 
-fn launch_args(eval: &RosEval, task: &Task, seed: u64, sim_config: &Path) -> Vec<String> {
+fn launch_args(eval: &RosEval, task: &Task, seed: u64, profile: &Path) -> Vec<String> {
     let mut args = vec![
         "vln".to_owned(),
         "sim.launch".to_owned(),
@@ -146,7 +139,7 @@ fn launch_args(eval: &RosEval, task: &Task, seed: u64, sim_config: &Path) -> Vec
         format!("start_x:={}", task.start[0]),
         format!("start_y:={}", task.start[1]),
         format!("start_yaw_deg:={}", task.start[2]),
-        format!("sim_config:={}", sim_config.display()),
+        format!("profile_file:={}", profile.display()),
     ];
     if let Some(policy) = &eval.policy {
         args.push(format!("policy:={}", policy.display()));

@@ -1,12 +1,14 @@
 //! Pure geometry shared by every vln-ros node: planar poses in the odometry frame, the D435 camera
 //! model and its mount on the LoCoBot, the top-down map frame (5 cm cells, origin top-left, x right,
 //! y down), and injected time. Nothing here knows about ROS, ONNX or threads, so every other crate
-//! (and its tests) can use it as plain data and functions.
+//! (and its tests) can use it as plain data and functions. Also the one rule by which layered
+//! configuration (profile under node or task settings) merges ([`layered`]).
 
 pub mod action;
 pub mod camera;
 pub mod clock;
 pub mod grid;
+pub mod layered;
 pub mod pose;
 pub mod window;
 

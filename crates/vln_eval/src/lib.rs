@@ -5,6 +5,7 @@
 //! experiments, the final map and the trajectory over the world as PNG ([`output`]). Pure: no ROS.
 
 pub mod output;
+pub mod profile;
 pub mod runner;
 pub mod score;
 pub mod task;
@@ -12,6 +13,7 @@ pub mod task;
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, Runner, TaskResult};
 pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
+pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
 pub use task::{Task, TaskFile};
 
 /// Errors of the evaluation.
@@ -58,6 +60,14 @@ pub enum EvalError {
     Task {
         /// The task's id.
         task: String,
+        /// Why.
+        reason: String,
+    },
+    /// A profile that cannot be found or read.
+    #[error("profile {path}: {reason}")]
+    Profile {
+        /// The file (or the name looked up).
+        path: String,
         /// Why.
         reason: String,
     },

@@ -15,8 +15,7 @@ use vln_localizer::{
 };
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
 use vln_models::{
-    CameraFrame, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, OnnxTextEncoder, PolicyConfig,
-    TextEncoder, TextEncoderConfig, VisualEncoder,
+    CameraFrame, OnnxTextEncoder, PolicyConfig, SemanticsConfig, TextEncoder, TextEncoderConfig, VisualEncoder,
 };
 use vln_parser::{MacroAction, RuleParser};
 use vln_sim::{SimConfig, Simulator, World, LABEL_FLOOR, LABEL_WALL};
@@ -35,8 +34,9 @@ pub struct EvalConfig {
     pub localizer: LocalizerConfig,
     /// The controller core.
     pub controller: ControllerConfig,
-    /// Ground-truth semantics (the features the mapper fuses).
-    pub semantics: GroundTruthSemanticsConfig,
+    /// The semantic stand-in whose features the mapper fuses (a profile's `semantics`): exact
+    /// ground truth, or LSeg-like (seeded per task with the task's seed on top of its own).
+    pub semantics: SemanticsConfig,
     /// The text encoder that embeds labels for the semantics and the map queries.
     pub text_encoder: TextEncoderConfig,
     /// The DD-PPO policy; the map planner drives when this is unset.
@@ -52,9 +52,9 @@ impl Default for EvalConfig {
             mapper: MapperConfig::default(),
             localizer: LocalizerConfig::default(),
             controller: ControllerConfig::default(),
-            semantics: GroundTruthSemanticsConfig::default(),
+            semantics: SemanticsConfig::default(),
             text_encoder: TextEncoderConfig {
-                model_path: PathBuf::from("models/generated/text_encoder.onnx"),
+                model_path: PathBuf::from("models/generated/text_encoder_lexical.onnx"),
                 ..TextEncoderConfig::default()
             },
             policy: None,
@@ -225,7 +225,7 @@ impl Runner {
         mapper_config.feature_dim = self.text.dim();
         mapper_config.camera_mount = sim.config().camera.mount;
         let mut map = VlMap::new(mapper_config)?;
-        let mut semantics = ground_truth_encoder(world, &self.config.semantics, &mut self.text)?;
+        let mut semantics = semantic_encoder(world, &self.config.semantics, seed, &mut self.text)?;
         let mut follower = GoalFollower::new(&self.config.controller, core)?;
         let mut trajectory = vec![sim.true_pose()];
         let mut result = TaskResult {
@@ -266,7 +266,7 @@ impl Runner {
                 let mut episode = Episode {
                     sim: &mut sim,
                     map: &mut map,
-                    semantics: &mut semantics,
+                    semantics: semantics.as_mut(),
                     follower: &mut follower,
                     executor: &mut executor,
                     trajectory: &mut trajectory,
@@ -347,7 +347,7 @@ pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: Strin
 struct Episode<'a> {
     sim: &'a mut Simulator,
     map: &'a mut VlMap,
-    semantics: &'a mut GroundTruthSemanticEncoder,
+    semantics: &'a mut (dyn VisualEncoder + Send),
     follower: &'a mut GoalFollower,
     executor: &'a mut PlanExecutor,
     trajectory: &'a mut Vec<Pose2>,
@@ -499,19 +499,25 @@ impl Episode<'_> {
     }
 }
 
-/// The ground-truth semantics of a world: object ids to their labels, floor and walls by name.
-fn ground_truth_encoder(
+/// The semantic stand-in of a world: object ids to their labels, floor and walls by name; an
+/// LSeg-like stand-in's noise is seeded with the task's seed (added to its own).
+fn semantic_encoder(
     world: &World,
-    config: &GroundTruthSemanticsConfig,
+    config: &SemanticsConfig,
+    seed: u64,
     text: &mut dyn TextEncoder,
-) -> Result<GroundTruthSemanticEncoder, EvalError> {
+) -> Result<Box<dyn VisualEncoder + Send>, EvalError> {
     let mut labels_by_id = BTreeMap::new();
     labels_by_id.insert(u32::from(LABEL_FLOOR), "floor".to_owned());
     labels_by_id.insert(u32::from(LABEL_WALL), "wall".to_owned());
     for (i, object) in world.objects.iter().enumerate() {
         labels_by_id.insert(u32::from(World::object_id(i)), object.label.clone());
     }
-    Ok(GroundTruthSemanticEncoder::new(config.clone(), &labels_by_id, text)?)
+    let mut config = config.clone();
+    if let SemanticsConfig::LsegLike(c) = &mut config {
+        c.seed = c.seed.wrapping_add(seed);
+    }
+    Ok(config.build(&labels_by_id, text)?)
 }
 
 /// The landmarks a plan mentions, in order, once each.

@@ -6,6 +6,7 @@
 //!
 //! - `beside`: within `reach_m` of the object's footprint and beyond its edge in the direction of
 //!   the side (left / right as seen from where the robot approaches, or its front);
+//! - `near`: within `reach_m` of the object's footprint ("go to X");
 //! - `between`: in the gap between two footprints: between their facing edges, and off the line
 //!   joining their centres by at most the narrower object's half-width plus a margin;
 //! - `disc`: within a radius of a point (pure motion: half the asked distance, so a robot that
@@ -103,6 +104,15 @@ pub enum GoalRegion {
         /// How far from the footprint still counts as beside it, metres.
         reach_m: f64,
     },
+    /// Near an object: within `reach_m` of its footprint, on any side.
+    Near {
+        /// The object's label (for the reports).
+        object: String,
+        /// Its footprint.
+        footprint: Footprint,
+        /// How far from the footprint still counts as at it, metres.
+        reach_m: f64,
+    },
     /// In the gap between two objects.
     Between {
         /// The two labels (for the reports).
@@ -125,6 +135,7 @@ impl GoalRegion {
                 let along = (p[0] - c[0]) * dir[0] + (p[1] - c[1]) * dir[1];
                 along >= footprint.support(*dir) && footprint.distance(p) <= *reach_m
             }
+            GoalRegion::Near { footprint, reach_m, .. } => footprint.distance(p) <= *reach_m,
             GoalRegion::Between { footprints: [a, b], margin_m, .. } => {
                 let (ca, cb) = (a.centre(), b.centre());
                 let (dx, dy) = (cb[0] - ca[0], cb[1] - ca[1]);
@@ -255,6 +266,13 @@ mod tests {
         assert!(!left.contains([4.3, 3.0]), "in front of it, not beside");
         assert!(!left.contains([5.0, 2.2]), "on the other side");
         assert!(left.contains([5.6, 3.5]), "beside, towards the back corner");
+    }
+
+    #[test]
+    fn near_is_any_side_within_reach() {
+        let r = GoalRegion::Near { object: "chair".into(), footprint: chair(), reach_m: 1.0 };
+        assert!(r.contains([4.1, 3.0]) && r.contains([5.0, 4.2]) && r.contains([5.0, 3.0]));
+        assert!(!r.contains([3.7, 3.0]), "1.1 m from its front edge");
     }
 
     #[test]

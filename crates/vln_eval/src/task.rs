@@ -28,9 +28,10 @@ pub struct TaskFile {
     /// Base seed: task `i` runs with `seed + i` unless it has its own.
     #[serde(default)]
     pub seed: u64,
-    /// The simulated LoCoBot (noise levels, camera); its `seed` field is replaced per task.
+    /// The simulated LoCoBot (noise levels, camera): any subset of `vln_sim::SimConfig`, laid over
+    /// the profile's settings ([`TaskFile::sim_config`]); its `seed` is replaced per task.
     #[serde(default)]
-    pub sim: SimConfig,
+    pub sim: serde_yaml::Value,
     /// The tasks.
     pub tasks: Vec<Task>,
 }
@@ -123,7 +124,7 @@ impl TaskFile {
         if self.tasks.is_empty() {
             return err("tasks".into(), "the file has no tasks");
         }
-        self.sim.validate().map_err(|e| ("sim".to_owned(), e.to_string()))?;
+        sim_config_over(&serde_yaml::Value::Null, &self.sim).map_err(|e| ("sim".to_owned(), e))?;
         for (i, t) in self.tasks.iter().enumerate() {
             let at = |f: &str| format!("tasks[{i}].{f} ({:?})", t.id);
             if t.id.trim().is_empty() {
@@ -174,6 +175,14 @@ impl TaskFile {
             .ok_or_else(|| EvalError::WorldNotFound { world: world.to_owned(), tried: candidates })
     }
 
+    /// The simulator's config for this file under `profile`: the defaults, then the profile's
+    /// `sim`, then this file's `sim`.
+    pub fn sim_config(&self, profile: Option<&crate::Profile>) -> Result<SimConfig, EvalError> {
+        let lower = profile.map_or(serde_yaml::Value::Null, |p| p.file.sim.clone());
+        sim_config_over(&lower, &self.sim)
+            .map_err(|reason| EvalError::TaskInvalid { file: None, field: "sim".into(), reason })
+    }
+
     /// Seed of task `index`.
     pub fn seed_of(&self, index: usize) -> u64 {
         self.tasks.get(index).and_then(|t| t.seed).unwrap_or(self.seed.wrapping_add(index as u64))
@@ -190,6 +199,19 @@ impl TaskFile {
     }
 }
 
+/// `upper` laid over `lower` (each any subset of `SimConfig`, or null), over the defaults.
+pub(crate) fn sim_config_over(lower: &serde_yaml::Value, upper: &serde_yaml::Value) -> Result<SimConfig, String> {
+    let json = |v: &serde_yaml::Value| match v {
+        serde_yaml::Value::Null => Ok(serde_json::Value::Object(serde_json::Map::new())),
+        v => serde_json::to_value(v).map_err(|e| e.to_string()),
+    };
+    let mut merged = json(lower)?;
+    vln_core::layered::merge_over(&mut merged, &json(upper)?);
+    let config: SimConfig = serde_json::from_value(merged).map_err(|e| e.to_string())?;
+    config.validate().map_err(|e| e.to_string())?;
+    Ok(config)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -204,7 +226,7 @@ mod tests {
         assert_eq!(f.max_steps_of(0), 500);
         assert_eq!(f.seed_of(0), 0);
         assert_eq!(f.tasks[0].group(), "a");
-        assert_eq!(f.sim, SimConfig::default());
+        assert_eq!(f.sim_config(None).unwrap(), SimConfig::default());
     }
 
     #[test]

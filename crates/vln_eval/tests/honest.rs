@@ -104,7 +104,7 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
             let (result, record) = runner
                 .run_task_with(
                     &world,
-                    &tasks.sim,
+                    &tasks.sim_config(None).unwrap(),
                     task,
                     tasks.seed_of(i),
                     tasks.max_steps_of(i),
@@ -138,7 +138,7 @@ fn a_refused_instruction_is_a_failure_even_at_the_goal() {
     task.goal = [task.start[0] + 0.4, task.start[1]];
     task.distance_m = None;
     task.success_radius_m = Some(1.0);
-    let (result, _) = runner().run_task(&world, &tasks.sim, &task, 1, 40, 1.0).unwrap();
+    let (result, _) = runner().run_task(&world, &tasks.sim_config(None).unwrap(), &task, 1, 40, 1.0).unwrap();
     assert_eq!(result.outcome, "parse_failed");
     assert!(result.in_region && !result.success && !result.success_0_5m, "{result:?}");
 }

@@ -17,7 +17,7 @@ use vln_mapper::{
     SemanticImage, SkipReason, SyncConfig, VlMap,
 };
 use vln_models::{
-    CameraFrame, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, LsegEncoderConfig, OnnxTextEncoder,
+    CameraFrame, LsegEncoderConfig, OnnxTextEncoder, SemanticsConfig,
     OnnxVisualEncoder, TextEncoder, TextEncoderConfig, VisualEncoder,
 };
 use vln_msgs::{nav_msgs, sensor_msgs, tf2_msgs, vln_msgs as vm};
@@ -110,8 +110,10 @@ pub struct MapperNodeConfig {
     pub visual_encoder: LsegEncoderConfig,
     /// The ONNX text encoder (labels of the semantic layer; ground-truth label embeddings).
     pub text_encoder: TextEncoderConfig,
-    /// The ground-truth semantics encoder (`encoder: ground_truth`).
-    pub ground_truth: GroundTruthSemanticsConfig,
+    /// The simulator's semantic stand-in (`encoder: ground_truth`): `kind: ground_truth` (exact
+    /// label embeddings) or `kind: lseg_like` (coarse, noisy, confusable; docs/semantics.md); an
+    /// evaluation profile's `semantics` when `~profile` is set.
+    pub semantics: SemanticsConfig,
     /// Labels of the semantic colour layer (index i gets `label_colour(i)`).
     pub default_labels: Vec<String>,
     /// Where the camera extrinsics come from.
@@ -145,7 +147,7 @@ impl Default for MapperNodeConfig {
             encoder: EncoderKind::Onnx,
             visual_encoder: LsegEncoderConfig::default(),
             text_encoder: TextEncoderConfig::default(),
-            ground_truth: GroundTruthSemanticsConfig::default(),
+            semantics: SemanticsConfig::default(),
             default_labels: [
                 "wall",
                 "floor",
@@ -451,7 +453,7 @@ pub struct Encoders {
     /// Embeddings of `default_labels`, K x C row-major.
     pub default_label_embeddings: Vec<f32>,
     kind: EncoderKind,
-    ground_truth: GroundTruthSemanticsConfig,
+    semantics: SemanticsConfig,
     dim: usize,
 }
 
@@ -490,7 +492,7 @@ impl Encoders {
             visual,
             default_label_embeddings,
             kind: config.encoder,
-            ground_truth: config.ground_truth.clone(),
+            semantics: config.semantics.clone(),
             dim,
         })
     }
@@ -511,10 +513,10 @@ impl Encoders {
             return Ok(());
         }
         let Some(text) = self.text.as_mut() else { return Ok(()) };
-        let gt = GroundTruthSemanticEncoder::new(self.ground_truth.clone(), names, text)
-            .context("building the ground-truth semantics encoder")?;
-        info!(labels = names.len(), "ground-truth semantics encoder ready");
-        self.visual = Some(Box::new(gt));
+        let encoder =
+            self.semantics.build(names, text).context("building the simulator's semantics encoder")?;
+        info!(labels = names.len(), semantics = ?std::mem::discriminant(&self.semantics), "simulator semantics encoder ready");
+        self.visual = Some(encoder);
         Ok(())
     }
 

@@ -8,7 +8,9 @@ pub mod images;
 pub mod node;
 pub mod occupancy;
 
-pub use node::{init_logging, load_config, start_node, RosClock};
+pub use node::{
+    init_logging, lay_profile_over, load_config, load_config_with_profile, start_node, ProfileSection, RosClock,
+};
 
 /// Errors of the ROS glue.
 #[derive(Debug, thiserror::Error)]

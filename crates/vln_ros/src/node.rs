@@ -42,6 +42,27 @@ pub fn init_logging(default_filter: &str) {
 /// `config/<node>.yaml`). An empty namespace gives the defaults; a parameter the struct does not
 /// know, or of the wrong type, is an error naming it (the structs deny unknown fields).
 pub fn load_config<T: DeserializeOwned + Default>(ros: &Ros) -> Result<T, RosError> {
+    load_config_with_profile(ros, &[])
+}
+
+/// A section of an evaluation profile (`config/profiles/NAME.yaml`) laid over a node's config.
+#[derive(Debug, Clone, Copy)]
+pub struct ProfileSection {
+    /// The profile's top-level key, e.g. `sim`.
+    pub from: &'static str,
+    /// Where it goes in the node's config, e.g. `["sim"]`.
+    pub to: &'static [&'static str],
+}
+
+/// [`load_config`], with the sections of the profile file named by the private parameter
+/// `~profile` (if set and not empty) laid over the namespace: `profile:=NAME` on the launch file
+/// is the more specific choice, so it wins over the node's config file for the keys it sets
+/// (`vln_core::layered`; a section whose `kind` differs replaces the node's whole). A missing or
+/// unreadable profile file is an error naming it.
+pub fn load_config_with_profile<T: DeserializeOwned + Default>(
+    ros: &Ros,
+    sections: &[ProfileSection],
+) -> Result<T, RosError> {
     let namespace = format!("{}/", ros.name());
     let bad = |reason: String| RosError::BadConfig { namespace: namespace.clone(), reason };
     let param = ros.param("~").ok_or_else(|| bad("cannot resolve ~".into()))?;
@@ -52,8 +73,38 @@ pub fn load_config<T: DeserializeOwned + Default>(ros: &Ros) -> Result<T, RosErr
     }
     // Through JSON, so that integers stand in for floats (`dist: 1` for `dist: 1.0`) as YAML
     // users expect, and serde's own messages name the unknown or mistyped field.
-    let value: serde_json::Value = param.get().map_err(|e| bad(format!("{e}")))?;
+    let mut value: serde_json::Value = param.get().map_err(|e| bad(format!("{e}")))?;
+    let profile = value.as_object_mut().and_then(|m| m.remove("profile"));
+    if let Some(profile) = profile {
+        let path = profile.as_str().ok_or_else(|| bad("profile must be a file path".into()))?.to_owned();
+        if !path.is_empty() {
+            lay_profile_over(&mut value, std::path::Path::new(&path), sections).map_err(bad)?;
+            info!(profile = %path, "profile laid over the node's config");
+        }
+    }
     serde_json::from_value(value).map_err(|e| bad(e.to_string()))
+}
+
+/// Lays the profile file's `sections` over `config`.
+pub fn lay_profile_over(
+    config: &mut serde_json::Value,
+    profile_path: &std::path::Path,
+    sections: &[ProfileSection],
+) -> Result<(), String> {
+    let text = std::fs::read_to_string(profile_path)
+        .map_err(|e| format!("profile {}: {e}", profile_path.display()))?;
+    let profile: serde_json::Value =
+        serde_yaml::from_str(&text).map_err(|e| format!("profile {}: {e}", profile_path.display()))?;
+    for section in sections {
+        let Some(mut part) = profile.get(section.from).cloned() else { continue };
+        for key in section.to.iter().rev() {
+            let mut map = serde_json::Map::new();
+            map.insert((*key).to_owned(), part);
+            part = serde_json::Value::Object(map);
+        }
+        vln_core::layered::merge_over(config, &part);
+    }
+    Ok(())
 }
 
 /// ROS time (wall time, or `/clock` when `/use_sim_time` is set) as the cores' clock.

@@ -19,7 +19,9 @@ use vln_ros::convert::stamp_from_time;
 
 fn main() -> Result<()> {
     let ros = vln_ros::start_node("vln_mapper")?;
-    let config: MapperNodeConfig = vln_ros::load_config(&ros)?;
+    // `~profile` (sim.launch profile:=NAME): its `semantics` (the simulator's stand-in) over the file.
+    let sections = [vln_ros::ProfileSection { from: "semantics", to: &["semantics"] }];
+    let config: MapperNodeConfig = vln_ros::load_config_with_profile(&ros, &sections)?;
     config.map.validate().context("config map")?;
     let encoders = Encoders::load(&config)?;
     let core = MapperCore::new(&config, encoders.feature_dim(), usize::from(encoders.wants_frames()))?;

@@ -8,7 +8,9 @@ use vln_nodes::sim_node::{self, SimNodeConfig};
 
 fn main() -> Result<()> {
     let ros = vln_ros::start_node("vln_sim")?;
-    let config: SimNodeConfig = vln_ros::load_config(&ros)?;
+    // `~profile` (sim.launch profile:=NAME): its `sim` section over config/vln_sim.yaml.
+    let sections = [vln_ros::ProfileSection { from: "sim", to: &["sim"] }];
+    let config: SimNodeConfig = vln_ros::load_config_with_profile(&ros, &sections)?;
     sim_node::run(&ros, config)?;
     ros.shutdown_sender().shutdown();
     Ok(())

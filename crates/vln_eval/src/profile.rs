@@ -1,0 +1,77 @@
+//! Evaluation profiles (`config/profiles/NAME.yaml`): how hard the simulated world is. A profile
+//! sets the simulator's noise (`sim`, a partial `vln_sim::SimConfig`) and the semantic stand-in
+//! (`semantics`, `vln_models::SemanticsConfig`) together. In `vln eval` the layers are, lowest
+//! first: the defaults, the profile, the task file's `sim:`. `roslaunch vln sim.launch
+//! profile:=NAME` reads the same file; there the profile is laid over the nodes' config files
+//! (`vln_ros::load_config_with_profile`).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vln_models::SemanticsConfig;
+
+use crate::EvalError;
+
+/// The profile `vln eval` and `sim.launch` use when none is named.
+pub const DEFAULT_PROFILE: &str = "paper_locobot";
+
+/// A profile file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileFile {
+    /// What the profile stands for, one or two sentences.
+    pub description: String,
+    /// The simulator's settings over its defaults (any subset of `SimConfig`).
+    #[serde(default)]
+    pub sim: serde_yaml::Value,
+    /// The semantics the mapper fuses (default: ground truth).
+    #[serde(default)]
+    pub semantics: SemanticsConfig,
+}
+
+/// A loaded profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Profile {
+    /// Its name (the file stem).
+    pub name: String,
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// Its content.
+    pub file: ProfileFile,
+}
+
+impl Profile {
+    /// Finds and reads profile `name`: a path as given, else `config/profiles/NAME.yaml` under
+    /// `base` (and its ancestors) or the working directory. Errors name the file and field.
+    pub fn load(name: &str, base: Option<&Path>) -> Result<Self, EvalError> {
+        let path = Self::resolve(name, base)?;
+        let text = std::fs::read_to_string(&path)
+            .map_err(|source| EvalError::Io { path: path.display().to_string(), source })?;
+        let file: ProfileFile = serde_yaml::from_str(&text).map_err(|e| EvalError::Profile {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let stem = path.file_stem().map_or_else(|| name.to_owned(), |s| s.to_string_lossy().into_owned());
+        let profile = Self { name: stem, path, file };
+        // The sim layer must make a valid simulator config on its own.
+        crate::task::sim_config_over(&profile.file.sim, &serde_yaml::Value::Null).map_err(|reason| {
+            EvalError::Profile { path: profile.path.display().to_string(), reason: format!("sim: {reason}") }
+        })?;
+        Ok(profile)
+    }
+
+    fn resolve(name: &str, base: Option<&Path>) -> Result<PathBuf, EvalError> {
+        let mut candidates = vec![PathBuf::from(name)];
+        let named = format!("config/profiles/{name}.yaml");
+        if let Some(base) = base {
+            for dir in base.ancestors() {
+                candidates.push(dir.join(&named));
+            }
+        }
+        candidates.push(PathBuf::from(&named));
+        candidates.iter().find(|p| p.is_file()).cloned().ok_or_else(|| EvalError::Profile {
+            path: name.to_owned(),
+            reason: format!("no such profile (tried {candidates:?})"),
+        })
+    }
+}
