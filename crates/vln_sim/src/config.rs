@@ -7,6 +7,9 @@ use vln_core::{CameraMount, Intrinsics};
 
 use crate::SimError;
 
+/// Longest camera delay (latency plus colour offset) the simulator keeps poses for, seconds.
+pub const MAX_CAMERA_DELAY_S: f64 = 1.0;
+
 /// Everything the simulated LoCoBot can be tuned with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -50,6 +53,14 @@ pub struct CameraConfig {
     pub min_range_m: f64,
     /// Farther than this the depth is reported as 0 (no return), metres.
     pub max_range_m: f64,
+    /// How long before the stamp the frame was really taken: an image stamped `t` shows the scene
+    /// at `t - image_latency_s` while the odometry stamped `t` is current (LoCoBot: ~0.06 s of
+    /// exposure, USB transfer and driver queueing). Honoured by
+    /// [`crate::Simulator::render_robot_view_delayed`]; 0 (default) renders the current view.
+    pub image_latency_s: f64,
+    /// How much earlier than the depth the colour image was taken, seconds (the D435's colour and
+    /// depth sensors are not synchronised: up to half a frame, ~0.017 s at 30 Hz). 0 by default.
+    pub colour_depth_offset_s: f64,
 }
 
 impl Default for CameraConfig {
@@ -59,16 +70,33 @@ impl Default for CameraConfig {
             mount: CameraMount::default(),
             min_range_m: 0.2,
             max_range_m: 10.0,
+            image_latency_s: 0.0,
+            colour_depth_offset_s: 0.0,
         }
     }
 }
 
+/// Which depth error model the renderer applies (docs/vln_sim.md has the formulas).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthNoiseModel {
+    /// Independent Gaussian error per pixel, `sigma_at_1m_m * z^2` (the original model).
+    #[default]
+    Gaussian,
+    /// Intel's RMS error formula for the D435, `z^2 * subpixel / (f_px * baseline)`, spatially
+    /// correlated (a coarse noise field, bilinearly interpolated) plus a small per-pixel part.
+    D435,
+}
+
 /// D435-like depth errors. The stereo error grows with the square of the distance:
-/// `sigma(z) = sigma_at_1m_m * z^2`; pixels next to a depth jump are lost with some probability
-/// (stereo matching fails at occlusion boundaries) and a few are lost anywhere.
+/// `sigma(z) = sigma_at_1m_m * z^2` (`gaussian`) or Intel's formula (`d435`); pixels next to a
+/// depth jump are lost or fly between the two sides, a few are lost anywhere, and dark surfaces
+/// (little texture for the stereo matcher) lose pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DepthNoiseConfig {
+    /// The error model; `gaussian` (default) is the original per-pixel model.
+    pub model: DepthNoiseModel,
     /// Standard deviation of the depth error at 1 m, metres (D435: subpixel 0.08 / (f 380 px *
     /// baseline 0.05 m) ~ 4 mm).
     pub sigma_at_1m_m: f64,
@@ -78,6 +106,27 @@ pub struct DepthNoiseConfig {
     pub edge_dropout_prob: f64,
     /// Probability that any other pixel has no return.
     pub random_dropout_prob: f64,
+    /// `d435`: subpixel accuracy of the stereo matcher, pixels (Intel's typical 0.08).
+    pub d435_subpixel: f64,
+    /// `d435`: stereo baseline, metres (D435: 50 mm).
+    pub d435_baseline_m: f64,
+    /// `d435`: horizontal field of view of the depth stream, degrees (D435: 87).
+    pub d435_hfov_deg: f64,
+    /// `d435`: width of the depth stream, pixels (with the HFOV it gives the disparity focal length).
+    pub d435_width_px: u32,
+    /// `d435`: spacing of the correlated noise field's cells, pixels of the rendered image.
+    pub correlation_px: u32,
+    /// `d435`: share of the error variance that is independent per pixel (the rest is correlated).
+    pub independent_fraction: f64,
+    /// Probability that a pixel at a depth edge takes a depth between the two sides ("flying
+    /// pixel", from the matcher's window straddling the edge) instead of its own. Checked before
+    /// `edge_dropout_prob`; the two must sum to at most 1. 0 by default.
+    pub flying_pixel_prob: f64,
+    /// Colour luminance (Rec. 601, 0..255) below which a surface counts as dark.
+    pub dark_dropout_luminance: f64,
+    /// Probability that a pixel on a dark surface has no return (too little light and texture for
+    /// stereo matching). 0 by default.
+    pub dark_dropout_prob: f64,
 }
 
 impl Default for DepthNoiseConfig {
@@ -87,6 +136,7 @@ impl Default for DepthNoiseConfig {
             edge_jump_fraction: 0.05,
             edge_dropout_prob: 0.7,
             random_dropout_prob: 0.002,
+            ..Self::none()
         }
     }
 }
@@ -95,12 +145,62 @@ impl DepthNoiseConfig {
     /// No noise and no dropouts: the exact rendered geometry (quantised to millimetres).
     pub fn none() -> Self {
         Self {
+            model: DepthNoiseModel::Gaussian,
             sigma_at_1m_m: 0.0,
             edge_jump_fraction: 0.05,
             edge_dropout_prob: 0.0,
             random_dropout_prob: 0.0,
+            d435_subpixel: 0.08,
+            d435_baseline_m: 0.050,
+            d435_hfov_deg: 87.0,
+            d435_width_px: 640,
+            correlation_px: 8,
+            independent_fraction: 0.1,
+            flying_pixel_prob: 0.0,
+            dark_dropout_luminance: 25.0,
+            dark_dropout_prob: 0.0,
         }
     }
+
+    /// `d435`: the RMS depth error at 1 m, metres: `subpixel / (f_px * baseline)` with
+    /// `f_px = (width / 2) / tan(hfov / 2)` (Intel, "Tuning depth cameras for best performance").
+    pub fn d435_error_at_1m_m(&self) -> f64 {
+        let f_px = f64::from(self.d435_width_px) / 2.0 / (self.d435_hfov_deg.to_radians() / 2.0).tan();
+        self.d435_subpixel / (f_px * self.d435_baseline_m)
+    }
+
+    /// The RMS depth error at depth `z_m` of the configured model, metres.
+    pub fn error_std_m(&self, z_m: f64) -> f64 {
+        match self.model {
+            DepthNoiseModel::Gaussian => self.sigma_at_1m_m * z_m * z_m,
+            DepthNoiseModel::D435 => self.d435_error_at_1m_m() * z_m * z_m,
+        }
+    }
+}
+
+/// Which actuation noise a discrete step gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActuationNoiseModel {
+    /// Zero-mean Gaussian errors with the `*_noise_std_*` fields (the original model).
+    #[default]
+    Gaussian,
+    /// habitat-sim's PyRobot-measured LoCoBot noise (`pyrobot_noisy_controls.py`): truncated
+    /// Gaussians, with means, for the forward, lateral and rotation error of every step.
+    HabitatLocobot,
+}
+
+/// The PyRobot base controller whose measured noise `habitat_locobot` uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HabitatController {
+    /// Iterative LQR trajectory tracking (habitat-sim's default).
+    #[default]
+    Ilqr,
+    /// Proportional control on the pose error.
+    Proportional,
+    /// ROS move_base.
+    Movebase,
 }
 
 /// The four discrete actions and the base's actuation errors.
@@ -111,8 +211,10 @@ pub struct ActuationConfig {
     pub forward_step_m: f64,
     /// Angle asked by one `turn_left`/`turn_right`, degrees.
     pub turn_step_deg: f64,
-    /// Fraction of the asked distance the base really travels. 1.0 (default) is a faithful base;
-    /// 0.75 reproduces the paper's LoCoBot, which travelled 0.75 m when asked for 1.0 m.
+    /// Fraction of the asked distance the base really travels (1.0, default: a faithful base). Not
+    /// the paper's pure-motion shortfall (0.426 / 0.748 / 1.678 m travelled when asked for 0.5 / 1 /
+    /// 2 m): that came from its DD-PPO policy stopping early, once the map's estimate of the
+    /// remaining distance was within 1.4 cm, not from the base's actuation.
     pub forward_scale: f64,
     /// Standard deviation of the travelled distance per forward step, metres.
     pub forward_noise_std_m: f64,
@@ -128,6 +230,14 @@ pub struct ActuationConfig {
     pub angular_speed_dps: f64,
     /// Longest straight piece a twist is integrated in, metres (collision checks are exact per piece).
     pub twist_substep_m: f64,
+    /// The noise of a discrete step: `gaussian` (default, the `*_noise_std_*` fields) or
+    /// `habitat_locobot` (habitat-sim's measured LoCoBot noise; the `*_noise_std_*` fields are then
+    /// unused, `forward_scale` and `turn_scale` still apply). The velocity path stays exact.
+    pub noise_model: ActuationNoiseModel,
+    /// `habitat_locobot`: which controller's measurements.
+    pub habitat_controller: HabitatController,
+    /// `habitat_locobot`: habitat-sim's `noise_multiplier`, scaling every sample (1.0: as measured).
+    pub habitat_noise_multiplier: f64,
 }
 
 impl Default for ActuationConfig {
@@ -143,12 +253,30 @@ impl Default for ActuationConfig {
             linear_speed_mps: 0.2,
             angular_speed_dps: 45.0,
             twist_substep_m: 0.01,
+            noise_model: ActuationNoiseModel::Gaussian,
+            habitat_controller: HabitatController::Ilqr,
+            habitat_noise_multiplier: 1.0,
         }
     }
 }
 
+/// Where the odometry's heading comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingSource {
+    /// Integrated wheel rotations with the Thrun-style errors (`rotation_noise_frac`,
+    /// `yaw_noise_rad_per_m`): the original model.
+    #[default]
+    Wheels,
+    /// The Kobuki's gyro (its driver fuses it for yaw): the true heading change plus a bias that
+    /// drifts at `gyro_drift_deg_per_min` (constant per episode, random sign) and white noise per
+    /// sample; it drifts at rest too.
+    Gyro,
+}
+
 /// How the odometry estimate drifts from the true pose: each motion increment is measured with an
-/// error proportional to its size (the odometry model of Thrun et al.), so the error random-walks.
+/// error proportional to its size (the odometry model of Thrun et al.), so the error random-walks;
+/// optionally the heading comes from a drifting gyro instead.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OdometryConfig {
@@ -160,6 +288,14 @@ pub struct OdometryConfig {
     pub rotation_noise_frac: f64,
     /// Standard deviation of the heading error per metre travelled, radians per metre.
     pub yaw_noise_rad_per_m: f64,
+    /// `wheels` (default) or `gyro`; with `gyro`, `rotation_noise_frac` and `yaw_noise_rad_per_m`
+    /// are unused.
+    pub heading_source: HeadingSource,
+    /// `gyro`: rate of the heading drift, degrees per minute (the sign is drawn per episode).
+    pub gyro_drift_deg_per_min: f64,
+    /// `gyro`: standard deviation of the white heading noise of each reported sample, degrees (it
+    /// does not accumulate).
+    pub gyro_noise_std_deg: f64,
 }
 
 impl Default for OdometryConfig {
@@ -169,6 +305,9 @@ impl Default for OdometryConfig {
             translation_noise_frac: 0.01,
             rotation_noise_frac: 0.01,
             yaw_noise_rad_per_m: 0.005,
+            heading_source: HeadingSource::Wheels,
+            gyro_drift_deg_per_min: 2.0,
+            gyro_noise_std_deg: 0.1,
         }
     }
 }
@@ -193,10 +332,27 @@ impl SimConfig {
         if !(c.mount.height_m.is_finite() && c.mount.forward_m.is_finite() && c.mount.tilt_deg.is_finite()) {
             return Err(SimError::InvalidConfig("camera.mount: values must be finite".into()));
         }
+        for (field, v) in [
+            ("camera.image_latency_s", c.image_latency_s),
+            ("camera.colour_depth_offset_s", c.colour_depth_offset_s),
+        ] {
+            // The pose history keeps a little over a second; more latency than that is a mistake.
+            if !(v.is_finite() && (0.0..=MAX_CAMERA_DELAY_S).contains(&v)) {
+                return bad(field, v, "between 0 and 1 s");
+            }
+        }
+        if c.image_latency_s + c.colour_depth_offset_s > MAX_CAMERA_DELAY_S {
+            return bad(
+                "camera.image_latency_s + colour_depth_offset_s",
+                c.image_latency_s + c.colour_depth_offset_s,
+                "at most 1 s",
+            );
+        }
         let n = &self.depth_noise;
         for (field, v) in [
             ("depth_noise.sigma_at_1m_m", n.sigma_at_1m_m),
             ("depth_noise.edge_jump_fraction", n.edge_jump_fraction),
+            ("depth_noise.dark_dropout_luminance", n.dark_dropout_luminance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, v, "zero or positive");
@@ -205,9 +361,37 @@ impl SimConfig {
         for (field, p) in [
             ("depth_noise.edge_dropout_prob", n.edge_dropout_prob),
             ("depth_noise.random_dropout_prob", n.random_dropout_prob),
+            ("depth_noise.flying_pixel_prob", n.flying_pixel_prob),
+            ("depth_noise.dark_dropout_prob", n.dark_dropout_prob),
+            ("depth_noise.independent_fraction", n.independent_fraction),
         ] {
             if !(0.0..=1.0).contains(&p) {
                 return bad(field, p, "a probability in 0..1");
+            }
+        }
+        if n.flying_pixel_prob + n.edge_dropout_prob > 1.0 {
+            return bad(
+                "depth_noise.flying_pixel_prob + edge_dropout_prob",
+                n.flying_pixel_prob + n.edge_dropout_prob,
+                "at most 1 (one draw decides between them)",
+            );
+        }
+        for (field, v) in [
+            ("depth_noise.d435_subpixel", n.d435_subpixel),
+            ("depth_noise.d435_baseline_m", n.d435_baseline_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v, "positive");
+            }
+        }
+        if !(n.d435_hfov_deg.is_finite() && n.d435_hfov_deg > 0.0 && n.d435_hfov_deg < 180.0) {
+            return bad("depth_noise.d435_hfov_deg", n.d435_hfov_deg, "between 0 and 180 degrees");
+        }
+        for (field, v) in
+            [("depth_noise.d435_width_px", n.d435_width_px), ("depth_noise.correlation_px", n.correlation_px)]
+        {
+            if v == 0 {
+                return bad(field, 0.0, "at least 1");
             }
         }
         let a = &self.actuation;
@@ -233,6 +417,9 @@ impl SimConfig {
             ("odometry.translation_noise_frac", self.odometry.translation_noise_frac),
             ("odometry.rotation_noise_frac", self.odometry.rotation_noise_frac),
             ("odometry.yaw_noise_rad_per_m", self.odometry.yaw_noise_rad_per_m),
+            ("odometry.gyro_drift_deg_per_min", self.odometry.gyro_drift_deg_per_min),
+            ("odometry.gyro_noise_std_deg", self.odometry.gyro_noise_std_deg),
+            ("actuation.habitat_noise_multiplier", a.habitat_noise_multiplier),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, v, "zero or positive");
@@ -258,6 +445,8 @@ impl SimConfig {
         c.odometry.translation_noise_frac = 0.0;
         c.odometry.rotation_noise_frac = 0.0;
         c.odometry.yaw_noise_rad_per_m = 0.0;
+        c.odometry.gyro_drift_deg_per_min = 0.0;
+        c.odometry.gyro_noise_std_deg = 0.0;
         c
     }
 }

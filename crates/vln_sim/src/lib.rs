@@ -6,12 +6,16 @@
 
 pub mod collision;
 pub mod config;
+pub mod habitat_noise;
 pub mod render;
 pub mod sim;
 pub mod world;
 
 pub use collision::Obstacle;
-pub use config::{ActuationConfig, CameraConfig, DepthNoiseConfig, OdometryConfig, SimConfig};
+pub use config::{
+    ActuationConfig, ActuationNoiseModel, CameraConfig, DepthNoiseConfig, DepthNoiseModel, HabitatController,
+    HeadingSource, OdometryConfig, SimConfig,
+};
 pub use render::{Frame, Gray16Image, Renderer};
 pub use sim::{world_from_camera, MotionOutcome, Odometry, Simulator};
 pub use vln_core::DiscreteAction;

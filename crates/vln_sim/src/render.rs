@@ -13,7 +13,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use vln_core::{Intrinsics, Stamp};
 
-use crate::config::{CameraConfig, DepthNoiseConfig};
+use crate::config::{CameraConfig, DepthNoiseConfig, DepthNoiseModel};
 use crate::world::{Shape, World, FIRST_OBJECT_ID, LABEL_FLOOR, LABEL_NONE, LABEL_WALL};
 
 /// A 16-bit single-channel image (depth in millimetres or label ids).
@@ -334,7 +334,7 @@ impl Renderer {
             }
         }
 
-        let depth_mm = self.depth_image(&depth, w, h, noise, rng);
+        let depth_mm = self.depth_image(&depth, &rgb, w, h, noise, rng);
         // The buffers have exactly width x height pixels, so from_raw cannot fail.
         let rgb =
             RgbImage::from_raw(k.width, k.height, rgb).unwrap_or_else(|| RgbImage::new(k.width, k.height));
@@ -380,9 +380,12 @@ impl Renderer {
         AMBIENT + (1.0 - AMBIENT) * 1.4 * lambert.max(0.0) * falloff
     }
 
+    /// The depth image in millimetres from the rendered depth (metres, infinite = no surface) with
+    /// `noise`; `rgb` is the rendered colour (for dropouts on dark surfaces).
     fn depth_image<R: Rng>(
         &self,
         depth: &[f64],
+        rgb: &[u8],
         w: usize,
         h: usize,
         noise: &DepthNoiseConfig,
@@ -390,14 +393,27 @@ impl Renderer {
     ) -> Gray16Image {
         let (min_r, max_r) = (self.camera.min_range_m, self.camera.max_range_m);
         let mut out = vec![0u16; w * h];
+        // d435: the correlated part of the error, one unit-variance value per pixel row at a time.
+        let mut field = match noise.model {
+            DepthNoiseModel::D435 => Some(NoiseField::new(w, h, noise.correlation_px as usize, rng)),
+            DepthNoiseModel::Gaussian => None,
+        };
+        let mut field_row = vec![0.0f32; if field.is_some() { w } else { 0 }];
+        let d435_at_1m = noise.d435_error_at_1m_m();
+        let (correlated_gain, independent_gain) =
+            ((1.0 - noise.independent_fraction).sqrt(), noise.independent_fraction.sqrt());
+        let edge_prob = noise.flying_pixel_prob + noise.edge_dropout_prob;
         for v in 0..h {
+            if let Some(f) = field.as_mut() {
+                f.row(v, &mut field_row);
+            }
             for u in 0..w {
                 let i = v * w + u;
-                let z = depth[i];
+                let mut z = depth[i];
                 if !(z.is_finite() && z >= min_r && z <= max_r) {
                     continue;
                 }
-                if noise.edge_dropout_prob > 0.0 {
+                if edge_prob > 0.0 {
                     let jump = noise.edge_jump_fraction * z;
                     let neighbours = [
                         (u > 0).then(|| depth[i - 1]),
@@ -407,23 +423,106 @@ impl Renderer {
                     ];
                     let at_edge =
                         neighbours.iter().flatten().any(|&zn| !zn.is_finite() || (zn - z).abs() > jump);
-                    if at_edge && rng.gen::<f64>() < noise.edge_dropout_prob {
-                        continue;
+                    if at_edge {
+                        // One draw decides: flying pixel, dropout, or a normal return.
+                        let r = rng.gen::<f64>();
+                        if r < noise.flying_pixel_prob {
+                            // The matcher's window straddles the edge: a depth between the two sides.
+                            let other = neighbours
+                                .iter()
+                                .flatten()
+                                .filter(|zn| zn.is_finite() && (*zn - z).abs() > jump)
+                                .fold(
+                                    z,
+                                    |best, &zn| if (zn - z).abs() > (best - z).abs() { zn } else { best },
+                                );
+                            if other == z {
+                                continue; // only "no surface" beside it: nothing to fly towards
+                            }
+                            z += rng.gen::<f64>() * (other - z);
+                        } else if r < edge_prob {
+                            continue;
+                        }
                     }
                 }
                 if noise.random_dropout_prob > 0.0 && rng.gen::<f64>() < noise.random_dropout_prob {
                     continue;
                 }
-                let noisy = if noise.sigma_at_1m_m > 0.0 {
-                    let g: f64 = StandardNormal.sample(rng);
-                    z + g * noise.sigma_at_1m_m * z * z
-                } else {
-                    z
+                if noise.dark_dropout_prob > 0.0 {
+                    let c = &rgb[3 * i..3 * i + 3];
+                    let luminance =
+                        0.299 * f64::from(c[0]) + 0.587 * f64::from(c[1]) + 0.114 * f64::from(c[2]);
+                    if luminance < noise.dark_dropout_luminance && rng.gen::<f64>() < noise.dark_dropout_prob
+                    {
+                        continue;
+                    }
+                }
+                let noisy = match noise.model {
+                    DepthNoiseModel::Gaussian if noise.sigma_at_1m_m > 0.0 => {
+                        let g: f64 = StandardNormal.sample(rng);
+                        z + g * noise.sigma_at_1m_m * z * z
+                    }
+                    DepthNoiseModel::Gaussian => z,
+                    DepthNoiseModel::D435 => {
+                        let mut e = correlated_gain * f64::from(field_row[u]);
+                        if independent_gain > 0.0 {
+                            let g: f64 = StandardNormal.sample(rng);
+                            e += independent_gain * g;
+                        }
+                        z + e * d435_at_1m * z * z
+                    }
                 };
                 out[i] = (noisy * 1000.0 + 0.5).clamp(1.0, f64::from(u16::MAX)) as u16;
             }
         }
         Gray16Image::from_raw(w as u32, h as u32, out).unwrap_or_else(|| Gray16Image::new(w as u32, h as u32))
+    }
+}
+
+/// A spatially correlated, unit-variance noise field over the image: independent standard normal
+/// values at the corners of cells `cell_px` pixels wide, bilinearly interpolated and divided by
+/// the interpolation weights' norm (plain bilinear interpolation of independent values would have
+/// a variance dipping to 1/4 between the corners). Neighbouring pixels' values are strongly
+/// correlated; the correlation falls to 0 at one cell's distance.
+struct NoiseField {
+    cols: usize,
+    cell_px: usize,
+    values: Vec<f32>,
+    /// Per image column: the cell column to its left, its weight on the right one, 1 / norm.
+    col_weights: Vec<(usize, f32, f32)>,
+}
+
+impl NoiseField {
+    fn new<R: Rng>(w: usize, h: usize, cell_px: usize, rng: &mut R) -> Self {
+        let cell_px = cell_px.max(1);
+        let cols = w / cell_px + 2;
+        let rows = h / cell_px + 2;
+        let values = (0..cols * rows)
+            .map(|_| {
+                let g: f64 = StandardNormal.sample(rng);
+                g as f32
+            })
+            .collect();
+        let col_weights = (0..w).map(|u| Self::weights(u, cell_px)).collect();
+        Self { cols, cell_px, values, col_weights }
+    }
+
+    /// Cell index, weight of the next cell and 1 / sqrt(sum of squared weights) at pixel `p`.
+    fn weights(p: usize, cell_px: usize) -> (usize, f32, f32) {
+        let k = p / cell_px;
+        let t = (p % cell_px) as f32 / cell_px as f32;
+        (k, t, 1.0 / ((1.0 - t) * (1.0 - t) + t * t).sqrt())
+    }
+
+    /// The field's values along image row `v`.
+    fn row(&self, v: usize, out: &mut [f32]) {
+        let (r, t, norm_y) = Self::weights(v, self.cell_px);
+        let (top, bottom) = (&self.values[r * self.cols..], &self.values[(r + 1) * self.cols..]);
+        for (o, &(c, s, norm_x)) in out.iter_mut().zip(&self.col_weights) {
+            let left = top[c] * (1.0 - t) + bottom[c] * t;
+            let right = top[c + 1] * (1.0 - t) + bottom[c + 1] * t;
+            *o = (left * (1.0 - s) + right * s) * norm_x * norm_y;
+        }
     }
 }
 

@@ -2,20 +2,25 @@
 //! simulated time and the seeded random streams; executes discrete actions and velocity commands
 //! with collisions, and renders what the D435 sees.
 
+use std::collections::VecDeque;
+
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use vln_core::{wrap_angle, DiscreteAction, Pose2, Stamp};
 
 use crate::collision::{CollisionWorld, Obstacle};
-use crate::config::SimConfig;
+use crate::config::{ActuationNoiseModel, HeadingSource, SimConfig, MAX_CAMERA_DELAY_S};
+use crate::habitat_noise::{self, sample_truncated};
 use crate::render::{Frame, Renderer};
 use crate::world::World;
 use crate::SimError;
 
 /// Longest rotation a twist is integrated in per piece, radians.
 const TWIST_SUBSTEP_RAD: f64 = 0.035;
+/// Poses are kept this much longer than the configured camera delay, seconds.
+const HISTORY_MARGIN_S: f64 = 0.05;
 
 /// What a motion (an action or a twist) did.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,6 +69,12 @@ pub struct Simulator {
     world_from_odom: Pose2,
     odom_from_base: Pose2,
     odom_velocity: (f64, f64),
+    /// `gyro` heading: the bias of this episode, rad/s (0 with `wheels`).
+    gyro_bias_radps: f64,
+    /// `gyro` heading: the white noise of the current sample, radians (0 with `wheels`).
+    gyro_noise_rad: f64,
+    /// True poses by simulated time (oldest first), for frames taken before their stamp.
+    world_from_base_history: VecDeque<(Stamp, Pose2)>,
 }
 
 impl Simulator {
@@ -96,6 +107,9 @@ impl Simulator {
             world_from_odom: world_from_base,
             odom_from_base: Pose2::default(),
             odom_velocity: (0.0, 0.0),
+            gyro_bias_radps: 0.0,
+            gyro_noise_rad: 0.0,
+            world_from_base_history: VecDeque::new(),
         };
         sim.reset(world_from_base)?;
         Ok(sim)
@@ -120,6 +134,17 @@ impl Simulator {
         self.world_from_odom = world_from_base;
         self.odom_from_base = Pose2::default();
         self.odom_velocity = (0.0, 0.0);
+        let o = self.config.odometry;
+        if o.heading_source == HeadingSource::Gyro {
+            // A constant bias per episode (the gyro is re-zeroed with the odometry): its size is the
+            // configured rate, its sign random. Drawn only for `gyro`, so `wheels` streams are unchanged.
+            let sign = if self.odometry_rng.gen::<bool>() { 1.0 } else { -1.0 };
+            self.gyro_bias_radps = sign * o.gyro_drift_deg_per_min.to_radians() / 60.0;
+            self.gyro_noise_rad = 0.0;
+        }
+        // A teleport: views from before it must not be rendered after it.
+        self.world_from_base_history.clear();
+        self.record_pose();
         Ok(())
     }
 
@@ -152,7 +177,7 @@ impl Simulator {
     pub fn odometry(&self) -> Odometry {
         Odometry {
             stamp: self.now,
-            odom_from_base: self.odom_from_base,
+            odom_from_base: self.reported_odom_from_base(),
             linear_mps: self.odom_velocity.0,
             angular_radps: self.odom_velocity.1,
         }
@@ -166,8 +191,14 @@ impl Simulator {
     /// Lets simulated time pass with the base standing still.
     pub fn advance(&mut self, dt_s: f64) -> Result<(), SimError> {
         check_dt(dt_s)?;
+        self.record_pose();
+        if self.config.odometry.heading_source == HeadingSource::Gyro {
+            // The gyro's heading drifts at rest too.
+            self.integrate_odometry(self.world_from_base, dt_s);
+        }
         self.now = self.now.plus_secs(dt_s);
         self.odom_velocity = (0.0, 0.0);
+        self.record_pose();
         Ok(())
     }
 
@@ -176,8 +207,13 @@ impl Simulator {
     pub fn step(&mut self, action: DiscreteAction) -> MotionOutcome {
         let a = self.config.actuation;
         let start = self.world_from_base;
+        self.record_pose();
+        let habitat = a.noise_model == ActuationNoiseModel::HabitatLocobot;
         let (travelled_m, turned_rad, collision, duration_s) = match action {
             DiscreteAction::Stop => (0.0, 0.0, None, 0.0),
+            DiscreteAction::MoveForward | DiscreteAction::TurnLeft | DiscreteAction::TurnRight if habitat => {
+                self.habitat_step(action)
+            }
             DiscreteAction::MoveForward => {
                 let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
                 let yaw_noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
@@ -200,10 +236,11 @@ impl Simulator {
                 (0.0, angle, None, angle.abs() / a.angular_speed_dps.to_radians())
             }
         };
-        self.integrate_odometry(start);
+        self.integrate_odometry(start, duration_s);
         self.now = self.now.plus_secs(duration_s);
         // A discrete action ends with the base at rest.
         self.odom_velocity = (0.0, 0.0);
+        self.record_pose();
         if let Some(obstacle) = &collision {
             tracing::debug!(action = ?action, travelled_m, ?obstacle, "collision");
         }
@@ -228,6 +265,7 @@ impl Simulator {
             )));
         }
         let start = self.world_from_base;
+        self.record_pose();
         let pieces_lin = (linear_mps.abs() * dt_s / self.config.actuation.twist_substep_m).ceil();
         let pieces_ang = (angular_radps.abs() * dt_s / TWIST_SUBSTEP_RAD).ceil();
         let pieces = pieces_lin.max(pieces_ang).clamp(1.0, 1e6) as usize;
@@ -246,7 +284,7 @@ impl Simulator {
             }
             self.world_from_base.yaw_rad = wrap_angle(yaw0 + angular_radps * h);
         }
-        self.integrate_odometry(start);
+        self.integrate_odometry(start, dt_s);
         let measured = start.inverse().compose(self.world_from_base);
         self.odom_velocity = if dt_s > 0.0 {
             (measured.x_m.hypot(measured.y_m).copysign(linear_mps) / dt_s, angular_radps)
@@ -254,6 +292,7 @@ impl Simulator {
             (0.0, 0.0)
         };
         self.now = self.now.plus_secs(dt_s);
+        self.record_pose();
         let turned = angular_radps * dt_s;
         Ok(self.outcome(dt_s, travelled_m, turned, collision))
     }
@@ -262,6 +301,57 @@ impl Simulator {
     pub fn render_robot_view(&mut self) -> Frame {
         let pose = self.world_from_camera();
         self.render(&pose)
+    }
+
+    /// Renders the robot's view as the camera delivers it now: depth as seen from the true pose
+    /// `camera.image_latency_s` ago, colour and labels from `colour_depth_offset_s` before that
+    /// (rendered a second time only when the base moved in between). The frame is stamped now and
+    /// its `world_from_camera` is the depth's. With both delays 0 (the default) this is
+    /// [`Self::render_robot_view`].
+    pub fn render_robot_view_delayed(&mut self) -> Frame {
+        let c = self.config.camera;
+        if c.image_latency_s == 0.0 && c.colour_depth_offset_s == 0.0 {
+            return self.render_robot_view();
+        }
+        let world_from_base_depth = self.world_from_base_at(self.now.plus_secs(-c.image_latency_s));
+        let world_from_base_colour =
+            self.world_from_base_at(self.now.plus_secs(-(c.image_latency_s + c.colour_depth_offset_s)));
+        let mut frame = self.render(&world_from_camera(world_from_base_depth, &c.mount));
+        if world_from_base_colour != world_from_base_depth {
+            let colour = self.render_clean(&world_from_camera(world_from_base_colour, &c.mount));
+            frame.rgb = colour.rgb;
+            frame.labels = colour.labels;
+        }
+        frame
+    }
+
+    /// The true pose at simulated time `t`, interpolated between the kept poses: the oldest kept
+    /// one before them (at most about a second is kept), the current one from now on.
+    pub fn world_from_base_at(&self, t: Stamp) -> Pose2 {
+        let h = &self.world_from_base_history;
+        let Some(&(t_last, _)) = h.back() else {
+            return self.world_from_base;
+        };
+        if t >= t_last || t >= self.now {
+            return self.world_from_base;
+        }
+        // The newest kept pose at or before t.
+        let k = h.partition_point(|(ts, _)| *ts <= t);
+        if k == 0 {
+            return h[0].1;
+        }
+        let (t0, p0) = h[k - 1];
+        let (t1, p1) = h[k];
+        let span = t1.secs_since(t0);
+        if span <= 0.0 {
+            return p1;
+        }
+        let s = t.secs_since(t0) / span;
+        Pose2::new(
+            p0.x_m + s * (p1.x_m - p0.x_m),
+            p0.y_m + s * (p1.y_m - p0.y_m),
+            p0.yaw_rad + s * wrap_angle(p1.yaw_rad - p0.yaw_rad),
+        )
     }
 
     /// Renders the view from any camera pose in the world with sensor noise, stamped now.
@@ -286,6 +376,81 @@ impl Simulator {
         world_from_camera(self.world_from_base, &self.config.camera.mount)
     }
 
+    /// One step with habitat-sim's LoCoBot noise (see [`crate::habitat_noise`]): translation
+    /// first, then rotation, as habitat-sim applies them. Returns (travelled, turned, collision,
+    /// duration).
+    fn habitat_step(&mut self, action: DiscreteAction) -> (f64, f64, Option<Obstacle>, f64) {
+        let a = self.config.actuation;
+        let noise = habitat_noise::locobot(a.habitat_controller);
+        let k = a.habitat_noise_multiplier;
+        let rng = &mut self.actuation_rng;
+        if action == DiscreteAction::MoveForward {
+            let m = noise.linear_motion;
+            let asked_m = a.forward_step_m * a.forward_scale;
+            let forward_err_m = k * sample_truncated(m.linear[0], Some(-0.95 * asked_m), rng);
+            let right_err_m = k * sample_truncated(m.linear[1], None, rng);
+            let yaw_err_rad = k * sample_truncated(m.rotation, None, rng);
+            // habitat's second linear component points right; ROS's base y points left.
+            let (moved, collision) = self.translate_in_base(asked_m + forward_err_m, -right_err_m);
+            self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + yaw_err_rad);
+            (moved, yaw_err_rad, collision, moved / a.linear_speed_mps)
+        } else {
+            let m = noise.rotational_motion;
+            let sign = if action == DiscreteAction::TurnLeft { 1.0 } else { -1.0 };
+            let asked_rad = a.turn_step_deg.to_radians() * a.turn_scale;
+            let forward_err_m = k * sample_truncated(m.linear[0], None, rng);
+            let right_err_m = k * sample_truncated(m.linear[1], None, rng);
+            let turn_err_rad = k * sample_truncated(m.rotation, Some(-0.95 * asked_rad), rng);
+            let (moved, collision) = self.translate_in_base(forward_err_m, -right_err_m);
+            let angle = sign * (asked_rad + turn_err_rad);
+            self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + angle);
+            (moved, angle, collision, angle.abs() / a.angular_speed_dps.to_radians())
+        }
+    }
+
+    /// Moves in a straight line by (`forward_m`, `left_m`) in the base frame, stopping at contact.
+    fn translate_in_base(&mut self, forward_m: f64, left_m: f64) -> (f64, Option<Obstacle>) {
+        let dist = forward_m.hypot(left_m);
+        if dist <= 0.0 {
+            return (0.0, None);
+        }
+        let p = self.world_from_base;
+        let heading = p.yaw_rad + left_m.atan2(forward_m);
+        let dir = [heading.cos(), heading.sin()];
+        let (moved, hit) = self.collision.sweep([p.x_m, p.y_m], dir, dist);
+        self.world_from_base =
+            Pose2 { x_m: p.x_m + dir[0] * moved, y_m: p.y_m + dir[1] * moved, yaw_rad: p.yaw_rad };
+        (moved, hit)
+    }
+
+    /// Keeps the current true pose at the current time in the history, dropping what no delayed
+    /// frame can need any more.
+    fn record_pose(&mut self) {
+        let h = &mut self.world_from_base_history;
+        match h.back_mut() {
+            Some(last) if last.0 == self.now => last.1 = self.world_from_base,
+            _ => h.push_back((self.now, self.world_from_base)),
+        }
+        let c = &self.config.camera;
+        let keep_s = (c.image_latency_s + c.colour_depth_offset_s).min(MAX_CAMERA_DELAY_S) + HISTORY_MARGIN_S;
+        let oldest_needed = self.now.plus_secs(-keep_s);
+        while h.len() >= 2 && h[1].0 <= oldest_needed {
+            h.pop_front();
+        }
+    }
+
+    /// The odometry as published: with the gyro, the heading carries the sample's white noise.
+    fn reported_odom_from_base(&self) -> Pose2 {
+        match self.config.odometry.heading_source {
+            HeadingSource::Wheels => self.odom_from_base,
+            HeadingSource::Gyro => Pose2::new(
+                self.odom_from_base.x_m,
+                self.odom_from_base.y_m,
+                self.odom_from_base.yaw_rad + self.gyro_noise_rad,
+            ),
+        }
+    }
+
     /// Moves straight ahead along the current heading by `dist_m` (negative: backwards).
     fn translate(&mut self, dist_m: f64) -> (f64, Option<Obstacle>) {
         let p = self.world_from_base;
@@ -297,9 +462,14 @@ impl Simulator {
         (moved, hit)
     }
 
-    /// Adds the measured version of the true motion since `start` to the odometry estimate.
-    fn integrate_odometry(&mut self, start: Pose2) {
+    /// Adds the measured version of the true motion since `start`, which took `dt_s`, to the
+    /// odometry estimate.
+    fn integrate_odometry(&mut self, start: Pose2, dt_s: f64) {
         let o = self.config.odometry;
+        if o.heading_source == HeadingSource::Gyro {
+            self.integrate_gyro_odometry(start, dt_s);
+            return;
+        }
         let delta = start.inverse().compose(self.world_from_base);
         let dist = delta.x_m.hypot(delta.y_m);
         let rot = delta.yaw_rad.abs();
@@ -312,6 +482,23 @@ impl Simulator {
         let factor = if dist > 1e-12 { measured_dist / dist } else { 0.0 };
         let measured = Pose2::new(delta.x_m * factor, delta.y_m * factor, delta.yaw_rad + yaw_err);
         self.odom_from_base = self.odom_from_base.compose(measured);
+    }
+
+    /// `gyro` heading: the wheels measure the distance (scale error and per-metre noise), the gyro
+    /// the heading: the true turn plus the episode's bias over `dt_s`; each sample adds white noise.
+    fn integrate_gyro_odometry(&mut self, start: Pose2, dt_s: f64) {
+        let o = self.config.odometry;
+        let delta = start.inverse().compose(self.world_from_base);
+        let dist = delta.x_m.hypot(delta.y_m);
+        let g: f64 = StandardNormal.sample(&mut self.odometry_rng);
+        let measured_dist = dist * o.translation_scale + g * o.translation_noise_frac * dist.sqrt();
+        let factor = if dist > 1e-12 { measured_dist / dist } else { 0.0 };
+        // The translation is laid along the odometry's heading at the start of the motion.
+        let moved = self.odom_from_base.compose(Pose2::new(delta.x_m * factor, delta.y_m * factor, 0.0));
+        let yaw = self.odom_from_base.yaw_rad + delta.yaw_rad + self.gyro_bias_radps * dt_s;
+        self.odom_from_base = Pose2::new(moved.x_m, moved.y_m, yaw);
+        let w: f64 = StandardNormal.sample(&mut self.odometry_rng);
+        self.gyro_noise_rad = w * o.gyro_noise_std_deg.to_radians();
     }
 
     fn outcome(
@@ -328,7 +515,7 @@ impl Simulator {
             turned_rad,
             collision,
             true_pose: self.world_from_base,
-            odom_pose: self.odom_from_base,
+            odom_pose: self.reported_odom_from_base(),
         }
     }
 }
