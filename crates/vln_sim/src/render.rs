@@ -464,7 +464,7 @@ impl Renderer {
                     }
                     DepthNoiseModel::Gaussian => z,
                     DepthNoiseModel::D435 => {
-                        let mut e = correlated_gain * f64::from(field_row[u]);
+                        let mut e = correlated_gain * f64::from(field_row.get(u).copied().unwrap_or(0.0));
                         if independent_gain > 0.0 {
                             let g: f64 = StandardNormal.sample(rng);
                             e += independent_gain * g;
