@@ -13,6 +13,7 @@ sim:                              # the simulated robot: see crates/vln_sim/src/
   # camera: {intrinsics: {...}, mount: {height_m: 0.53, forward_m: 0.0, tilt_deg: -15.7}, min_range_m: 0.2, max_range_m: 10.0}
   # depth_noise: {sigma_at_1m_m: 0.004, edge_jump_fraction: 0.05, edge_dropout_prob: 0.7, random_dropout_prob: 0.002}
   # odometry: {translation_scale: 1.0, translation_noise_frac: 0.01, rotation_noise_frac: 0.01, yaw_noise_rad_per_m: 0.005}
+  # realism presets (gyro drift, habitat-sim LoCoBot actuation noise, D435 depth model, latency): the sim: of config/profiles/*.yaml
 script:
   actions: []                     # e.g. [turn_left, move_forward, stop]; empty: follow velocity commands
   pause_s: 0.5

@@ -413,7 +413,8 @@ impl SimLoop {
         }
         let frame = if stamp >= next_frame {
             self.frame_ticks += 1;
-            Some(self.sim.render_robot_view())
+            // The base may be driving: the camera's latency and colour-depth offset (sim.camera) show.
+            Some(self.sim.render_robot_view_delayed())
         } else {
             None
         };

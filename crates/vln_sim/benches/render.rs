@@ -20,15 +20,36 @@ fn lab() -> World {
 }
 
 fn simulator() -> Simulator {
-    match Simulator::new(lab(), SimConfig::default(), Pose2::new(4.0, 3.0, 0.0), Stamp::default()) {
+    simulator_with(SimConfig::default())
+}
+
+fn simulator_with(config: SimConfig) -> Simulator {
+    match Simulator::new(lab(), config, Pose2::new(4.0, 3.0, 0.0), Stamp::default()) {
         Ok(sim) => sim,
         Err(e) => panic!("{e}"),
+    }
+}
+
+/// The `sim:` section of config/profiles/paper_locobot.yaml.
+fn paper_locobot() -> SimConfig {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/profiles/paper_locobot.yaml");
+    let parsed = std::fs::read_to_string(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|text| serde_yaml::from_str::<serde_yaml::Value>(&text).map_err(|e| e.to_string()))
+        .and_then(|doc| serde_yaml::from_value::<SimConfig>(doc["sim"].clone()).map_err(|e| e.to_string()));
+    match parsed {
+        Ok(config) => config,
+        Err(e) => panic!("{}: {e}", path.display()),
     }
 }
 
 fn bench_render(c: &mut Criterion) {
     let mut sim = simulator();
     c.bench_function("render lab 640x480 (noisy depth)", |b| b.iter(|| black_box(sim.render_robot_view())));
+    let mut sim = simulator_with(paper_locobot());
+    c.bench_function("render lab 640x480 (paper_locobot: d435 depth)", |b| {
+        b.iter(|| black_box(sim.render_robot_view()))
+    });
     let sim = simulator();
     let camera = sim.world_from_camera();
     c.bench_function("render lab 640x480 (clean)", |b| b.iter(|| black_box(sim.render_clean(&camera))));

@@ -468,4 +468,35 @@ mod tests {
         let err = SimConfig::from_yaml_str("robot_radius_m: -1\n").unwrap_err();
         assert!(err.to_string().contains("robot_radius_m"), "{err}");
     }
+
+    #[test]
+    fn realism_fields_parse_and_validate() {
+        let c = SimConfig::from_yaml_str(
+            "odometry: {heading_source: gyro}\nactuation: {noise_model: habitat_locobot, habitat_controller: movebase}\n\
+             depth_noise: {model: d435}\ncamera: {image_latency_s: 0.06}\n",
+        )
+        .unwrap();
+        assert_eq!(c.odometry.heading_source, HeadingSource::Gyro);
+        assert_eq!(c.actuation.noise_model, ActuationNoiseModel::HabitatLocobot);
+        assert_eq!(c.actuation.habitat_controller, HabitatController::Movebase);
+        assert_eq!(c.depth_noise.model, DepthNoiseModel::D435);
+        // ~5 / 19 / 43 mm at 1 / 2 / 3 m.
+        for (z, mm) in [(1.0, 4.7), (2.0, 19.0), (3.0, 42.7)] {
+            assert!((c.depth_noise.error_std_m(z) * 1000.0 - mm).abs() < 0.1, "{z}");
+        }
+        for (yaml, field) in [
+            ("depth_noise: {model: d436}", "d436"),
+            ("depth_noise: {flying_pixel_prob: 0.5}", "flying_pixel_prob + edge_dropout_prob"),
+            ("depth_noise: {dark_dropout_prob: 1.5}", "dark_dropout_prob"),
+            ("depth_noise: {correlation_px: 0}", "correlation_px"),
+            ("depth_noise: {d435_hfov_deg: 180}", "d435_hfov_deg"),
+            ("camera: {image_latency_s: 2.0}", "image_latency_s"),
+            ("camera: {image_latency_s: 0.6, colour_depth_offset_s: 0.6}", "colour_depth_offset_s"),
+            ("actuation: {habitat_noise_multiplier: -1}", "habitat_noise_multiplier"),
+            ("odometry: {gyro_drift_deg_per_min: .nan}", "gyro_drift_deg_per_min"),
+        ] {
+            let err = SimConfig::from_yaml_str(yaml).unwrap_err();
+            assert!(err.to_string().contains(field), "{yaml}: {err}");
+        }
+    }
 }
