@@ -4,3 +4,6 @@
 # (crates/vln_sim/src/config.rs); a test checks that these defaults give bit-identical output.
 description: "Today's defaults: well-calibrated base, odometry and depth; an optimistic upper bound."
 sim: {}
+# Exact semantics: every pixel of an object carries its label's text embedding (no VLM errors).
+semantics:
+  kind: ground_truth

@@ -27,3 +27,9 @@ sim:
   camera:
     image_latency_s: 0.06         # LoCoBot: exposure + USB + driver queue, the image is ~60 ms old at its stamp
     colour_depth_offset_s: 0.017  # colour and depth sensors unsynchronised: up to half a 30 Hz frame
+# LSeg-like semantics (docs/semantics.md has every field, its source or reason): features in
+# 16 px blocks bled across boundaries, noun plus a weak attribute, per-frame noise, confusions with
+# the nearest kinds of the mpcat40 vocabulary, small objects lost. The defaults of
+# vln_models::LsegLikeConfig; the evaluation adds the task's seed to `seed`.
+semantics:
+  kind: lseg_like

@@ -26,3 +26,9 @@ sim:
   camera:
     image_latency_s: 0.06         # as paper_locobot
     colour_depth_offset_s: 0.017  # as paper_locobot
+# LSeg-like semantics (docs/semantics.md has every field, its source or reason): features in
+# 16 px blocks bled across boundaries, noun plus a weak attribute, per-frame noise, confusions with
+# the nearest kinds of the mpcat40 vocabulary, small objects lost. The defaults of
+# vln_models::LsegLikeConfig; the evaluation adds the task's seed to `seed`.
+semantics:
+  kind: lseg_like
