@@ -20,13 +20,15 @@
   <arg name="profile_file" default="$(find vln)/config/profiles/$(arg profile).yaml"/>
   <arg name="rviz" default="false"/>
   <arg name="mapper_host" default=""/>
-  <!-- The simulator's semantics (the profile's stand-in: exact ground truth or LSeg-like) and the
-       generated lexical text encoder (CLIP-like similarities from WordNet) by default: no real
-       model weights needed. encoder:=onnx with visual_encoder:= / text_encoder:= for real ones
-       (the generated visual encoder pairs with the generated bag-of-words text encoder). -->
+  <!-- The simulator's semantics (the profile's stand-in: exact ground truth or LSeg-like) with the
+       profile's generated text encoder: no real model weights needed. encoder:=onnx with
+       visual_encoder:= / text_encoder:= for real ones (the generated visual encoder pairs with the
+       generated bag-of-words text encoder). -->
   <arg name="encoder" default="ground_truth"/>
   <arg name="visual_encoder" default="$(find vln)/../../models/generated/visual_encoder.onnx"/>
-  <arg name="text_encoder" default="$(eval find('vln') + '/../../models/generated/' + ('text_encoder_lexical.onnx' if arg('encoder') == 'ground_truth' else 'text_encoder.onnx'))"/>
+  <!-- The profile's text encoder (its `text_encoder:`; a test checks they agree): the bag-of-words
+       one for ideal and for encoder:=onnx with the generated visual encoder, else the lexical one. -->
+  <arg name="text_encoder" default="$(eval find('vln') + '/../../models/generated/' + ('text_encoder.onnx' if arg('profile') == 'ideal' or arg('encoder') != 'ground_truth' else 'text_encoder_lexical.onnx'))"/>
   <arg name="policy" default=""/>
 
   <param name="/use_sim_time" value="true"/>

@@ -7,3 +7,6 @@ sim: {}
 # Exact semantics: every pixel of an object carries its label's text embedding (no VLM errors).
 semantics:
   kind: ground_truth
+# The bag-of-words test encoder (one random vector per token): unrelated labels near orthogonal,
+# so exact label embeddings are never confused. launch/sim.launch picks the same for profile:=ideal.
+text_encoder: models/generated/text_encoder.onnx

@@ -32,3 +32,6 @@ sim:
 # vln_models::LsegLikeConfig; the evaluation adds the task's seed to `seed`.
 semantics:
   kind: lseg_like
+# CLIP-like similarities built from WordNet (models/README.md): unrelated short labels at cosine
+# 0.6-0.9, "couch" = "sofa", "green chair" ~ "red chair" 0.98. launch/sim.launch picks the same.
+text_encoder: models/generated/text_encoder_lexical.onnx

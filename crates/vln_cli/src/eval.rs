@@ -84,10 +84,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         config.policy =
             Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
     }
-    // The profile chooses the semantic stand-in.
+    // The profile chooses the semantic stand-in and its text encoder; --text-model overrides it.
     config.semantics = profile.file.semantics.clone();
-    if let Some(model) = &args.text_model {
-        config.text_encoder.model_path = model.clone();
+    if let Some(model) = args.text_model.clone().or_else(|| profile.text_encoder_path()) {
+        config.text_encoder.model_path = model;
     }
     // Either the real nodes or the in-process cores run the tasks; only that one is set up.
     let mut backend = if args.ros {

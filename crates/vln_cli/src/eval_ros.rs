@@ -102,6 +102,11 @@ pub fn run_task(
         success_0_1m: verdict.success_0_1m,
         in_region: verdict.in_region,
         checkpoints: verdict.checkpoints,
+        arrivals: summary
+            .step_arrivals_in_world
+            .iter()
+            .map(|(i, p)| (*i, [p[0], p[1], p[2].to_degrees()]))
+            .collect(),
         dist_to_goal_m: verdict.dist_to_goal_m,
         asked_m: task.distance_m,
         travelled_m: task.distance_m.map(|_| (end.x_m - start.x_m).hypot(end.y_m - start.y_m)),
@@ -127,7 +132,8 @@ fn write_profile(path: &Path, eval: &RosEval, seed: u64) -> Result<()> {
     let mut sim = eval.sim.clone();
     sim.seed = seed;
     let profile = vln_eval::ProfileFile { sim: serde_yaml::to_value(&sim)?, ..eval.profile.clone() };
-    std::fs::write(path, serde_yaml::to_string(&profile)?).with_context(|| format!("writing {}", path.display()))
+    std::fs::write(path, serde_yaml::to_string(&profile)?)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 fn launch_args(eval: &RosEval, task: &Task, seed: u64, profile: &Path) -> Vec<String> {

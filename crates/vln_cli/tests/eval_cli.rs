@@ -29,6 +29,7 @@ fn vln_eval_runs_the_smoke_tasks() {
         .arg(out.path())
         .arg("--text-model")
         .arg(text_model())
+        .args(["--profile", "ideal"])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
@@ -44,11 +45,48 @@ fn vln_eval_runs_the_smoke_tasks() {
         assert!(out.path().join(format!("{id}_map.png")).is_file());
         assert!(out.path().join(format!("{id}_trajectory.png")).is_file());
     }
-    assert!(stdout.contains("SR@1.0m"), "no summary table: {stdout}");
+    assert!(stdout.contains("SR@0.5") && stdout.contains("travel_m"), "no summary table: {stdout}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["summary"]["overall"]["success_rate"], 1.0);
     assert_eq!(summary["results"].as_array().unwrap().len(), 2);
+    assert_eq!(summary["profile"], "ideal");
+    // pure motion: the distance asked and travelled, as the paper's Table I
+    let forward = &lines[0];
+    assert_eq!(forward["asked_m"], 1.0);
+    assert!((forward["travelled_m"].as_f64().unwrap() - 1.0).abs() < 0.3, "{forward}");
+}
+
+#[test]
+fn a_task_that_cannot_run_is_recorded_and_the_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let tasks = dir.path().join("tasks.yaml");
+    // the first start is inside the table: the simulator refuses it; the second runs
+    std::fs::write(
+        &tasks,
+        "world: lab\ntasks:\n  - {id: bad-1, instruction: Move forward 1 meter, start: [2.0, 4.6, 0], goal: [3.0, 4.6], max_steps: 20}\n  - {id: good-1, instruction: Move forward 1 meter, start: [2.0, 3.0, 0], goal: [3.0, 3.0], success_radius_m: 0.5, max_steps: 20}\n",
+    )
+    .unwrap();
+    let world = repo().join("config/worlds/lab.yaml");
+    let run = Command::new(VLN)
+        .args(["eval", "--profile", "ideal", "--text-model"])
+        .arg(text_model())
+        .arg("--world")
+        .arg(&world)
+        .arg("--tasks")
+        .arg(&tasks)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "stderr: {}", String::from_utf8_lossy(&run.stderr));
+    let lines: Vec<serde_json::Value> =
+        stdout.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2, "{stdout}");
+    assert_eq!(lines[0]["outcome"], "error", "{}", lines[0]);
+    assert!(lines[0]["reason"].as_str().unwrap().contains("bad-1"), "{}", lines[0]);
+    assert_eq!(lines[0]["success"], false);
+    assert_eq!(lines[1]["outcome"], "succeeded", "{}", lines[1]);
+    assert!(stdout.contains("(1 errors)"), "{stdout}");
 }
 
 #[test]

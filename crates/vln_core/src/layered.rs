@@ -8,7 +8,9 @@ use serde_json::Value;
 /// Lays `upper` over `base`: keys of both mappings merge recursively, `upper` wins elsewhere.
 pub fn merge_over(base: &mut Value, upper: &Value) {
     match (base, upper) {
-        (Value::Object(b), Value::Object(u)) if b.get("kind").is_none_or(|k| u.get("kind").is_none_or(|uk| uk == k)) => {
+        (Value::Object(b), Value::Object(u))
+            if b.get("kind").is_none_or(|k| u.get("kind").is_none_or(|uk| uk == k)) =>
+        {
             for (key, value) in u {
                 match b.get_mut(key) {
                     Some(slot) => merge_over(slot, value),

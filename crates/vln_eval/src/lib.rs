@@ -11,9 +11,9 @@ pub mod score;
 pub mod task;
 
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
+pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, Runner, TaskResult};
 pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
-pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
 pub use task::{Task, TaskFile};
 
 /// Errors of the evaluation.

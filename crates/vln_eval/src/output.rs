@@ -319,6 +319,7 @@ mod tests {
             success_0_1m: dist <= 0.1,
             in_region: dist <= 1.0,
             checkpoints: Vec::new(),
+            arrivals: Vec::new(),
             dist_to_goal_m: dist,
             asked_m: None,
             travelled_m: None,

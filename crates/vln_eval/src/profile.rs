@@ -1,6 +1,7 @@
 //! Evaluation profiles (`config/profiles/NAME.yaml`): how hard the simulated world is. A profile
-//! sets the simulator's noise (`sim`, a partial `vln_sim::SimConfig`) and the semantic stand-in
-//! (`semantics`, `vln_models::SemanticsConfig`) together. In `vln eval` the layers are, lowest
+//! sets the simulator's noise (`sim`, a partial `vln_sim::SimConfig`), the semantic stand-in
+//! (`semantics`, `vln_models::SemanticsConfig`) and the text encoder whose similarities the
+//! stand-in and the queries use (`text_encoder`, relative to the project root) together. In `vln eval` the layers are, lowest
 //! first: the defaults, the profile, the task file's `sim:`. `roslaunch vln sim.launch
 //! profile:=NAME` reads the same file; there the profile is laid over the nodes' config files
 //! (`vln_ros::load_config_with_profile`).
@@ -27,6 +28,10 @@ pub struct ProfileFile {
     /// The semantics the mapper fuses (default: ground truth).
     #[serde(default)]
     pub semantics: SemanticsConfig,
+    /// The text encoder model, relative to the project root (the folder holding `config/`);
+    /// unset: the evaluation's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub text_encoder: Option<PathBuf>,
 }
 
 /// A loaded profile.
@@ -47,10 +52,8 @@ impl Profile {
         let path = Self::resolve(name, base)?;
         let text = std::fs::read_to_string(&path)
             .map_err(|source| EvalError::Io { path: path.display().to_string(), source })?;
-        let file: ProfileFile = serde_yaml::from_str(&text).map_err(|e| EvalError::Profile {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        let file: ProfileFile = serde_yaml::from_str(&text)
+            .map_err(|e| EvalError::Profile { path: path.display().to_string(), reason: e.to_string() })?;
         let stem = path.file_stem().map_or_else(|| name.to_owned(), |s| s.to_string_lossy().into_owned());
         let profile = Self { name: stem, path, file };
         // The sim layer must make a valid simulator config on its own.
@@ -73,5 +76,18 @@ impl Profile {
             path: name.to_owned(),
             reason: format!("no such profile (tried {candidates:?})"),
         })
+    }
+
+    /// The project root the profile's paths are relative to: two folders above the file
+    /// (`config/profiles/NAME.yaml`).
+    pub fn project_root(&self) -> PathBuf {
+        let root = self.path.parent().and_then(Path::parent).and_then(Path::parent);
+        root.map_or_else(PathBuf::new, Path::to_path_buf)
+    }
+
+    /// The text encoder model, made absolute against the project root.
+    pub fn text_encoder_path(&self) -> Option<PathBuf> {
+        let path = self.file.text_encoder.as_ref()?;
+        Some(if path.is_absolute() { path.clone() } else { self.project_root().join(path) })
     }
 }

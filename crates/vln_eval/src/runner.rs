@@ -15,7 +15,8 @@ use vln_localizer::{
 };
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
 use vln_models::{
-    CameraFrame, OnnxTextEncoder, PolicyConfig, SemanticsConfig, TextEncoder, TextEncoderConfig, VisualEncoder,
+    CameraFrame, OnnxTextEncoder, PolicyConfig, SemanticsConfig, TextEncoder, TextEncoderConfig,
+    VisualEncoder,
 };
 use vln_parser::{MacroAction, RuleParser};
 use vln_sim::{SimConfig, Simulator, World, LABEL_FLOOR, LABEL_WALL};
@@ -87,6 +88,10 @@ pub struct TaskResult {
     /// Per checkpoint of the task: the robot was in its region when that step finished.
     #[serde(default)]
     pub checkpoints: Vec<bool>,
+    /// Where the robot really was when each step of the plan finished: (step index, true pose
+    /// `[x_m, y_m, yaw_deg]` in the world).
+    #[serde(default)]
+    pub arrivals: Vec<(usize, [f64; 3])>,
     /// Distance from the true final position to the point goal, metres.
     pub dist_to_goal_m: f64,
     /// Pure motion: the distance the instruction asked for, metres.
@@ -237,6 +242,7 @@ impl Runner {
             success_0_1m: false,
             in_region: false,
             checkpoints: Vec::new(),
+            arrivals: Vec::new(),
             dist_to_goal_m: f64::NAN,
             asked_m: task.distance_m,
             travelled_m: None,
@@ -296,6 +302,8 @@ impl Runner {
         result.success_0_1m = verdict.success_0_1m;
         result.in_region = verdict.in_region;
         result.checkpoints = verdict.checkpoints;
+        result.arrivals =
+            arrivals.iter().map(|(i, p)| (*i, [p.x_m, p.y_m, p.yaw_rad.to_degrees()])).collect();
         result.dist_to_goal_m = verdict.dist_to_goal_m;
         let labels = if landmarks.is_empty() {
             None
@@ -326,6 +334,7 @@ pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: Strin
         success_0_1m: false,
         in_region: false,
         checkpoints: vec![false; task.checkpoints.len()],
+        arrivals: Vec::new(),
         dist_to_goal_m: f64::NAN,
         asked_m: task.distance_m,
         travelled_m: None,

@@ -179,8 +179,11 @@ impl TaskFile {
     /// `sim`, then this file's `sim`.
     pub fn sim_config(&self, profile: Option<&crate::Profile>) -> Result<SimConfig, EvalError> {
         let lower = profile.map_or(serde_yaml::Value::Null, |p| p.file.sim.clone());
-        sim_config_over(&lower, &self.sim)
-            .map_err(|reason| EvalError::TaskInvalid { file: None, field: "sim".into(), reason })
+        sim_config_over(&lower, &self.sim).map_err(|reason| EvalError::TaskInvalid {
+            file: None,
+            field: "sim".into(),
+            reason,
+        })
     }
 
     /// Seed of task `index`.
@@ -200,7 +203,10 @@ impl TaskFile {
 }
 
 /// `upper` laid over `lower` (each any subset of `SimConfig`, or null), over the defaults.
-pub(crate) fn sim_config_over(lower: &serde_yaml::Value, upper: &serde_yaml::Value) -> Result<SimConfig, String> {
+pub(crate) fn sim_config_over(
+    lower: &serde_yaml::Value,
+    upper: &serde_yaml::Value,
+) -> Result<SimConfig, String> {
     let json = |v: &serde_yaml::Value| match v {
         serde_yaml::Value::Null => Ok(serde_json::Value::Object(serde_json::Map::new())),
         v => serde_json::to_value(v).map_err(|e| e.to_string()),

@@ -31,7 +31,10 @@ fn smoke() -> (TaskFile, World) {
 #[test]
 fn smoke_tasks_succeed_and_write_their_images() {
     let (tasks, world) = smoke();
-    assert!(tasks.sim_config(None).unwrap().actuation.forward_noise_std_m > 0.0, "noise must be on by default");
+    assert!(
+        tasks.sim_config(None).unwrap().actuation.forward_noise_std_m > 0.0,
+        "noise must be on by default"
+    );
     let mut runner = runner();
     let out = tempfile::tempdir().unwrap();
     let mut results = Vec::new();
@@ -77,7 +80,14 @@ fn same_seed_same_episode_other_seed_other_noise() {
     let task = &tasks.tasks[0];
     let run = |runner: &mut Runner, seed| {
         runner
-            .run_task(&world, &tasks.sim_config(None).unwrap(), task, seed, tasks.max_steps_of(0), tasks.success_radius_of(0))
+            .run_task(
+                &world,
+                &tasks.sim_config(None).unwrap(),
+                task,
+                seed,
+                tasks.max_steps_of(0),
+                tasks.success_radius_of(0),
+            )
             .unwrap()
     };
     let (a, ra) = run(&mut runner, 7);
@@ -100,7 +110,14 @@ fn complex_4_goes_round_the_chair_corner_the_camera_never_saw() {
     let i = tasks.tasks.iter().position(|t| t.id == "complex-4").unwrap();
     let task = &tasks.tasks[i];
     let (result, _) = runner()
-        .run_task(&world, &tasks.sim_config(None).unwrap(), task, tasks.seed_of(i), tasks.max_steps_of(i), tasks.success_radius_m)
+        .run_task(
+            &world,
+            &tasks.sim_config(None).unwrap(),
+            task,
+            tasks.seed_of(i),
+            tasks.max_steps_of(i),
+            tasks.success_radius_m,
+        )
         .unwrap();
     assert_eq!(result.outcome, "succeeded", "{result:?}");
     assert!(result.success && result.dist_to_goal_m < 0.5, "{result:?}");

@@ -25,8 +25,11 @@ fn the_shipped_profiles_load_and_say_what_they_are() {
         assert!(p.file.description.len() > 20, "{name}: {}", p.file.description);
     }
     let ideal = load("ideal");
-    let tasks = TaskFile::from_yaml_str("tasks:\n  - {id: a-1, instruction: go, start: [1, 1, 0], goal: [2, 1]}\n", None)
-        .unwrap();
+    let tasks = TaskFile::from_yaml_str(
+        "tasks:\n  - {id: a-1, instruction: go, start: [1, 1, 0], goal: [2, 1]}\n",
+        None,
+    )
+    .unwrap();
     assert_eq!(tasks.sim_config(Some(&ideal)).unwrap(), SimConfig::default(), "ideal is today's simulator");
     assert!(matches!(ideal.file.semantics, SemanticsConfig::GroundTruth(_)));
     for name in ["paper_locobot", "slippery"] {
@@ -46,7 +49,10 @@ fn a_task_files_sim_is_laid_over_the_profile_and_bad_profiles_are_refused() {
     let text = "sim: {odometry: {translation_scale: 1.5}}\ntasks:\n  - {id: a-1, instruction: go, start: [1, 1, 0], goal: [2, 1]}\n";
     let tasks = TaskFile::from_yaml_str(text, None).unwrap();
     let sim = tasks.sim_config(Some(&p)).unwrap();
-    let under = TaskFile::from_yaml_str(&text[text.find("tasks").unwrap()..], None).unwrap().sim_config(Some(&p)).unwrap();
+    let under = TaskFile::from_yaml_str(&text[text.find("tasks").unwrap()..], None)
+        .unwrap()
+        .sim_config(Some(&p))
+        .unwrap();
     assert_eq!(sim.odometry.translation_scale, 1.5, "the task file wins");
     assert_eq!(sim.depth_noise, under.depth_noise, "the rest is the profile's");
     let dir = tempfile::tempdir().unwrap();

@@ -17,8 +17,8 @@ use vln_mapper::{
     SemanticImage, SkipReason, SyncConfig, VlMap,
 };
 use vln_models::{
-    CameraFrame, LsegEncoderConfig, OnnxTextEncoder, SemanticsConfig,
-    OnnxVisualEncoder, TextEncoder, TextEncoderConfig, VisualEncoder,
+    CameraFrame, LsegEncoderConfig, OnnxTextEncoder, OnnxVisualEncoder, SemanticsConfig, TextEncoder,
+    TextEncoderConfig, VisualEncoder,
 };
 use vln_msgs::{nav_msgs, sensor_msgs, tf2_msgs, vln_msgs as vm};
 use vln_ros::convert::{intrinsics_from_camera_info, pose_from_odometry, stamp_from_time};

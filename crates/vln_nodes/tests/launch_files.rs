@@ -58,6 +58,32 @@ fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
             params.as_object().unwrap().keys().filter(|k| k.starts_with(&format!("/{node}/"))).count();
         assert!(loaded > 0, "no parameters loaded for {node}");
     }
+    // The profile (default paper_locobot) goes to the simulator and the mapper, which lay its
+    // sections over their config files; the simulator's text encoder is the lexical one.
+    for node in ["vln_sim", "vln_mapper"] {
+        let profile = params[format!("/{node}/profile")].as_str().unwrap().to_owned();
+        assert!(profile.ends_with("config/profiles/paper_locobot.yaml"), "{node}: {profile}");
+        assert!(std::path::Path::new(&profile).is_file(), "{profile}");
+    }
+    // Each shipped profile's text encoder is the one sim.launch picks for it.
+    for profile in ["ideal", "paper_locobot", "slippery"] {
+        let arg = format!("profile:={profile}");
+        let params = params_of(&["vln", "sim.launch", &arg]);
+        assert!(params["/vln_sim/profile"]
+            .as_str()
+            .unwrap()
+            .ends_with(&format!("config/profiles/{profile}.yaml")));
+        let file =
+            std::fs::read_to_string(repo_root().join(format!("config/profiles/{profile}.yaml"))).unwrap();
+        let file: serde_yaml::Value = serde_yaml::from_str(&file).unwrap();
+        let want = file["text_encoder"].as_str().unwrap();
+        let text = params["/vln_mapper/text_encoder/model_path"].as_str().unwrap();
+        assert!(text.ends_with(want), "{profile}: launch {text}, profile {want}");
+        assert_eq!(params["/vln_localizer/text_encoder/model_path"].as_str().unwrap(), text);
+    }
+    let onnx = params_of(&["vln", "sim.launch", "encoder:=onnx"]);
+    let onnx_text = onnx["/vln_mapper/text_encoder/model_path"].as_str().unwrap();
+    assert!(onnx_text.ends_with("models/generated/text_encoder.onnx"), "{onnx_text}");
     let with_rviz = nodes_of(&["vln", "sim.launch", "rviz:=true"]);
     assert!(with_rviz.contains(&"/rviz".to_string()), "{with_rviz:?}");
 }
@@ -66,6 +92,9 @@ fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
 fn locobot_launch_without_drivers_runs_the_five_nodes() {
     let nodes = nodes_of(&["vln", "locobot.launch", "drivers:=false"]);
     assert_eq!(nodes, FIVE.to_vec());
+    // no evaluation profile on the real robot
+    let params = params_of(&["vln", "locobot.launch", "drivers:=false"]);
+    assert_eq!(params["/vln_mapper/profile"], "");
     let scaled_out = nodes_of(&["vln", "locobot.launch", "drivers:=false", "mapper_host:=gpu-workstation"]);
     assert_eq!(scaled_out, FIVE.to_vec());
 }

@@ -9,7 +9,8 @@ pub mod node;
 pub mod occupancy;
 
 pub use node::{
-    init_logging, lay_profile_over, load_config, load_config_with_profile, start_node, ProfileSection, RosClock,
+    init_logging, lay_profile_over, load_config, load_config_with_profile, start_node, ProfileSection,
+    RosClock,
 };
 
 /// Errors of the ROS glue.

@@ -125,3 +125,45 @@ impl Clock for RosClock {
         crate::convert::stamp_from_time(self.ros.now())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use serde_json::json;
+
+    use super::*;
+
+    #[test]
+    fn a_profile_is_laid_over_the_node_config_for_the_keys_it_sets() {
+        let dir = std::env::temp_dir().join(format!("vln_ros_profile_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.yaml");
+        std::fs::write(
+            &path,
+            "description: test\nsim:\n  odometry: {translation_scale: 1.25}\nsemantics: {kind: lseg_like, block_px: 16}\n",
+        )
+        .unwrap();
+        let mut config = json!({
+            "world": "lab.yaml",
+            "sim": {"seed": 3, "odometry": {"translation_scale": 1.0, "translation_noise_frac": 0.01}},
+            "semantics": {"kind": "ground_truth", "output_width": 160},
+        });
+        let sections = [
+            ProfileSection { from: "sim", to: &["sim"] },
+            ProfileSection { from: "semantics", to: &["semantics"] },
+            ProfileSection { from: "absent", to: &["absent"] },
+        ];
+        lay_profile_over(&mut config, &path, &sections).unwrap();
+        assert_eq!(
+            config,
+            json!({
+                "world": "lab.yaml",
+                "sim": {"seed": 3, "odometry": {"translation_scale": 1.25, "translation_noise_frac": 0.01}},
+                "semantics": {"kind": "lseg_like", "block_px": 16},
+            })
+        );
+        let e = lay_profile_over(&mut config, &dir.join("missing.yaml"), &sections).unwrap_err();
+        assert!(e.contains("missing.yaml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
