@@ -2,8 +2,11 @@
 //! of DESIGN.md ([`task`]), an episode runner that drives the simulator, the mapper, the
 //! localizer's plan executor and the controller in one process, lockstep and seeded
 //! ([`runner`]), and the outputs: per-task results, the summary tables of the paper's
-//! experiments, the final map and the trajectory over the world as PNG ([`output`]). Pure: no ROS.
+//! experiments, the final map and the trajectory over the world as PNG ([`output`]), and a
+//! report a person reads. The
+//! legend, scale bar and text of every PNG of the project are drawn by [`draw`]. Pure: no ROS.
 
+pub mod draw;
 pub mod output;
 pub mod runner;
 pub mod score;
@@ -79,6 +82,9 @@ pub enum EvalError {
     /// The controller failed.
     #[error(transparent)]
     Controller(#[from] vln_controller::ControllerError),
+    /// The embedded font could not be read.
+    #[error("the embedded font: {0}")]
+    Font(String),
     /// An output image could not be written.
     #[error("writing {path}: {source}")]
     Image {
