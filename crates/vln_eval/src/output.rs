@@ -1,20 +1,21 @@
 //! Outputs of an evaluation: the summary per experiment group (the columns of the paper's Tables
 //! I to III: success rate within 1.0 m and 0.5 m, distance to goal, steps), its text table, and
-//! the per-task images.
+//! the per-task images (each with a 1 m scale bar and a legend, [`crate::draw`]).
 
 use std::path::Path;
 
 use image::{imageops, Rgb, RgbImage};
-use imageproc::drawing::{
-    draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut, draw_polygon_mut,
-};
+use imageproc::drawing::{draw_filled_circle_mut, draw_line_segment_mut, draw_polygon_mut};
 use imageproc::point::Point;
 use serde::{Deserialize, Serialize};
 use vln_core::{Occupancy, Pose2};
 use vln_mapper::{semantic_image, UNOBSERVED_COLOUR};
 use vln_sim::{Shape, World};
 
+use crate::draw::{occupancy_legend, semantic_legend, with_panel, LegendEntry, Swatch};
 use crate::runner::{EpisodeRecord, TaskResult};
+use crate::score::GoalRegion;
+use crate::task::Task;
 use crate::EvalError;
 
 /// The results of one experiment group. Every rate is outcome-aware: a task counts only when its
@@ -163,9 +164,14 @@ fn save(image: &RgbImage, path: &Path) -> Result<(), EvalError> {
 /// Pixels per cell of the map image.
 const MAP_SCALE: u32 = 3;
 
+/// Colour of the trajectory on every picture.
+const TRAJECTORY: [u8; 3] = [220, 30, 30];
+
 /// The final map: occupancy (grey unknown, white free, black obstacle) on the left, the semantic
 /// labels of the plan's query (label colours, black unobserved) on the right, the trajectory in red
-/// on both; one cell is 3 x 3 pixels, rows down, as the map frame has them.
+/// on both; one cell is 3 x 3 pixels, rows down, as the map frame has them. A panel on the right
+/// has a 1 m scale bar and the legend: the occupancy colours, and the name of every label whose
+/// colour is on the map ([`EpisodeRecord::label_names`]).
 pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalError> {
     let occ = &record.occupancy;
     let (w, h) = (occ.width.max(1), occ.height.max(1));
@@ -189,6 +195,8 @@ pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalErro
             }
         }
     }
+    // Before the trajectory is drawn over it, so its red is not taken for a label.
+    let labels_legend = semantic_legend(right.pixels().map(|p| p.0), &record.label_names);
     let scale =
         |img: &RgbImage| imageops::resize(img, w * MAP_SCALE, h * MAP_SCALE, imageops::FilterType::Nearest);
     let (mut left, mut right) = (scale(&left), scale(&right));
@@ -205,40 +213,99 @@ pub fn write_map_png(path: &Path, record: &EpisodeRecord) -> Result<(), EvalErro
     };
     for img in [&mut left, &mut right] {
         for pair in record.trajectory_in_world.windows(2) {
-            draw_line_segment_mut(img, to_px(pair[0]), to_px(pair[1]), Rgb([220, 30, 30]));
+            draw_line_segment_mut(img, to_px(pair[0]), to_px(pair[1]), Rgb(TRAJECTORY));
         }
     }
-    let mut out = RgbImage::from_pixel(left.width() * 2 + 4, left.height(), Rgb([40, 40, 40]));
-    imageops::replace(&mut out, &left, 0, 0);
-    imageops::replace(&mut out, &right, i64::from(left.width()) + 4, 0);
-    save(&out, path)
+    let mut both = RgbImage::from_pixel(left.width() * 2 + 4, left.height(), Rgb([40, 40, 40]));
+    imageops::replace(&mut both, &left, 0, 0);
+    imageops::replace(&mut both, &right, i64::from(left.width()) + 4, 0);
+    let mut legend = vec![LegendEntry::new(Swatch::Heading, "occupancy (left)")];
+    legend.extend(occupancy_legend());
+    legend.push(LegendEntry::new(Swatch::Line(TRAJECTORY), "trajectory"));
+    legend.push(LegendEntry::new(Swatch::Heading, "labels (right)"));
+    legend.extend(labels_legend);
+    let px_per_m = f64::from(MAP_SCALE) / occ.frame.resolution_m;
+    save(&with_panel(&both, Some(px_per_m), &legend)?, path)
 }
 
 /// A box seen from above: centre and size (metres), yaw (radians), colour.
 type Footprint = ([f64; 2], [f64; 2], f64, [u8; 3]);
 
 /// Pixels per metre of the trajectory image.
-const WORLD_PX_PER_M: f64 = 60.0;
+pub const WORLD_PX_PER_M: f64 = 60.0;
 
-/// The world seen from above (floor, walls, objects in their colours; north up) with the true
-/// trajectory (red), the start (green), the goal and its success radius (blue) and the final
-/// position (black).
+/// Blue of the goal: its point, its region's shading and outline.
+const GOAL: [u8; 3] = [30, 60, 220];
+/// Orange of the checkpoints' regions.
+const CHECKPOINT: [u8; 3] = [240, 140, 0];
+/// How much of the goal's blue the shading of its region mixes into the floor.
+const REGION_ALPHA: f64 = 0.35;
+
+/// The shaded region: the floor mixed with a translucent blue.
+fn tint(floor: [u8; 3]) -> [u8; 3] {
+    let mix =
+        |f: u8, g: u8| (f64::from(f) * (1.0 - REGION_ALPHA) + f64::from(g) * REGION_ALPHA).round() as u8;
+    [mix(floor[0], GOAL[0]), mix(floor[1], GOAL[1]), mix(floor[2], GOAL[2])]
+}
+
+/// Which pixels of a `w` x `h` picture of `world` have their centre in `region`.
+fn region_mask(world: &World, w: u32, h: u32, region: &GoalRegion) -> Vec<bool> {
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let p = [
+                (f64::from(x) + 0.5) / WORLD_PX_PER_M,
+                world.size_m[1] - (f64::from(y) + 0.5) / WORLD_PX_PER_M,
+            ];
+            region.contains(p)
+        })
+        .collect()
+}
+
+/// Colours the edge of a mask, 2 pixels wide (pixels in it with a pixel out of it within 1).
+fn outline(img: &mut RgbImage, mask: &[bool], colour: [u8; 3]) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let inside = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && mask[(y * w + x) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let near_edge = (-1..=1).any(|dy| (-1..=1).any(|dx| !inside(x + dx, y + dy)));
+            if inside(x, y) && near_edge {
+                img.put_pixel(x as u32, y as u32, Rgb(colour));
+            }
+        }
+    }
+}
+
+/// The world seen from above (floor, walls, objects in their colours; north up, 60 px per metre)
+/// with the task's goal region shaded translucent blue over the floor (for a task without a region,
+/// the disc of `success_radius_m` around the point goal), the regions of its checkpoints outlined in
+/// orange, the point goal (blue dot), the true trajectory (red), the start (green) and the final
+/// position (black). A panel on the right has a 1 m scale bar and the legend; the world keeps its
+/// pixels at the top left (x = metres east * 60, y = (world height - metres north) * 60).
 pub fn write_trajectory_png(
     path: &Path,
     world: &World,
-    trajectory_in_world: &[Pose2],
-    goal: [f64; 2],
+    task: &Task,
     success_radius_m: f64,
+    trajectory_in_world: &[Pose2],
 ) -> Result<(), EvalError> {
-    let w = (world.size_m[0] * WORLD_PX_PER_M).ceil() as u32;
-    let h = (world.size_m[1] * WORLD_PX_PER_M).ceil() as u32;
-    let mut img = RgbImage::from_pixel(w.max(1), h.max(1), Rgb(world.floor_colour));
+    let w = ((world.size_m[0] * WORLD_PX_PER_M).ceil() as u32).max(1);
+    let h = ((world.size_m[1] * WORLD_PX_PER_M).ceil() as u32).max(1);
+    let mut img = RgbImage::from_pixel(w, h, Rgb(world.floor_colour));
     let px =
         |p: [f64; 2]| ((p[0] * WORLD_PX_PER_M) as f32, ((world.size_m[1] - p[1]) * WORLD_PX_PER_M) as f32);
     let ipx = |p: [f64; 2]| {
         let (x, y) = px(p);
         Point::new(x.round() as i32, y.round() as i32)
     };
+    // Shaded first, so walls and objects are drawn over it: the shading is on the floor only.
+    let region =
+        task.region.clone().unwrap_or(GoalRegion::Disc { centre: task.goal, radius_m: success_radius_m });
+    let goal_mask = region_mask(world, w, h, &region);
+    let shade = Rgb(tint(world.floor_colour));
+    for (pixel, _) in img.pixels_mut().zip(&goal_mask).filter(|(_, &inside)| inside) {
+        *pixel = shade;
+    }
     let mut boxes: Vec<Footprint> = world
         .walls
         .iter()
@@ -278,22 +345,18 @@ pub fn write_trajectory_png(
     {
         draw_line_segment_mut(&mut img, a, b, border);
     }
-    let (gx, gy) = px(goal);
-    let goal_px = (gx.round() as i32, gy.round() as i32);
-    draw_hollow_circle_mut(
-        &mut img,
-        goal_px,
-        (success_radius_m * WORLD_PX_PER_M).round() as i32,
-        Rgb([30, 60, 220]),
-    );
-    draw_hollow_circle_mut(&mut img, goal_px, (0.5 * WORLD_PX_PER_M).round() as i32, Rgb([30, 60, 220]));
-    draw_filled_circle_mut(&mut img, goal_px, 4, Rgb([30, 60, 220]));
+    outline(&mut img, &goal_mask, GOAL);
+    for checkpoint in &task.checkpoints {
+        outline(&mut img, &region_mask(world, w, h, &checkpoint.region), CHECKPOINT);
+    }
+    let (gx, gy) = px(task.goal);
+    draw_filled_circle_mut(&mut img, (gx.round() as i32, gy.round() as i32), 4, Rgb(GOAL));
     for pair in trajectory_in_world.windows(2) {
         draw_line_segment_mut(
             &mut img,
             px([pair[0].x_m, pair[0].y_m]),
             px([pair[1].x_m, pair[1].y_m]),
-            Rgb([220, 30, 30]),
+            Rgb(TRAJECTORY),
         );
     }
     if let (Some(first), Some(last)) = (trajectory_in_world.first(), trajectory_in_world.last()) {
@@ -302,7 +365,23 @@ pub fn write_trajectory_png(
         let (fx, fy) = px([last.x_m, last.y_m]);
         draw_filled_circle_mut(&mut img, (fx.round() as i32, fy.round() as i32), 4, Rgb([0, 0, 0]));
     }
-    save(&img, path)
+    let region_text = match &task.region {
+        Some(GoalRegion::Beside { object, .. }) => format!("goal region (beside {object})"),
+        Some(GoalRegion::Between { objects: [a, b], .. }) => format!("goal region (between {a}, {b})"),
+        Some(GoalRegion::Disc { radius_m, .. }) => format!("goal region ({radius_m:.2} m disc)"),
+        None => format!("success radius {success_radius_m:.2} m"),
+    };
+    let mut legend = vec![
+        LegendEntry::new(Swatch::Dot([30, 170, 30]), "start"),
+        LegendEntry::new(Swatch::Dot([0, 0, 0]), "stop"),
+        LegendEntry::new(Swatch::Line(TRAJECTORY), "trajectory (true)"),
+        LegendEntry::new(Swatch::Dot(GOAL), "point goal"),
+        LegendEntry::new(Swatch::Fill(tint(world.floor_colour)), region_text),
+    ];
+    legend.extend(task.checkpoints.iter().map(|c| {
+        LegendEntry::new(Swatch::Outline(CHECKPOINT), format!("checkpoint, step {}", c.after_step + 1))
+    }));
+    save(&with_panel(&img, Some(WORLD_PX_PER_M), &legend)?, path)
 }
 
 #[cfg(test)]
@@ -332,6 +411,55 @@ mod tests {
             collisions: 0,
             seed: 0,
         }
+    }
+
+    #[test]
+    fn the_trajectory_picture_shades_the_goal_region_and_outlines_checkpoints() {
+        let world = World::from_yaml_str(
+            "name: t\nsize: [4.0, 3.0]\nwall_height: 2.5\nfloor_colour: [170, 160, 150]\n\
+             wall_colour: [225, 225, 220]\nwalls: []\nobjects:\n  - {label: chair, shape: box, centre: [2.0, 1.5], \
+             size: [0.5, 0.5, 0.9], colour: [40, 150, 60]}\n",
+        )
+        .unwrap();
+        let footprint = crate::score::Footprint::Box { centre: [2.0, 1.5], size: [0.5, 0.5], yaw_deg: 0.0 };
+        let beside =
+            |dir: [f64; 2]| GoalRegion::Beside { object: "chair".into(), footprint, dir, reach_m: 0.6 };
+        let task = Task {
+            id: "t-1".into(),
+            instruction: "Go to the left side of the chair.".into(),
+            start: [0.5, 1.5, 0.0],
+            goal: [2.0, 2.1],
+            region: Some(beside([0.0, 1.0])),
+            checkpoints: vec![crate::score::Checkpoint { after_step: 0, region: beside([0.0, -1.0]) }],
+            success_radius_m: None,
+            distance_m: None,
+            max_steps: None,
+            seed: None,
+            group: None,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t_trajectory.png");
+        let trajectory = [Pose2::new(0.5, 1.5, 0.0), Pose2::new(1.0, 1.5, 0.0), Pose2::new(1.5, 2.0, 0.0)];
+        write_trajectory_png(&path, &world, &task, 1.0, &trajectory).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert!(img.width() > 240 && img.height() >= 180, "the world (240 x 180) and the legend's panel");
+        let at = |x: f64, y: f64| img.get_pixel((x * 60.0) as u32, ((3.0 - y) * 60.0) as u32).0;
+        let floor = [170, 160, 150];
+        let inside = at(2.1, 2.0);
+        assert!(inside != floor && inside[2] > floor[2] && inside[0] < floor[0], "tinted blue: {inside:?}");
+        assert_eq!(at(3.5, 0.5), floor, "far from every region");
+        assert_eq!(at(2.1, 1.0), floor, "the checkpoint's region is outlined, not shaded");
+        assert_eq!(at(2.0, 1.5), [40, 150, 60], "the chair is drawn over the shading");
+        // the checkpoint's outline: orange at its far edge, 0.6 m below the chair's
+        let edge = (0..30).map(|dy| at(2.0, 0.65 + f64::from(dy) / 600.0)).any(|c| c == CHECKPOINT);
+        assert!(edge, "the checkpoint region is outlined");
+        // without a region, the success radius is the shaded disc
+        let disc = Task { region: None, checkpoints: Vec::new(), ..task };
+        write_trajectory_png(&path, &world, &disc, 0.3, &trajectory).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        let at = |x: f64, y: f64| img.get_pixel((x * 60.0) as u32, ((3.0 - y) * 60.0) as u32).0;
+        assert_ne!(at(2.1, 2.2), floor);
+        assert_eq!(at(2.0, 2.5), floor, "0.4 m from the goal, outside the 0.3 m disc");
     }
 
     #[test]

@@ -128,6 +128,8 @@ pub struct EpisodeRecord {
     /// The final semantic answer for the plan's label list (None when the plan had no landmark
     /// or could not be parsed).
     pub labels: Option<LabelGrid>,
+    /// The names of that answer's labels: label index `i` of `labels` is `label_names[i]`.
+    pub label_names: Vec<String>,
 }
 
 /// The map seen by the localizer, in process: the label embeddings from the text encoder, the
@@ -297,19 +299,20 @@ impl Runner {
         result.in_region = verdict.in_region;
         result.checkpoints = verdict.checkpoints;
         result.dist_to_goal_m = verdict.dist_to_goal_m;
-        let labels = if landmarks.is_empty() {
-            None
+        let (labels, label_names) = if landmarks.is_empty() {
+            (None, Vec::new())
         } else {
             let refs: Vec<&str> = landmarks.iter().map(String::as_str).collect();
             let list = vln_localizer::LabelList::new(&refs, &self.config.localizer.labels)?;
             let mut query = InProcessQuery { map: &map, text: &mut self.text };
-            Some(query.query(list.labels())?)
+            (Some(query.query(list.labels())?), list.labels().to_vec())
         };
         let record = EpisodeRecord {
             trajectory_in_world: trajectory,
             world_from_odom: sim.world_from_odom(),
             occupancy: map.occupancy_grid(),
             labels,
+            label_names,
         };
         Ok((result, record))
     }

@@ -56,13 +56,15 @@ fn smoke_tasks_succeed_and_write_their_images() {
         write_trajectory_png(
             &trajectory,
             &world,
-            &record.trajectory_in_world,
-            task.goal,
+            task,
             tasks.success_radius_of(i),
+            &record.trajectory_in_world,
         )
         .unwrap();
         let img = image::open(&trajectory).unwrap();
-        assert_eq!(img.width(), (world.size_m[0] * 60.0).ceil() as u32);
+        // the world at 60 px per metre, then the panel with the scale bar and the legend
+        assert!(img.width() > (world.size_m[0] * 60.0).ceil() as u32);
+        assert!(img.height() >= (world.size_m[1] * 60.0).ceil() as u32);
         assert!(image::open(&map).unwrap().width() > 0);
         results.push(result);
     }
