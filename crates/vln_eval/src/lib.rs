@@ -3,16 +3,18 @@
 //! localizer's plan executor and the controller in one process, lockstep and seeded
 //! ([`runner`]), and the outputs: per-task results, the summary tables of the paper's
 //! experiments, the final map and the trajectory over the world as PNG ([`output`]), and a
-//! report a person reads. The
+//! report a person reads: `report.html` with the paper's tables beside ours ([`report`]). The
 //! legend, scale bar and text of every PNG of the project are drawn by [`draw`]. Pure: no ROS.
 
 pub mod draw;
 pub mod output;
+pub mod report;
 pub mod runner;
 pub mod score;
 pub mod task;
 
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
+pub use report::{write_report, ReportInput, TaskImages};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, Runner, TaskResult};
 pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
 pub use task::{Task, TaskFile};
