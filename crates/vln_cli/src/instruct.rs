@@ -2,7 +2,8 @@
 //! on `/vln/instruction`, prints the plan and every change of `/vln/status` as it happens, and
 //! exits when the episode ends: 0 succeeded, 1 failed, 2 the parser refused the instruction,
 //! 3 timed out, 4 the robot took `--max-steps` moving actions. With `--out DIR` it also writes what the episode left: the final occupancy and
-//! semantic maps (PNG), the trajectory drawn over the occupancy map (PNG) and `summary.json`.
+//! semantic maps (PNG), the trajectory drawn over the occupancy map (PNG) and `summary.json`; each
+//! PNG has a 1 m scale bar and a legend in a panel on its right (`vln_eval::draw`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -12,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::{Deserialize, Serialize};
+use vln_eval::draw::{occupancy_legend, semantic_legend, with_panel, LegendEntry, Swatch};
 use vln_msgs::{kobuki_msgs, nav_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
 
 /// Arguments of `vln instruct`.
@@ -236,7 +238,8 @@ pub fn run(args: &InstructArgs) -> Result<ExitCode> {
     summary.wall_time_s = started.elapsed().as_secs_f64();
     drop(subscriptions);
     if let Some(dir) = &args.out {
-        write_outputs(dir, &summary, &latest)
+        let names = semantic_label_names(&ros);
+        write_outputs(dir, &summary, &latest, names.as_deref())
             .with_context(|| format!("writing the outputs to {}", dir.display()))?;
         println!("outputs written to {}", dir.display());
     }
@@ -339,20 +342,61 @@ fn status_line(status: &vm::EpisodeStatus) -> String {
     line
 }
 
-fn write_outputs(dir: &Path, summary: &Summary, latest: &Latest) -> Result<()> {
+/// The names of the mapper's semantic layer (label `i` has colour `label_colour(i)`): the mapper
+/// node's `default_labels` parameter, or its default list when the parameter is not set (the node
+/// then uses that list too); `None` when the parameter cannot be read as a list of names.
+fn semantic_label_names(ros: &rosrust::api::Ros) -> Option<Vec<String>> {
+    let param = ros.param("/vln_mapper/default_labels")?;
+    match param.exists() {
+        Ok(true) => match param.get::<Vec<String>>() {
+            Ok(names) => Some(names),
+            Err(e) => {
+                tracing::warn!(error = %e, "/vln_mapper/default_labels is not a list of names: semantic.png without legend");
+                None
+            }
+        },
+        Ok(false) => Some(vln_nodes::mapper_node::MapperNodeConfig::default().default_labels),
+        Err(e) => {
+            tracing::warn!(error = %e, "cannot read /vln_mapper/default_labels: semantic.png without legend");
+            None
+        }
+    }
+}
+
+/// Writes summary.json and the pictures, each with a 1 m scale bar and a legend (the semantic
+/// picture's labels when `label_names` is known, else the scale only).
+fn write_outputs(
+    dir: &Path,
+    summary: &Summary,
+    latest: &Latest,
+    label_names: Option<&[String]>,
+) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(summary)?)?;
+    // Every layer of the map shares the occupancy grid's resolution: one pixel per cell.
+    let px_per_m = latest
+        .occupancy
+        .as_ref()
+        .map(|grid| f64::from(grid.info.resolution))
+        .filter(|r| *r > 0.0)
+        .map(|r| 1.0 / r);
     if let Some(grid) = &latest.occupancy {
         let mut picture = occupancy_picture(grid);
-        picture.save(dir.join("map.png"))?;
+        let legend = occupancy_legend();
+        with_panel(&picture, px_per_m, &legend)?.save(dir.join("map.png"))?;
         draw_trajectory(&mut picture, grid, &summary.trajectory_in_odom);
-        picture.save(dir.join("trajectory.png"))?;
+        let mut legend = legend;
+        legend.push(LegendEntry::new(Swatch::Line([220, 30, 30]), "trajectory (odometry)"));
+        with_panel(&picture, px_per_m, &legend)?.save(dir.join("trajectory.png"))?;
     }
     if let Some(image) = &latest.semantic {
         if image.encoding == "rgb8" && image.step == image.width * 3 {
             let picture = image::RgbImage::from_raw(image.width, image.height, image.data.clone())
                 .context("semantic image of the wrong size")?;
-            picture.save(dir.join("semantic.png"))?;
+            let legend = label_names
+                .map(|names| semantic_legend(picture.pixels().map(|p| p.0), names))
+                .unwrap_or_default();
+            with_panel(&picture, px_per_m, &legend)?.save(dir.join("semantic.png"))?;
         }
     }
     Ok(())

@@ -1,7 +1,8 @@
 //! `vln map --bag FILE --out DIR`: builds the map offline from a recorded bag with the mapper
 //! node's own pipeline (`vln_nodes::mapper_node`), as fast as it can, every frame encoded; writes
 //! `map.vlmap` (FORMAT.md), `occupancy.png`, `semantic.png` (with an encoder) and `summary.json` to
-//! DIR and prints the summary on stdout. `--where-is LABEL` adds where each landmark was found.
+//! DIR and prints the summary on stdout. The PNGs have one pixel per cell at their top left and a
+//! panel on the right with a 1 m scale bar and a legend (`vln_eval::draw`). `--where-is LABEL` adds where each landmark was found.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -13,6 +14,7 @@ use rosbag::{ChunkRecord, MessageRecord, RosBag};
 use rosrust::RosMsg;
 use serde_json::json;
 use vln_core::{Occupancy, Pose2};
+use vln_eval::draw::{occupancy_legend, semantic_legend, with_panel, LegendEntry};
 use vln_eval::InProcessQuery;
 use vln_localizer::{Localizer, LocalizerConfig};
 use vln_mapper::{SkipReason, VlMap};
@@ -126,13 +128,16 @@ pub fn build(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let map = core.pipeline.map();
     map.save(&out.join("map.vlmap")).context("saving the map")?;
-    write_occupancy_png(map, &out.join("occupancy.png"))?;
+    let px_per_m = 1.0 / map.frame().resolution_m;
+    write_occupancy_png(map, px_per_m, &out.join("occupancy.png"))?;
     let k = config.default_labels.len();
     let wrote_semantic = k > 0 && encoders.default_label_embeddings.len() == k * map.feature_dim();
     if wrote_semantic {
         let image = map.semantic(&encoders.default_label_embeddings, k)?;
+        let legend = semantic_legend(image.data.iter().copied(), &config.default_labels);
         let rgb: Vec<u8> = image.data.iter().flatten().copied().collect();
-        write_png(&out.join("semantic.png"), image.width, image.height, rgb, image::ColorType::Rgb8)?;
+        let picture = image::RgbImage::from_raw(image.width, image.height, rgb);
+        write_png(&out.join("semantic.png"), picture, px_per_m, &legend)?;
     }
     let stats = core.pipeline.stats();
     let used = stats.frames_used.max(1) as f64;
@@ -244,27 +249,35 @@ fn feed(core: &mut MapperCore, encoders: &mut Encoders, config: &MapperNodeConfi
     }
 }
 
-/// The occupancy layer as a greyscale PNG, one pixel per cell, rows = map rows (top-down view,
-/// the robot's start heading to the right): free 255, obstacle 0, unknown 128.
-fn write_occupancy_png(map: &VlMap, path: &Path) -> Result<()> {
+/// The occupancy layer as a PNG, one pixel per cell, rows = map rows (top-down view, the robot's
+/// start heading to the right): free white, obstacle black, unknown grey.
+fn write_occupancy_png(map: &VlMap, px_per_m: f64, path: &Path) -> Result<()> {
     let grid = map.occupancy_grid();
-    let grey = grid
+    let rgb = grid
         .data
         .iter()
-        .map(|o| match o {
-            Occupancy::Free => 255u8,
-            Occupancy::Obstacle => 0,
-            Occupancy::Unknown => 128,
+        .flat_map(|o| match o {
+            Occupancy::Free => [255u8; 3],
+            Occupancy::Obstacle => [0; 3],
+            Occupancy::Unknown => [128; 3],
         })
         .collect();
-    write_png(path, grid.width, grid.height, grey, image::ColorType::L8)
+    write_png(path, image::RgbImage::from_raw(grid.width, grid.height, rgb), px_per_m, &occupancy_legend())
 }
 
-fn write_png(path: &Path, width: u32, height: u32, data: Vec<u8>, colour: image::ColorType) -> Result<()> {
-    if width == 0 || height == 0 {
-        // An empty map still gets a (1x1 unknown) image, so DIR always has the same files.
-        return write_png(path, 1, 1, vec![128; colour.bytes_per_pixel() as usize], colour);
-    }
-    image::save_buffer(path, &data, width, height, colour)
+/// Writes `picture` (one pixel per cell; `None` when its data did not match its size) with the
+/// scale bar and `legend` in a panel on its right.
+fn write_png(
+    path: &Path,
+    picture: Option<image::RgbImage>,
+    px_per_m: f64,
+    legend: &[LegendEntry],
+) -> Result<()> {
+    // An empty map still gets a (1x1 unknown) image, so DIR always has the same files.
+    let picture = picture
+        .filter(|p| p.width() > 0 && p.height() > 0)
+        .unwrap_or_else(|| image::RgbImage::from_pixel(1, 1, image::Rgb([128; 3])));
+    with_panel(&picture, Some(px_per_m), legend)?
+        .save(path)
         .with_context(|| format!("writing {}", path.display()))
 }
