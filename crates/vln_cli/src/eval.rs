@@ -12,7 +12,8 @@ use anyhow::{bail, Context};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use vln_eval::{
-    error_result, summarise, write_map_png, write_trajectory_png, EvalConfig, Profile, Runner, TaskFile,
+    error_result, summarise, write_map_png, write_report, write_trajectory_png, EvalConfig, Profile,
+    ReportInput, Runner, TaskFile, TaskImages,
 };
 use vln_models::PolicyConfig;
 use vln_sim::World;
@@ -161,9 +162,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             write_trajectory_png(
                 &out.join(format!("{stem}_trajectory.png")),
                 &world,
-                &trajectory,
-                task.goal,
+                task,
                 radius,
+                &trajectory,
             )?;
         }
         results.push(line);
@@ -183,6 +184,34 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             "results": results,
         });
         write_json(&out.join("summary.json"), &doc)?;
+        // Under --ros the map picture is the graph's own, in the task's folder.
+        let images: Vec<TaskImages> = selected
+            .iter()
+            .map(|&i| {
+                let stem = file_stem(&tasks.tasks[i].id);
+                if args.ros {
+                    TaskImages {
+                        trajectory: Some(format!("{stem}_trajectory.png")),
+                        map: Some(format!("{stem}/map.png")),
+                    }
+                } else {
+                    TaskImages::for_stem(&stem)
+                }
+            })
+            .collect();
+        let title = format!("vln eval: {}", args.tasks.display());
+        let tasks_file = args.tasks.clone();
+        write_report(
+            out,
+            &ReportInput {
+                title: &title,
+                profile: &profile.name,
+                tasks_file: &tasks_file,
+                summary: &summary,
+                results: &typed,
+                images: &images,
+            },
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }

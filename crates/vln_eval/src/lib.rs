@@ -2,16 +2,21 @@
 //! of DESIGN.md ([`task`]), an episode runner that drives the simulator, the mapper, the
 //! localizer's plan executor and the controller in one process, lockstep and seeded
 //! ([`runner`]), and the outputs: per-task results, the summary tables of the paper's
-//! experiments, the final map and the trajectory over the world as PNG ([`output`]). Pure: no ROS.
+//! experiments, the final map and the trajectory over the world as PNG ([`output`]), and a
+//! report a person reads: `report.html` with the paper's tables beside ours ([`report`]). The
+//! legend, scale bar and text of every PNG of the project are drawn by [`draw`]. Pure: no ROS.
 
+pub mod draw;
 pub mod output;
 pub mod profile;
+pub mod report;
 pub mod runner;
 pub mod score;
 pub mod task;
 
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
 pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
+pub use report::{write_report, ReportInput, TaskImages};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, Runner, TaskResult};
 pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
 pub use task::{Task, TaskFile};
@@ -89,6 +94,9 @@ pub enum EvalError {
     /// The controller failed.
     #[error(transparent)]
     Controller(#[from] vln_controller::ControllerError),
+    /// The embedded font could not be read.
+    #[error("the embedded font: {0}")]
+    Font(String),
     /// An output image could not be written.
     #[error("writing {path}: {source}")]
     Image {
