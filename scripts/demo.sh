@@ -2,6 +2,8 @@
 # The main job (README): builds the nodes, starts roscore, the simulated lab and the five nodes
 # (launch/sim.launch), sends the paper's complex instruction, prints each step as it happens,
 # and shuts everything down. Outputs go to out/demo/. Usage: scripts/demo.sh [INSTRUCTION]
+# VLN_DEMO_PROFILE (default ideal: the calibrated simulator and exact semantics, where the system
+# is known to succeed) chooses the evaluation profile, e.g. paper_locobot (README "Results").
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
@@ -23,11 +25,11 @@ mkdir -p "$OUT"
 # A private master, so that a roscore the user already runs is left alone.
 port=$(/usr/bin/python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 export ROS_MASTER_URI="http://localhost:$port/"
-roslaunch -p "$port" vln sim.launch >"$OUT/roslaunch.log" 2>&1 &
+roslaunch -p "$port" vln sim.launch profile:="${VLN_DEMO_PROFILE:-ideal}" >"$OUT/roslaunch.log" 2>&1 &
 launch_pid=$!
 trap 'kill -INT $launch_pid 2>/dev/null; wait $launch_pid 2>/dev/null || true' EXIT
 
-echo "[demo] roslaunch vln sim.launch (log: $OUT/roslaunch.log)"
+echo "[demo] roslaunch vln sim.launch profile:=${VLN_DEMO_PROFILE:-ideal} (log: $OUT/roslaunch.log)"
 for _ in $(seq 1 120); do
   rosparam get /run_id >/dev/null 2>&1 && break
   sleep 0.5

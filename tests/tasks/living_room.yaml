@@ -28,20 +28,20 @@ tasks:
     dir: [-0.9588, 0.2841]
     reach_m: 1.0
   max_steps: 300
-- id: living-front-of-sofa-1
+- id: living-front-of-bookshelf-1
   group: landmark
-  instruction: Move to the front of the sofa
-  start: [4.5, 2.0, 180]
-  goal: [2.282, 2.336]
+  instruction: Move to the front of the bookshelf
+  start: [4.5, 2.0, 150]
+  goal: [3.825, 3.889]
   region:
     kind: beside
-    object: sofa
+    object: bookshelf
     footprint:
       shape: box
-      centre: [1.2, 2.5]
-      size: [0.9, 2.0]
+      centre: [3.5, 4.8]
+      size: [1.8, 0.35]
       yaw_deg: 0.0
-    dir: [0.9887, -0.1498]
+    dir: [0.3363, -0.9417]
     reach_m: 1.0
   max_steps: 300
 - id: living-between-1

@@ -279,8 +279,10 @@ def other_rooms():
         pure("living-forward-1", "pure_motion", "Move forward 1 meter", [3.5, 2.5, 0], 1.0, 60),
         relation_task(living, "living-right-of-armchair-1", "landmark", "Go to the right of the armchair", "right",
                       "armchair", [6.0, 3.5, -110], 300),
-        relation_task(living, "living-front-of-sofa-1", "landmark", "Move to the front of the sofa", "front", "sofa",
-                      [4.5, 2.0, 180], 300),
+        # Not the sofa: the coffee table stands within a metre in front of it, so the robot has no
+        # room there (crates/vln_eval/tests/honest.rs checks every region has room for it).
+        relation_task(living, "living-front-of-bookshelf-1", "landmark", "Move to the front of the bookshelf", "front",
+                      "bookshelf", [4.5, 2.0, 150], 300),
         between_task(living, "living-between-1", "landmark", "Go in between the armchair and the tv stand",
                      "armchair", "tv stand", [3.5, 2.5, 0], 300),
     ]

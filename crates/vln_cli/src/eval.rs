@@ -92,14 +92,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     }
     // Either the real nodes or the in-process cores run the tasks; only that one is set up.
     let mut backend = if args.ros {
-        Backend::Ros(RosEval {
+        Backend::Ros(Box::new(RosEval {
             world_path: std::path::absolute(&world_path)?,
             profile: profile.file.clone(),
             sim: sim.clone(),
             policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
             text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
             wait_s: args.wait_s,
-        })
+        }))
     } else {
         Backend::InProcess(Box::new(Runner::new(config).context("setting up the evaluation")?))
     };
@@ -226,7 +226,7 @@ enum Backend {
     /// The cores in this process, lockstep and seeded.
     InProcess(Box<Runner>),
     /// The real nodes, one roslaunch per task.
-    Ros(RosEval),
+    Ros(Box<RosEval>),
 }
 
 /// A task id as a file name: anything but letters, digits, `-` and `_` becomes `_`.

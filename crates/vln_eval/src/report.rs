@@ -368,6 +368,7 @@ mod tests {
             success_0_1m: success && dist <= 0.1,
             in_region: success,
             checkpoints: Vec::new(),
+            arrivals: Vec::new(),
             dist_to_goal_m: dist,
             asked_m: None,
             travelled_m: None,

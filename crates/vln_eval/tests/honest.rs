@@ -55,10 +55,38 @@ fn starts_in_goal(tasks: &TaskFile, index: usize) -> bool {
     }
 }
 
+/// Whether the robot fits somewhere in `region`: a point of a 5 cm grid over the world inside the
+/// region where the simulator's collision disc is free.
+fn robot_fits_in(region: &vln_eval::GoalRegion, sim: &vln_sim::Simulator, world: &World) -> bool {
+    let (nx, ny) = ((world.size_m[0] / 0.05) as usize, (world.size_m[1] / 0.05) as usize);
+    (0..nx).any(|i| {
+        (0..ny).any(|j| {
+            let p = [0.025 + 0.05 * i as f64, 0.025 + 0.05 * j as f64];
+            region.contains(p) && sim.clearance_m(p[0], p[1]) >= 0.0
+        })
+    })
+}
+
 #[test]
-fn no_shipped_task_starts_in_its_goal() {
-    for (path, tasks, _) in shipped_task_files() {
+fn no_shipped_task_starts_in_its_goal_and_every_goal_has_room_for_the_robot() {
+    for (path, tasks, world) in shipped_task_files() {
         for (i, task) in tasks.tasks.iter().enumerate() {
+            let start = vln_core::Pose2::new(task.start[0], task.start[1], task.start[2].to_radians());
+            let sim = vln_sim::Simulator::new(
+                world.clone(),
+                vln_sim::SimConfig::default(),
+                start,
+                Default::default(),
+            )
+            .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), task.id));
+            for region in task.region.iter().chain(task.checkpoints.iter().map(|c| &c.region)) {
+                assert!(
+                    robot_fits_in(region, &sim, &world),
+                    "{}: {}: no room for the robot in {region:?}",
+                    path.display(),
+                    task.id
+                );
+            }
             assert!(!starts_in_goal(&tasks, i), "{}: {} starts in its goal", path.display(), task.id);
             // the point goal is inside its own region: the distance and the verdict agree
             if let Some(region) = &task.region {
