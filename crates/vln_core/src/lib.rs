@@ -8,6 +8,7 @@ pub mod action;
 pub mod camera;
 pub mod clock;
 pub mod grid;
+pub mod labels;
 pub mod layered;
 pub mod pose;
 pub mod window;
@@ -16,6 +17,7 @@ pub use action::{ActionSteps, DiscreteAction};
 pub use camera::{CameraMount, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
+pub use labels::MATTERPORT_40;
 pub use pose::{PolarGoal, Pose2};
 pub use window::{GridWindow, LabelGrid, LabelScore, Occupancy, OccupancyGrid};
 

@@ -390,29 +390,7 @@ mod tests {
     use super::*;
 
     fn result(group: &str, dist: f64, steps: u32) -> TaskResult {
-        TaskResult {
-            task: format!("{group}-{dist}"),
-            group: group.to_owned(),
-            instruction: String::new(),
-            success: dist <= 1.0,
-            success_0_5m: dist <= 0.5,
-            success_0_1m: dist <= 0.1,
-            in_region: dist <= 1.0,
-            checkpoints: Vec::new(),
-            arrivals: Vec::new(),
-            dist_to_goal_m: dist,
-            asked_m: None,
-            travelled_m: None,
-            steps,
-            success_radius_m: 1.0,
-            final_pose: [0.0; 3],
-            goal: [0.0; 2],
-            outcome: "succeeded".into(),
-            reason: String::new(),
-            plan: serde_json::Value::Null,
-            collisions: 0,
-            seed: 0,
-        }
+        TaskResult::sample(&format!("{group}-{dist}"), group, dist, steps, dist <= 1.0)
     }
 
     #[test]

@@ -359,29 +359,7 @@ mod tests {
     use super::*;
 
     fn result(task: &str, group: &str, dist: f64, steps: u32, success: bool) -> TaskResult {
-        TaskResult {
-            task: task.to_owned(),
-            group: group.to_owned(),
-            instruction: format!("instruction of {task}"),
-            success,
-            success_0_5m: success && dist <= 0.5,
-            success_0_1m: success && dist <= 0.1,
-            in_region: success,
-            checkpoints: Vec::new(),
-            arrivals: Vec::new(),
-            dist_to_goal_m: dist,
-            asked_m: None,
-            travelled_m: None,
-            steps,
-            success_radius_m: 1.0,
-            final_pose: [0.0; 3],
-            goal: [0.0; 2],
-            outcome: if success { "succeeded" } else { "failed" }.into(),
-            reason: String::new(),
-            plan: serde_json::Value::Null,
-            collisions: 0,
-            seed: 0,
-        }
+        TaskResult::sample(task, group, dist, steps, success)
     }
 
     #[test]

@@ -7,50 +7,8 @@ use serde::{Deserialize, Serialize};
 use crate::config::LabelConfig;
 use crate::LocalizerError;
 
-/// The 40 Matterport3D categories (mpcat40, indices 1..=40) that VLMaps uses as its default label
-/// list, written as plain phrases for the text encoder.
-pub const MATTERPORT_40: [&str; 40] = [
-    "wall",
-    "floor",
-    "chair",
-    "door",
-    "table",
-    "picture",
-    "cabinet",
-    "cushion",
-    "window",
-    "sofa",
-    "bed",
-    "curtain",
-    "chest of drawers",
-    "plant",
-    "sink",
-    "stairs",
-    "ceiling",
-    "toilet",
-    "stool",
-    "towel",
-    "mirror",
-    "tv monitor",
-    "shower",
-    "column",
-    "bathtub",
-    "counter",
-    "fireplace",
-    "lighting",
-    "beam",
-    "railing",
-    "shelving",
-    "blinds",
-    "gym equipment",
-    "seating",
-    "board panel",
-    "furniture",
-    "appliances",
-    "clothes",
-    "objects",
-    "misc",
-];
+/// The 40 Matterport3D categories (mpcat40), VLMaps' default label list (`vln_core::MATTERPORT_40`).
+pub use vln_core::MATTERPORT_40;
 
 /// A query's label list; the landmarks are its first entries.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -21,50 +21,8 @@ use crate::text::{l2_normalise, TextEncoder};
 use crate::visual::{CameraFrame, FeatureImage, VisualEncoder};
 use crate::ModelError;
 
-/// The 40 Matterport3D categories (mpcat40), the label list VLMaps queries with (the localizer's
-/// `MATTERPORT_40` holds the same; vln_models cannot depend on vln_localizer).
-pub const MPCAT40: [&str; 40] = [
-    "wall",
-    "floor",
-    "chair",
-    "door",
-    "table",
-    "picture",
-    "cabinet",
-    "cushion",
-    "window",
-    "sofa",
-    "bed",
-    "curtain",
-    "chest of drawers",
-    "plant",
-    "sink",
-    "stairs",
-    "ceiling",
-    "toilet",
-    "stool",
-    "towel",
-    "mirror",
-    "tv monitor",
-    "shower",
-    "column",
-    "bathtub",
-    "counter",
-    "fireplace",
-    "lighting",
-    "beam",
-    "railing",
-    "shelving",
-    "blinds",
-    "gym equipment",
-    "seating",
-    "board panel",
-    "furniture",
-    "appliances",
-    "clothes",
-    "objects",
-    "misc",
-];
+/// The 40 Matterport3D categories (mpcat40), the label list VLMaps queries with.
+pub use vln_core::MATTERPORT_40 as MPCAT40;
 
 /// Config of the LSeg-like semantics stand-in (docs/semantics.md gives each value's source).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -409,32 +367,7 @@ impl VisualEncoder for LsegLikeSemanticEncoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::text::TextEmbeddings;
-
-    /// One-hot embeddings by text: enough for the block arithmetic, where meaning adds nothing.
-    struct OneHot(Vec<String>);
-
-    impl TextEncoder for OneHot {
-        fn dim(&self) -> usize {
-            64
-        }
-        fn encode(&mut self, texts: &[&str]) -> Result<TextEmbeddings, ModelError> {
-            let mut data = Vec::new();
-            for text in texts {
-                let index = match self.0.iter().position(|l| l == text) {
-                    Some(i) => i,
-                    None => {
-                        self.0.push(text.to_string());
-                        self.0.len() - 1
-                    }
-                };
-                let mut row = vec![0.0; 64];
-                row[index] = 1.0;
-                data.extend(row);
-            }
-            Ok(TextEmbeddings { dim: 64, data })
-        }
-    }
+    use crate::text::test_support::OneHot;
 
     fn quiet() -> LsegLikeConfig {
         LsegLikeConfig { noise_std: 0.0, confusion_prob: 0.0, ..Default::default() }
@@ -450,7 +383,7 @@ mod tests {
     #[test]
     fn floor_wall_and_unknown_ids_get_their_words() {
         let labels = BTreeMap::from([(1u32, "floor".to_string()), (2, "wall".to_string())]);
-        let mut text = OneHot(vec![]);
+        let mut text = OneHot(vec![], 64);
         let mut encoder = LsegLikeSemanticEncoder::new(quiet(), &labels, &mut text).unwrap();
         // 64 x 64: top half wall, bottom-left floor, bottom-right an unlabelled id
         let ids: Vec<u32> = (0..64 * 64)
@@ -480,7 +413,7 @@ mod tests {
     #[test]
     fn an_object_in_too_few_blocks_is_dropped() {
         let labels = BTreeMap::from([(1u32, "floor".to_string()), (7, "box".to_string())]);
-        let mut text = OneHot(vec![]);
+        let mut text = OneHot(vec![], 64);
         let config = LsegLikeConfig { output_width: 64, output_height: 64, ..quiet() };
         let mut encoder = LsegLikeSemanticEncoder::new(config, &labels, &mut text).unwrap();
         // the box fills exactly one 16 px block: above min_object_fraction, under min_object_blocks (2)
@@ -497,7 +430,7 @@ mod tests {
 
     #[test]
     fn bad_configs_and_frames_are_errors() {
-        let mut text = OneHot(vec![]);
+        let mut text = OneHot(vec![], 64);
         let bad = LsegLikeConfig { confusion_prob: 1.5, ..Default::default() };
         assert!(matches!(
             LsegLikeSemanticEncoder::new(bad, &BTreeMap::new(), &mut text),

@@ -393,6 +393,37 @@ pub(crate) fn l2_normalise(v: &mut [f32]) {
     }
 }
 
+/// A text encoder for unit tests of the wiring: one-hot embeddings of dimension `.1`, one per
+/// text in order of first appearance (`.0` lists them).
+#[cfg(test)]
+pub(crate) mod test_support {
+    use super::{ModelError, TextEmbeddings, TextEncoder};
+
+    pub(crate) struct OneHot(pub Vec<String>, pub usize);
+
+    impl TextEncoder for OneHot {
+        fn dim(&self) -> usize {
+            self.1
+        }
+        fn encode(&mut self, texts: &[&str]) -> Result<TextEmbeddings, ModelError> {
+            let mut data = Vec::new();
+            for text in texts {
+                let index = match self.0.iter().position(|l| l == text) {
+                    Some(i) => i,
+                    None => {
+                        self.0.push(text.to_string());
+                        self.0.len() - 1
+                    }
+                };
+                let mut row = vec![0.0; self.1];
+                row[index] = 1.0;
+                data.extend(row);
+            }
+            Ok(TextEmbeddings { dim: self.1, data })
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

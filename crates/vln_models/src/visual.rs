@@ -364,37 +364,12 @@ impl VisualEncoder for GroundTruthSemanticEncoder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::text::TextEmbeddings;
-
-    /// A text encoder giving one-hot embeddings by label: enough to test the wiring.
-    struct OneHot(Vec<String>);
-
-    impl TextEncoder for OneHot {
-        fn dim(&self) -> usize {
-            8
-        }
-        fn encode(&mut self, texts: &[&str]) -> Result<TextEmbeddings, ModelError> {
-            let mut data = Vec::new();
-            for text in texts {
-                let index = match self.0.iter().position(|l| l == text) {
-                    Some(i) => i,
-                    None => {
-                        self.0.push(text.to_string());
-                        self.0.len() - 1
-                    }
-                };
-                let mut row = vec![0.0; 8];
-                row[index] = 1.0;
-                data.extend(row);
-            }
-            Ok(TextEmbeddings { dim: 8, data })
-        }
-    }
+    use crate::text::test_support::OneHot;
 
     #[test]
     fn ground_truth_encoder_gives_each_pixel_its_label_embedding() {
         let labels = BTreeMap::from([(7u32, "chair".to_string()), (9, "box".to_string())]);
-        let mut text = OneHot(vec![]);
+        let mut text = OneHot(vec![], 8);
         let config = GroundTruthSemanticsConfig { output_width: 2, output_height: 2, ..Default::default() };
         let mut encoder = GroundTruthSemanticEncoder::new(config, &labels, &mut text).unwrap();
         // 4x4 ids: left half chair, top-right box, bottom-right unlabelled (id 0)
@@ -415,7 +390,7 @@ mod tests {
 
     #[test]
     fn ground_truth_encoder_rejects_frames_without_ids() {
-        let mut text = OneHot(vec![]);
+        let mut text = OneHot(vec![], 8);
         let mut encoder = GroundTruthSemanticEncoder::new(
             GroundTruthSemanticsConfig::default(),
             &BTreeMap::new(),
