@@ -66,7 +66,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         (None, None) => bail!("no world: give --world or set `world:` in {}", args.tasks.display()),
     };
     let world = World::from_path(&world_path)?;
-    let profile = Profile::load(&args.profile, args.tasks.parent())?;
+    // Looked for beside the task file, the world file and this program (the project's checkout).
+    let exe = std::env::current_exe().context("locating the vln executable")?;
+    let bases: Vec<&Path> =
+        [args.tasks.parent(), world_path.parent(), exe.parent()].into_iter().flatten().collect();
+    let profile = Profile::load(&args.profile, &bases)?;
     let sim = tasks.sim_config(Some(&profile)).with_context(|| format!("{}", args.tasks.display()))?;
     eprintln_profile(&profile);
     if args.ros && args.config.is_some() {

@@ -47,9 +47,10 @@ pub struct Profile {
 
 impl Profile {
     /// Finds and reads profile `name`: a path as given, else `config/profiles/NAME.yaml` under
-    /// `base` (and its ancestors) or the working directory. Errors name the file and field.
-    pub fn load(name: &str, base: Option<&Path>) -> Result<Self, EvalError> {
-        let path = Self::resolve(name, base)?;
+    /// one of `bases` (and their ancestors) or the working directory. Errors name the file and
+    /// field.
+    pub fn load(name: &str, bases: &[&Path]) -> Result<Self, EvalError> {
+        let path = Self::resolve(name, bases)?;
         let text = std::fs::read_to_string(&path)
             .map_err(|source| EvalError::Io { path: path.display().to_string(), source })?;
         let file: ProfileFile = serde_yaml::from_str(&text)
@@ -63,10 +64,10 @@ impl Profile {
         Ok(profile)
     }
 
-    fn resolve(name: &str, base: Option<&Path>) -> Result<PathBuf, EvalError> {
+    fn resolve(name: &str, bases: &[&Path]) -> Result<PathBuf, EvalError> {
         let mut candidates = vec![PathBuf::from(name)];
         let named = format!("config/profiles/{name}.yaml");
-        if let Some(base) = base {
+        for base in bases {
             for dir in base.ancestors() {
                 candidates.push(dir.join(&named));
             }

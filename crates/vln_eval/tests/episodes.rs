@@ -3,23 +3,11 @@
 //! round an obstacle it only finds with the bumper, and task file errors name the field.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use vln_eval::{summarise, write_map_png, write_trajectory_png, EvalConfig, Runner, TaskFile};
+use common::{repo, runner};
+use vln_eval::{summarise, write_map_png, write_trajectory_png, Runner, TaskFile};
 use vln_sim::World;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn runner() -> Runner {
-    let models = std::env::var_os("VLN_TEST_MODELS_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("models/generated"));
-    let mut config = EvalConfig::default();
-    config.text_encoder.model_path = models.join("text_encoder.onnx");
-    Runner::new(config).unwrap()
-}
 
 fn smoke() -> (TaskFile, World) {
     let path = repo().join("tests/tasks/smoke.yaml");

@@ -4,26 +4,16 @@
 //! constant with the localizer whose results it judges.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use std::path::PathBuf;
+
+use common::{repo, runner};
 use vln_controller::{Decision, LocalController, Observation, Reason};
 use vln_core::DiscreteAction;
-use vln_eval::{EvalConfig, Runner, Task, TaskFile};
+use vln_eval::{Task, TaskFile};
 use vln_localizer::LocalizerConfig;
 use vln_sim::World;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn runner() -> Runner {
-    let models = std::env::var_os("VLN_TEST_MODELS_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("models/generated"));
-    let mut config = EvalConfig::default();
-    config.text_encoder.model_path = models.join("text_encoder.onnx");
-    Runner::new(config).unwrap()
-}
 
 fn shipped_task_files() -> Vec<(PathBuf, TaskFile, World)> {
     let dir = repo().join("tests/tasks");

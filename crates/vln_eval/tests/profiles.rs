@@ -3,18 +3,15 @@
 //! file's `sim:` is laid over the profile's.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
+use common::repo;
 use vln_eval::{Profile, TaskFile, DEFAULT_PROFILE};
 use vln_models::SemanticsConfig;
 use vln_sim::SimConfig;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn load(name: &str) -> Profile {
-    Profile::load(name, Some(&repo().join("tests/tasks"))).unwrap()
+    Profile::load(name, &[&repo().join("tests/tasks")]).unwrap()
 }
 
 #[test]
@@ -58,11 +55,11 @@ fn a_task_files_sim_is_laid_over_the_profile_and_bad_profiles_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.yaml");
     std::fs::write(&bad, "description: a bad one\nsim: {odometry: {translation_scal: 1.1}}\n").unwrap();
-    let e = Profile::load(bad.to_str().unwrap(), None).unwrap_err().to_string();
+    let e = Profile::load(bad.to_str().unwrap(), &[]).unwrap_err().to_string();
     assert!(e.contains("translation_scal") && e.contains("bad.yaml"), "{e}");
     std::fs::write(&bad, "description: x\nsemantic: {kind: ground_truth}\n").unwrap();
-    let e = Profile::load(bad.to_str().unwrap(), None).unwrap_err().to_string();
+    let e = Profile::load(bad.to_str().unwrap(), &[]).unwrap_err().to_string();
     assert!(e.contains("semantic"), "{e}");
-    let e = Profile::load("no_such_profile", None).unwrap_err().to_string();
+    let e = Profile::load("no_such_profile", &[]).unwrap_err().to_string();
     assert!(e.contains("no_such_profile"), "{e}");
 }

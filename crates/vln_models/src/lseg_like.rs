@@ -264,16 +264,7 @@ impl VisualEncoder for LsegLikeSemanticEncoder {
     }
 
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
-        let ids = frame.object_ids.ok_or_else(|| {
-            ModelError::InvalidInput("the lseg_like semantics encoder needs the object-id image".into())
-        })?;
-        let (src_w, src_h) = (frame.width as usize, frame.height as usize);
-        if src_w == 0 || src_h == 0 || ids.len() != src_w * src_h {
-            return Err(ModelError::InvalidInput(format!(
-                "object-id image {src_w}x{src_h} holds {} ids",
-                ids.len()
-            )));
-        }
+        let (ids, src_w, src_h) = crate::visual::object_ids(frame, "lseg_like")?;
         let block = self.config.block_px as usize;
         let (bw, bh) = (src_w.div_ceil(block), src_h.div_ceil(block));
         // pixel counts per id in each block

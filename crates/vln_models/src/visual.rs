@@ -326,22 +326,31 @@ impl GroundTruthSemanticEncoder {
     }
 }
 
+/// The frame's object-id image and its size, checked (the simulator's semantic stand-ins need it).
+pub(crate) fn object_ids<'a>(
+    frame: &CameraFrame<'a>,
+    encoder: &str,
+) -> Result<(&'a [u32], usize, usize), ModelError> {
+    let ids = frame.object_ids.ok_or_else(|| {
+        ModelError::InvalidInput(format!("the {encoder} semantics encoder needs the object-id image"))
+    })?;
+    let (src_w, src_h) = (frame.width as usize, frame.height as usize);
+    if src_w == 0 || src_h == 0 || ids.len() != src_w * src_h {
+        return Err(ModelError::InvalidInput(format!(
+            "object-id image {src_w}x{src_h} holds {} ids",
+            ids.len()
+        )));
+    }
+    Ok((ids, src_w, src_h))
+}
+
 impl VisualEncoder for GroundTruthSemanticEncoder {
     fn feature_dim(&self) -> usize {
         self.dim
     }
 
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
-        let ids = frame.object_ids.ok_or_else(|| {
-            ModelError::InvalidInput("the ground-truth semantics encoder needs the object-id image".into())
-        })?;
-        let (src_w, src_h) = (frame.width as usize, frame.height as usize);
-        if src_w == 0 || src_h == 0 || ids.len() != src_w * src_h {
-            return Err(ModelError::InvalidInput(format!(
-                "object-id image {src_w}x{src_h} holds {} ids",
-                ids.len()
-            )));
-        }
+        let (ids, src_w, src_h) = object_ids(frame, "ground-truth")?;
         let (w, h) = (self.config.output_width as usize, self.config.output_height as usize);
         let plane = w * h;
         let mut data = vec![0.0f32; self.dim * plane];
