@@ -123,6 +123,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             .progress_chars("=> "),
     );
     let mut results = Vec::with_capacity(selected.len());
+    // Kept typed too: a task that could not run has no distance (NaN), which JSON writes as null.
+    let mut typed: Vec<vln_eval::TaskResult> = Vec::with_capacity(selected.len());
     let mut stdout = std::io::stdout().lock();
     for &i in &selected {
         let task = &tasks.tasks[i];
@@ -172,11 +174,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             )?;
         }
         results.push(line);
+        typed.push(result);
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let typed: Vec<vln_eval::TaskResult> =
-        results.iter().map(|v| serde_json::from_value(v.clone())).collect::<Result<_, _>>()?;
     let summary = summarise(&typed);
     write!(stdout, "{}", summary.table())?;
     if let Some(out) = &args.out {

@@ -488,7 +488,7 @@ fn every_profile_parses_as_a_sim_config_and_validates() {
         for key in map.keys() {
             let key = key.as_str().unwrap();
             assert!(
-                ["description", "sim", "semantics"].contains(&key),
+                ["description", "sim", "semantics", "text_encoder"].contains(&key),
                 "{name}: unexpected top-level key {key}"
             );
         }
