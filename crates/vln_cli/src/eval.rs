@@ -72,7 +72,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         [args.tasks.parent(), world_path.parent(), exe.parent()].into_iter().flatten().collect();
     let profile = Profile::load(&args.profile, &bases)?;
     let sim = tasks.sim_config(Some(&profile)).with_context(|| format!("{}", args.tasks.display()))?;
-    eprintln_profile(&profile);
+    log_profile(&profile);
     if args.ros && args.config.is_some() {
         bail!("--config sets the in-process cores; with --ros the nodes read config/*.yaml");
     }
@@ -221,8 +221,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Says on stderr which profile runs (the tables on stdout depend on it).
-fn eprintln_profile(profile: &Profile) {
+/// Logs which profile runs (the tables on stdout depend on it).
+fn log_profile(profile: &Profile) {
     tracing::info!(profile = %profile.name, path = %profile.path.display(), "profile");
 }
 
