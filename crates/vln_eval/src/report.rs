@@ -333,8 +333,8 @@ pub fn write_report(dir: &Path, input: &ReportInput<'_>) -> Result<(), EvalError
         "<h2>How success is scored</h2>\n<p>A task succeeds only when the episode itself reports \
          <i>succeeded</i> <b>and</b> the robot's true final pose (the simulator's ground truth, not its \
          odometry) lies in the task's goal region: beside an object (within reach of its footprint and \
-         beyond its edge on the named side), between two objects (in the gap between their facing \
-         edges), or a disc around the point goal (pure motion: half the asked distance); a task without \
+         beyond its edge on the named side), near an object (within reach of its footprint on any \
+         side), between two objects (in the gap between their facing edges), or a disc around the point goal (pure motion: half the asked distance); a task without \
          a region uses the disc of its success radius. A multi-step task must also have been in each \
          checkpoint's region when that step of the plan finished. SR@0.5 m and SR@0.1 m count the \
          episodes that reported success and stopped within that distance of the point goal; the \
