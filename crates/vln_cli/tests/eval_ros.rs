@@ -29,7 +29,7 @@ fn result_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
 
 /// Five short tasks of different kinds (pure motion, a turn then motion, front of, go to, right
 /// of) under the default profile `paper_locobot`, in process and on the real nodes: the same
-/// outcome and a similar number of steps. The steps are not equal: in process habitat-sim's
+/// outcome, and no more steps over ROS. The steps are not equal: in process habitat-sim's
 /// LoCoBot actuation noise is drawn per discrete step, while the ROS simulator executes the
 /// bridge's velocity commands exactly (only its odometry, depth and latency are noisy), so
 /// over ROS the base needs fewer corrections.
@@ -78,7 +78,9 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
         assert_eq!(l["task"], r["task"]);
         assert_eq!(l["outcome"], r["outcome"], "{table}");
         let (a, b) = (l["steps"].as_f64().unwrap(), r["steps"].as_f64().unwrap());
-        assert!((a - b).abs() <= 3f64.max(0.5 * a), "steps {a} vs {b}\n{table}");
+        // Over ROS the base executes each step exactly, so it needs no more steps than in process
+        // (where every step carries habitat's noise) and not far fewer (measured: 4-12 against 6-24).
+        assert!(b <= a + 3.0 && b >= 0.4 * a, "steps {a} in process vs {b} over ROS\n{table}");
         let id = r["task"].as_str().unwrap();
         // The graph's own outputs are kept per task, beside the eval's images.
         for file in ["summary.json", "map.png", "profile.yaml", "roslaunch.log"] {
