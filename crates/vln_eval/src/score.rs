@@ -63,21 +63,15 @@ impl Footprint {
         }
     }
 
-    /// Distance from `p` to the footprint (0 inside), metres.
+    /// Distance from `p` to the footprint (0 inside), metres: the simulator's collision geometry.
     pub fn distance(&self, p: [f64; 2]) -> f64 {
-        match *self {
-            Footprint::Cylinder { centre, radius } => {
-                ((p[0] - centre[0]).hypot(p[1] - centre[1]) - radius).max(0.0)
-            }
+        let footprint = match *self {
             Footprint::Box { centre, size, yaw_deg } => {
-                let (s, c) = yaw_deg.to_radians().sin_cos();
-                let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
-                let local = [dx * c + dy * s, -dx * s + dy * c];
-                let ex = (local[0].abs() - size[0] / 2.0).max(0.0);
-                let ey = (local[1].abs() - size[1] / 2.0).max(0.0);
-                ex.hypot(ey)
+                vln_sim::Footprint::rect(centre, size, yaw_deg.to_radians())
             }
-        }
+            Footprint::Cylinder { centre, radius } => vln_sim::Footprint::Circle { centre, radius },
+        };
+        footprint.signed_distance_m(p).max(0.0)
     }
 }
 

@@ -23,10 +23,60 @@ pub enum Obstacle {
     },
 }
 
-#[derive(Debug, Clone, Copy)]
-enum Footprint {
-    Rect { centre: [f64; 2], hx: f64, hy: f64, cos: f64, sin: f64 },
-    Circle { centre: [f64; 2], radius: f64 },
+/// An obstacle's footprint on the floor, world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Footprint {
+    /// A rectangle of half sizes `hx`, `hy` along its own axes, turned by the angle of `cos`, `sin`.
+    Rect {
+        /// Centre, metres.
+        centre: [f64; 2],
+        /// Half size along its x axis, metres.
+        hx: f64,
+        /// Half size along its y axis, metres.
+        hy: f64,
+        /// Cosine of its yaw.
+        cos: f64,
+        /// Sine of its yaw.
+        sin: f64,
+    },
+    /// A disc.
+    Circle {
+        /// Centre, metres.
+        centre: [f64; 2],
+        /// Radius, metres.
+        radius: f64,
+    },
+}
+
+impl Footprint {
+    /// A `size` (x, y along its own axes) rectangle at `centre` turned by `yaw_rad`.
+    pub fn rect(centre: [f64; 2], size: [f64; 2], yaw_rad: f64) -> Self {
+        Footprint::Rect {
+            centre,
+            hx: size[0] / 2.0,
+            hy: size[1] / 2.0,
+            cos: yaw_rad.cos(),
+            sin: yaw_rad.sin(),
+        }
+    }
+
+    /// Signed distance from the point `p` to the footprint's edge, metres (negative inside).
+    pub fn signed_distance_m(&self, p: [f64; 2]) -> f64 {
+        let [x, y] = p;
+        match *self {
+            Footprint::Rect { centre, hx, hy, cos, sin } => {
+                let (px, py) = (x - centre[0], y - centre[1]);
+                let lx = (cos * px + sin * py).abs() - hx;
+                let ly = (-sin * px + cos * py).abs() - hy;
+                if lx > 0.0 || ly > 0.0 {
+                    lx.max(0.0).hypot(ly.max(0.0))
+                } else {
+                    lx.max(ly)
+                }
+            }
+            Footprint::Circle { centre, radius } => (x - centre[0]).hypot(y - centre[1]) - radius,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -50,25 +100,15 @@ impl CollisionWorld {
         for (i, wall) in world.walls.iter().enumerate() {
             let (centre, size, yaw) = wall.as_box(world.wall_height_m);
             entries.push(Entry {
-                footprint: Footprint::Rect {
-                    centre,
-                    hx: size[0] / 2.0,
-                    hy: size[1] / 2.0,
-                    cos: yaw.cos(),
-                    sin: yaw.sin(),
-                },
+                footprint: Footprint::rect(centre, [size[0], size[1]], yaw),
                 obstacle: Obstacle::Wall(i),
             });
         }
         for (index, o) in world.objects.iter().enumerate() {
             let footprint = match o.shape {
-                Shape::Box { size_m, yaw_rad } => Footprint::Rect {
-                    centre: o.centre_m,
-                    hx: size_m[0] / 2.0,
-                    hy: size_m[1] / 2.0,
-                    cos: yaw_rad.cos(),
-                    sin: yaw_rad.sin(),
-                },
+                Shape::Box { size_m, yaw_rad } => {
+                    Footprint::rect(o.centre_m, [size_m[0], size_m[1]], yaw_rad)
+                }
                 Shape::Cylinder { radius_m, .. } => {
                     Footprint::Circle { centre: o.centre_m, radius: radius_m }
                 }
@@ -84,20 +124,7 @@ impl CollisionWorld {
         let [x, y] = centre_m;
         let mut best = x.min(y).min(self.size_m[0] - x).min(self.size_m[1] - y);
         for e in &self.entries {
-            let d = match e.footprint {
-                Footprint::Rect { centre, hx, hy, cos, sin } => {
-                    let (px, py) = (x - centre[0], y - centre[1]);
-                    let lx = (cos * px + sin * py).abs() - hx;
-                    let ly = (-sin * px + cos * py).abs() - hy;
-                    if lx > 0.0 || ly > 0.0 {
-                        lx.max(0.0).hypot(ly.max(0.0))
-                    } else {
-                        lx.max(ly)
-                    }
-                }
-                Footprint::Circle { centre, radius } => (x - centre[0]).hypot(y - centre[1]) - radius,
-            };
-            best = best.min(d);
+            best = best.min(e.footprint.signed_distance_m(centre_m));
         }
         best - self.radius_m
     }
