@@ -456,10 +456,7 @@ impl Episode<'_> {
             let input = ExecutorInput {
                 now: self.sim.now(),
                 pose,
-                controller: report.as_ref().map(|r| match r {
-                    Ok(()) => ControllerReport::Reached,
-                    Err(why) => ControllerReport::Failed(why),
-                }),
+                controller: report.as_ref().map(ControllerReport::from),
                 occupancy: Some(&occupancy),
             };
             let update = {

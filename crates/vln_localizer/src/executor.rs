@@ -42,6 +42,16 @@ pub enum ControllerReport<'a> {
     Failed(&'a str),
 }
 
+impl<'a> From<&'a Result<(), String>> for ControllerReport<'a> {
+    /// A stop as `/vln/action_done` tells it: success, or the reason it gave up.
+    fn from(stop: &'a Result<(), String>) -> Self {
+        match stop {
+            Ok(()) => ControllerReport::Reached,
+            Err(why) => ControllerReport::Failed(why),
+        }
+    }
+}
+
 /// The coarse state, as `vln_msgs/EpisodeStatus` has it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ExecutionState {

@@ -322,10 +322,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         let input = ExecutorInput {
             now,
             pose,
-            controller: stop.as_ref().map(|s| match s {
-                Ok(()) => ControllerReport::Reached,
-                Err(why) => ControllerReport::Failed(why),
-            }),
+            controller: stop.as_ref().map(ControllerReport::from),
             occupancy: self.occupancy.as_ref(),
         };
         let result = self.executor.update(&input, &mut self.query);
