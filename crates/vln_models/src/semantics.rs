@@ -27,6 +27,14 @@ impl Default for SemanticsConfig {
 }
 
 impl SemanticsConfig {
+    /// The `kind` tag, for logs.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SemanticsConfig::GroundTruth(_) => "ground_truth",
+            SemanticsConfig::LsegLike(_) => "lseg_like",
+        }
+    }
+
     /// The encoder of this config, its labels embedded with `text`.
     pub fn build(
         &self,

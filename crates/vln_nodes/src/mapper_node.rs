@@ -515,7 +515,7 @@ impl Encoders {
         let Some(text) = self.text.as_mut() else { return Ok(()) };
         let encoder =
             self.semantics.build(names, text).context("building the simulator's semantics encoder")?;
-        info!(labels = names.len(), semantics = ?std::mem::discriminant(&self.semantics), "simulator semantics encoder ready");
+        info!(labels = names.len(), semantics = self.semantics.kind(), "simulator semantics encoder ready");
         self.visual = Some(encoder);
         Ok(())
     }
