@@ -36,6 +36,13 @@ executor:
   odom_timeout_s: 0.5
   # Longest interval the speed ramp integrates over between two ticks, seconds.
   max_tick_s: 0.1
+  # After its target, a motion is reported done once the base has come to rest: odometry moved
+  # less than still_distance_m / still_angle_deg over still_window_s (0: report at once). A base
+  # still moving settle_timeout_s after the stop command is reported done anyway, with a warning.
+  still_window_s: 0.1
+  still_distance_m: 0.003
+  still_angle_deg: 0.5
+  settle_timeout_s: 3.0
 
 topics:
   action: /vln/action

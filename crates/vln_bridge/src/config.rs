@@ -36,6 +36,18 @@ pub struct BridgeConfig {
     /// Longest interval the speed ramp integrates over between two ticks, seconds (a late tick
     /// must not allow a jump in speed).
     pub max_tick_s: f64,
+    /// After the target is reached and the base is commanded still, the motion is reported done
+    /// once odometry has moved less than `still_distance_m` and `still_angle_deg` for this long,
+    /// seconds: the base coasts and settles after a stop command, and the next decision must see
+    /// where it came to rest. 0 reports at once.
+    pub still_window_s: f64,
+    /// Odometry moving less than this over `still_window_s` is at rest, metres.
+    pub still_distance_m: f64,
+    /// Odometry turning less than this over `still_window_s` is at rest, degrees.
+    pub still_angle_deg: f64,
+    /// A base still moving this long after its motion ended is reported done anyway (with a
+    /// warning), seconds.
+    pub settle_timeout_s: f64,
 }
 
 impl Default for BridgeConfig {
@@ -54,6 +66,10 @@ impl Default for BridgeConfig {
             action_timeout_s: 10.0,
             odom_timeout_s: 0.5,
             max_tick_s: 0.1,
+            still_window_s: 0.1,
+            still_distance_m: 0.003,
+            still_angle_deg: 0.5,
+            settle_timeout_s: 3.0,
         }
     }
 }
@@ -72,6 +88,9 @@ impl BridgeConfig {
             ("action_timeout_s", self.action_timeout_s),
             ("odom_timeout_s", self.odom_timeout_s),
             ("max_tick_s", self.max_tick_s),
+            ("still_distance_m", self.still_distance_m),
+            ("still_angle_deg", self.still_angle_deg),
+            ("settle_timeout_s", self.settle_timeout_s),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -88,6 +107,12 @@ impl BridgeConfig {
             if !(value.is_finite() && value >= 0.0 && value <= max) {
                 return Err(BridgeError::InvalidConfig(format!("{name} must be in [0, {max}], got {value}")));
             }
+        }
+        if !(self.still_window_s.is_finite() && self.still_window_s >= 0.0) {
+            return Err(BridgeError::InvalidConfig(format!(
+                "still_window_s must be >= 0, got {}",
+                self.still_window_s
+            )));
         }
         if !(self.heading_hold_gain.is_finite() && self.heading_hold_gain >= 0.0) {
             return Err(BridgeError::InvalidConfig(format!(

@@ -171,6 +171,18 @@ struct Run {
     last_yaw_rad: f64,
     turned_rad: f64,
     forward_m: f64,
+    /// Set once the target is reached: the base is commanded still and settling.
+    settle: Option<Settle>,
+}
+
+/// The base coming to rest after its motion's target was reached.
+#[derive(Debug, Clone, Copy)]
+struct Settle {
+    /// When the target was reached (the stop command).
+    since: Stamp,
+    /// The odometry pose the base is measured against for being at rest, and when it was there.
+    anchor: Pose2,
+    anchor_stamp: Stamp,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -281,6 +293,7 @@ impl ActionExecutor {
             last_yaw_rad: 0.0,
             turned_rad: 0.0,
             forward_m: 0.0,
+            settle: None,
         };
         tracing::debug!(?action, ?motion, "motion started");
         if motion == Motion::Stop {
@@ -331,6 +344,16 @@ impl ActionExecutor {
                     run.last_yaw_rad = p.yaw_rad;
                     run.forward_m =
                         (p.x_m - start.x_m) * start.yaw_rad.cos() + (p.y_m - start.y_m) * start.yaw_rad.sin();
+                }
+            }
+            if let Some(settle) = &mut run.settle {
+                let moved = (p.x_m - settle.anchor.x_m).hypot(p.y_m - settle.anchor.y_m)
+                    > self.config.still_distance_m
+                    || wrap_angle(p.yaw_rad - settle.anchor.yaw_rad).abs()
+                        > self.config.still_angle_deg.to_radians();
+                if moved {
+                    settle.anchor = p;
+                    settle.anchor_stamp = sample.stamp;
                 }
             }
         }
@@ -410,13 +433,14 @@ impl ActionExecutor {
                 (0.0, w, remaining, cfg.angle_tolerance_deg.to_radians())
             }
         };
+        if let Some(settle) = run.settle {
+            return self.settling(run, settle, now);
+        }
         if remaining.abs() <= tolerance {
-            self.state = State::Idle;
-            self.last_twist = Twist::ZERO;
-            self.last_tick = Some(now);
-            let completion = self.completion(&run, now, Outcome::Succeeded);
-            tracing::debug!(?completion, "motion done");
-            return Output::finished(completion);
+            let odom = self.last_odom.map_or(Pose2::default(), |o| o.pose);
+            let settle = Settle { since: now, anchor: odom, anchor_stamp: now };
+            self.state = State::Running(Run { settle: Some(settle), ..run });
+            return self.settling(run, settle, now);
         }
         let dt = self.last_tick.map_or(0.0, |t| now.secs_since(t)).clamp(0.0, cfg.max_tick_s);
         let twist = Twist {
@@ -434,6 +458,26 @@ impl ActionExecutor {
             "bridge tick"
         );
         Output { twist, publish: true, completion: None }
+    }
+
+    /// The target is reached: command the base still and report the motion done once odometry
+    /// shows it at rest (or after `settle_timeout_s`).
+    fn settling(&mut self, run: Run, settle: Settle, now: Stamp) -> Output {
+        let cfg = &self.config;
+        let at_rest = now.secs_since(settle.anchor_stamp) >= cfg.still_window_s;
+        let waited_s = now.secs_since(settle.since);
+        if at_rest || waited_s >= cfg.settle_timeout_s {
+            if !at_rest {
+                tracing::warn!(waited_s, "base still moving after its motion ended; reporting it done");
+            }
+            self.state = State::Idle;
+            self.last_twist = Twist::ZERO;
+            self.last_tick = Some(now);
+            let completion = self.completion(&run, now, Outcome::Succeeded);
+            tracing::debug!(?completion, settle_s = waited_s, "motion done");
+            return Output::finished(completion);
+        }
+        self.hold_still(now)
     }
 
     fn hold_still(&mut self, now: Stamp) -> Output {

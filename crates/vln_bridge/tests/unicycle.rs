@@ -27,6 +27,9 @@ struct Base {
     odom_alive: bool,
     /// Total unwrapped rotation, for checking turns across +-pi.
     turned_rad: f64,
+    /// After a stop command the base rolls on this far per tick for this many ticks.
+    coast: (f64, usize),
+    coasting_ticks: usize,
 }
 
 impl Base {
@@ -38,6 +41,8 @@ impl Base {
             wheels_free: true,
             odom_alive: true,
             turned_rad: 0.0,
+            coast: (0.0, 0),
+            coasting_ticks: 0,
         }
     }
 
@@ -56,6 +61,18 @@ impl Base {
                 self.pose.yaw_rad + w * DT_S,
             );
             self.turned_rad += w * DT_S;
+            if self.coasting_ticks > 0 {
+                self.coasting_ticks -= 1;
+                let yaw = self.pose.yaw_rad;
+                self.pose = Pose2::new(
+                    self.pose.x_m + self.coast.0 * yaw.cos(),
+                    self.pose.y_m + self.coast.0 * yaw.sin(),
+                    yaw,
+                );
+            }
+        }
+        if self.applied.linear_mps != 0.0 && next == Twist::ZERO {
+            self.coasting_ticks = self.coast.1;
         }
         self.applied = next;
         self.now = self.now.plus_secs(DT_S);
@@ -126,6 +143,31 @@ fn forward_quarter_metre_within_two_centimetres() {
         "{}",
         trace.completion.elapsed_s
     );
+}
+
+#[test]
+fn a_coasting_base_is_reported_done_where_it_comes_to_rest() {
+    // The base rolls on 4 cm over 0.2 s after the stop command: the motion is reported once
+    // odometry is still, with the distance the base really covered; without the wait (still
+    // window 0) it is reported at the stop command, 4 cm short.
+    let start = Pose2::new(0.0, 0.0, 0.0);
+    let run = |still_window_s: f64| {
+        let mut exec =
+            ActionExecutor::new(BridgeConfig { still_window_s, ..BridgeConfig::default() }).unwrap();
+        let mut base = Base::new(start);
+        base.coast = (0.004, 10);
+        let trace = execute(&mut exec, &mut base, DiscreteAction::MoveForward, 2000, no_hook);
+        (trace.completion, base.pose.distance_to(start))
+    };
+    let (done, at_report_m) = run(BridgeConfig::default().still_window_s);
+    println!("waiting: reported {:.3} m, base at {at_report_m:.3} m", done.forward_m);
+    assert_eq!(done.outcome, Outcome::Succeeded);
+    assert!((done.forward_m - 0.29).abs() < 0.012, "{}", done.forward_m);
+    assert!((done.forward_m - at_report_m).abs() < 1e-3, "{} vs {at_report_m}", done.forward_m);
+    let (early, _) = run(0.0);
+    println!("not waiting: reported {:.3} m", early.forward_m);
+    assert!((early.forward_m - 0.25).abs() < 0.012, "{}", early.forward_m);
+    assert!(done.elapsed_s > early.elapsed_s + 0.2, "{} vs {}", done.elapsed_s, early.elapsed_s);
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! `vln eval --ros` against the in-process run on the same short tasks: the real nodes under
-//! roslaunch (on a private roscore) and the lockstep cores must give the same outcome and nearly
-//! the same number of steps.
+//! roslaunch (on a private roscore) and the lockstep cores must reach the same outcomes in as
+//! many steps, judged against the in-process runs under several seeds.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
@@ -27,27 +27,58 @@ fn result_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
     text.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect()
 }
 
+/// Seeds per task of the in-process sample the ROS run is compared against.
+const SEEDS: u64 = 12;
+
+/// The task file with each task repeated under `SEEDS` seeds (ids `<id>~<seed>`), in `dir`.
+fn reseeded(tasks: &Path, dir: &Path) -> PathBuf {
+    let mut doc: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(tasks).unwrap()).unwrap();
+    let original = doc["tasks"].as_sequence().unwrap().clone();
+    let mut copies = Vec::new();
+    for (i, task) in original.iter().enumerate() {
+        for k in 0..SEEDS {
+            let mut t = task.clone();
+            let id = format!("{}~{k}", t["id"].as_str().unwrap());
+            t["id"] = id.into();
+            // Seed 0 of task i is the seed the ROS run gets (`seed + i`).
+            t["seed"] = (i as u64 + 1000 * k).into();
+            copies.push(t);
+        }
+    }
+    doc["tasks"] = serde_yaml::Value::Sequence(copies);
+    doc["world"] = tasks.parent().unwrap().join("../../config/worlds/lab.yaml").display().to_string().into();
+    let path = dir.join("reseeded.yaml");
+    std::fs::write(&path, serde_yaml::to_string(&doc).unwrap()).unwrap();
+    path
+}
+
 /// Five short tasks of different kinds (pure motion, a turn then motion, front of, go to, right
-/// of) under the default profile `paper_locobot`, in process and on the real nodes: the same
-/// outcome, and no more steps over ROS. The steps are not equal: in process habitat-sim's
-/// LoCoBot actuation noise is drawn per discrete step, while the ROS simulator executes the
-/// bridge's velocity commands exactly (only its odometry, depth and latency are noisy), so
-/// over ROS the base needs fewer corrections.
+/// of) under the default profile `paper_locobot`, on the real nodes and in process. Both meet the
+/// same actuation errors per step (the ROS simulator draws habitat's LoCoBot noise per motion
+/// segment from the same stream: `twist_segments_meet_the_discrete_steps_errors`), but not the same
+/// odometry draws, frames or timing, so a borderline decision (a heading just inside the
+/// tolerance) can go the other way and the two runs part from there. An exact step count is
+/// therefore not a property of the system; what must agree is the distribution: the ROS run's
+/// outcome is one the in-process runs reach under other seeds, and its step count lies within
+/// theirs.
 #[test]
 fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
     let tasks = repo().join("tests/tasks/agreement.yaml");
-    let tasks = tasks.to_str().unwrap();
+    let work = tempfile::tempdir().unwrap();
+    let sample_file = reseeded(&tasks, work.path());
     let model = text_model();
-    let common = ["eval", "--tasks", tasks, "--profile", "paper_locobot", "--text-model", &model];
-    let in_process = Command::new(VLN).args(common).output().unwrap();
+    let common = ["eval", "--profile", "paper_locobot", "--text-model", &model];
+    let in_process =
+        Command::new(VLN).args(common).args(["--tasks", sample_file.to_str().unwrap()]).output().unwrap();
     assert_eq!(in_process.status.code(), Some(0), "{}", String::from_utf8_lossy(&in_process.stderr));
-    let local = result_lines(&in_process.stdout);
-    assert_eq!(local.len(), 5, "{}", String::from_utf8_lossy(&in_process.stdout));
+    let sample = result_lines(&in_process.stdout);
+    assert_eq!(sample.len(), 5 * SEEDS as usize, "{}", String::from_utf8_lossy(&in_process.stdout));
 
     let master = RosMaster::start().unwrap();
     let out = tempfile::tempdir().unwrap();
     let mut args = common.to_vec();
-    args.extend(["--ros", "--out", out.path().to_str().unwrap()]);
+    let tasks_arg = tasks.to_str().unwrap();
+    args.extend(["--tasks", tasks_arg, "--ros", "--out", out.path().to_str().unwrap()]);
     let over_ros = master.run_tool(VLN, &args, Duration::from_secs(900)).unwrap();
     let first_log =
         std::fs::read_to_string(out.path().join("agree-forward-1/roslaunch.log")).unwrap_or_default();
@@ -61,35 +92,61 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
     let ros = result_lines(&over_ros.stdout);
     assert_eq!(ros.len(), 5);
     let mut table = String::new();
-    for (l, r) in local.iter().zip(&ros) {
-        table.push_str(&format!(
-            "{:<24} {:>10} {:>10} {:>4} {:>4} {:>6.3} {:>6.3}\n",
-            l["task"].as_str().unwrap(),
-            l["outcome"].as_str().unwrap(),
-            r["outcome"].as_str().unwrap(),
-            l["steps"],
-            r["steps"],
-            l["dist_to_goal_m"].as_f64().unwrap_or(f64::NAN),
-            r["dist_to_goal_m"].as_f64().unwrap_or(f64::NAN),
-        ));
-    }
-    println!("task / outcome in process, over ROS / steps / distance to goal\n{table}");
-    for (l, r) in local.iter().zip(&ros) {
-        assert_eq!(l["task"], r["task"]);
-        assert_eq!(l["outcome"], r["outcome"], "{table}");
-        let (a, b) = (l["steps"].as_f64().unwrap(), r["steps"].as_f64().unwrap());
-        // Over ROS the base executes each step exactly, so it needs no more steps than in process
-        // (where every step carries habitat's noise) and not far fewer (measured: 4-12 against 6-24).
-        assert!(b <= a + 3.0 && b >= 0.4 * a, "steps {a} in process vs {b} over ROS\n{table}");
+    let mut checks = Vec::new();
+    for (i, r) in ros.iter().enumerate() {
         let id = r["task"].as_str().unwrap();
+        let runs = &sample[i * SEEDS as usize..(i + 1) * SEEDS as usize];
+        assert!(runs.iter().all(|l| l["task"].as_str().unwrap().starts_with(&format!("{id}~"))));
+        let outcome = r["outcome"].as_str().unwrap().to_owned();
+        let reached = runs.iter().filter(|l| l["outcome"] == r["outcome"]).count();
+        let mut steps: Vec<f64> = runs
+            .iter()
+            .filter(|l| l["outcome"] == r["outcome"])
+            .map(|l| l["steps"].as_f64().unwrap())
+            .collect();
+        steps.sort_by(f64::total_cmp);
+        let ros_steps = r["steps"].as_f64().unwrap();
+        table.push_str(&format!(
+            "{id:<24} same seed {:>9} {:>3} | over ROS {outcome:>9} {ros_steps:>3} | in process {reached:>2}/{SEEDS} {outcome}, steps {steps:?} | {}\n",
+            runs[0]["outcome"].as_str().unwrap(),
+            runs[0]["steps"],
+            r["reason"].as_str().unwrap_or(""),
+        ));
+        checks.push((id.to_owned(), outcome, ros_steps, steps));
+    }
+    println!("task / in process with the same seed / over ROS / in process under {SEEDS} seeds\n{table}");
+    let succeeded = |o: &str| o == "succeeded";
+    let sample_sr = sample.iter().filter(|l| succeeded(l["outcome"].as_str().unwrap())).count() as f64
+        / sample.len() as f64;
+    let ros_successes = checks.iter().filter(|c| succeeded(&c.1)).count() as f64;
+    // Over ROS the tasks succeed as often as in process, give or take one of the five.
+    assert!(
+        ros_successes >= 5.0 * sample_sr - 1.0,
+        "{ros_successes}/5 over ROS, {sample_sr:.2} in process\n{table}"
+    );
+    let (mut ros_total, mut median_total) = (0.0, 0.0);
+    for (id, outcome, ros_steps, steps) in &checks {
+        // Each outcome over ROS is one the in-process runs reach too, in as many steps.
+        assert!(!steps.is_empty(), "{id}: {outcome} over ROS, never in process\n{table}");
+        let (lo, hi) = (steps[0], steps[steps.len() - 1]);
+        assert!(
+            (lo..=hi).contains(ros_steps),
+            "{id}: {ros_steps} steps over ROS, {lo}-{hi} in process\n{table}"
+        );
+        if succeeded(outcome) {
+            ros_total += ros_steps;
+            median_total += steps[steps.len() / 2];
+        }
         // The graph's own outputs are kept per task, beside the eval's images.
         for file in ["summary.json", "map.png", "profile.yaml", "roslaunch.log"] {
             assert!(out.path().join(id).join(file).is_file(), "{id}: {file} missing");
         }
         assert!(out.path().join(format!("{id}_trajectory.png")).is_file());
     }
-    let (a, b) = (&local[0]["final_pose"], &ros[0]["final_pose"]);
-    let apart_m = (a[0].as_f64().unwrap() - b[0].as_f64().unwrap())
-        .hypot(a[1].as_f64().unwrap() - b[1].as_f64().unwrap());
-    assert!(apart_m < 0.4, "forward 1 m: final positions {apart_m:.3} m apart\n{table}");
+    // Summed over the tasks, the ROS runs take about the in-process median number of steps.
+    let ratio = ros_total / median_total;
+    println!(
+        "steps over ROS / in-process median, succeeded tasks: {ros_total} / {median_total} = {ratio:.2}"
+    );
+    assert!((0.6..=1.6).contains(&ratio), "{ratio:.2}\n{table}");
 }

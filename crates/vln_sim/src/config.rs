@@ -232,7 +232,10 @@ pub struct ActuationConfig {
     pub twist_substep_m: f64,
     /// The noise of a discrete step: `gaussian` (default, the `*_noise_std_*` fields) or
     /// `habitat_locobot` (habitat-sim's measured LoCoBot noise; the `*_noise_std_*` fields are then
-    /// unused, `forward_scale` and `turn_scale` still apply). The velocity path stays exact.
+    /// unused, `forward_scale` and `turn_scale` still apply). With `gaussian` the velocity path is
+    /// exact; with `habitat_locobot` each velocity-command motion from rest to rest ends with the
+    /// error of the discrete steps it is worth (see `Simulator::apply_twist`), so a driver closing
+    /// its steps on odometry meets the same errors as the discrete path.
     pub noise_model: ActuationNoiseModel,
     /// `habitat_locobot`: which controller's measurements.
     pub habitat_controller: HabitatController,

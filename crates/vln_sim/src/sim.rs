@@ -75,6 +75,48 @@ pub struct Simulator {
     gyro_noise_rad: f64,
     /// True poses by simulated time (oldest first), for frames taken before their stamp.
     world_from_base_history: VecDeque<(Stamp, Pose2)>,
+    /// `habitat_locobot`: the velocity-command motion under way since the base last stood still.
+    segment: Option<TwistSegment>,
+    /// `habitat_locobot`: the error of ended segments the base has still to roll off.
+    settle: Option<Settle>,
+}
+
+/// What remains of the actuation error the base realises after a segment: it moves off at the
+/// step speeds (`actuation.linear_speed_mps`, `angular_speed_dps`) whatever is commanded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Settle {
+    /// Heading of the frame the translation is in (the segment's start).
+    frame_yaw_rad: f64,
+    forward_m: f64,
+    left_m: f64,
+    rotation_rad: f64,
+}
+
+/// A motion driven by velocity commands from rest to rest: what was commanded, so that its
+/// actuation error can be drawn when it ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TwistSegment {
+    /// Whether the base drove forward or backward at some point (else it only turned).
+    linear: bool,
+    /// Commanded distance, metres (the integral of |linear speed|).
+    commanded_m: f64,
+    /// Commanded rotation, radians (the integral of |turn rate|).
+    commanded_rad: f64,
+    /// Sign of the last commanded turn rate (+1 counter-clockwise).
+    turn_sign: f64,
+    /// Heading when the segment began: habitat's translation error lies in the base frame before
+    /// the motion's rotation.
+    start_yaw_rad: f64,
+}
+
+/// One draw of habitat's LoCoBot error for a motion: translation in the base frame and rotation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HabitatError {
+    forward_m: f64,
+    /// Positive to the LEFT (ROS's base y); habitat draws it to the right.
+    left_m: f64,
+    /// Counter-clockwise, radians (for a turn: added in the turn's direction).
+    rotation_rad: f64,
 }
 
 impl Simulator {
@@ -110,6 +152,8 @@ impl Simulator {
             gyro_bias_radps: 0.0,
             gyro_noise_rad: 0.0,
             world_from_base_history: VecDeque::new(),
+            segment: None,
+            settle: None,
         };
         sim.reset(world_from_base)?;
         Ok(sim)
@@ -134,6 +178,8 @@ impl Simulator {
         self.world_from_odom = world_from_base;
         self.odom_from_base = Pose2::default();
         self.odom_velocity = (0.0, 0.0);
+        self.segment = None;
+        self.settle = None;
         let o = self.config.odometry;
         if o.heading_source == HeadingSource::Gyro {
             // A constant bias per episode (the gyro is re-zeroed with the odometry): its size is the
@@ -252,6 +298,13 @@ impl Simulator {
     /// Integrates a velocity command (`linear_mps` forward, `angular_radps` counter-clockwise) over
     /// `dt_s` seconds: exact arcs are followed in short straight pieces, each checked for
     /// collisions. On contact the base stops moving forward for the rest of `dt_s` but keeps turning.
+    ///
+    /// With `habitat_locobot` noise, a motion from rest to rest (a segment) ends with the error
+    /// habitat-sim gives one discrete step of its kind, scaled to the segment's length in steps: once
+    /// commanded still, the base rolls off its commanded path by it at the step speeds (the
+    /// odometry measures it, as it measures a discrete step's error). A driver that closes its
+    /// steps on odometry and waits for the base to be at rest thus meets the same per-step errors
+    /// as [`Simulator::step`], drawn from the same stream in the same order.
     pub fn apply_twist(
         &mut self,
         linear_mps: f64,
@@ -283,6 +336,12 @@ impl Simulator {
                 collision = hit;
             }
             self.world_from_base.yaw_rad = wrap_angle(yaw0 + angular_radps * h);
+        }
+        if self.config.actuation.noise_model == ActuationNoiseModel::HabitatLocobot {
+            self.track_segment(start.yaw_rad, linear_mps, angular_radps, dt_s);
+            let (settled_m, hit) = self.roll_off_settle(dt_s);
+            travelled_m += settled_m;
+            collision = collision.or(hit);
         }
         self.integrate_odometry(start, dt_s);
         let measured = start.inverse().compose(self.world_from_base);
@@ -381,41 +440,148 @@ impl Simulator {
     /// duration).
     fn habitat_step(&mut self, action: DiscreteAction) -> (f64, f64, Option<Obstacle>, f64) {
         let a = self.config.actuation;
-        let noise = habitat_noise::locobot(a.habitat_controller);
-        let k = a.habitat_noise_multiplier;
-        let rng = &mut self.actuation_rng;
         if action == DiscreteAction::MoveForward {
-            let m = noise.linear_motion;
             let asked_m = a.forward_step_m * a.forward_scale;
-            let forward_err_m = k * sample_truncated(m.linear[0], Some(-0.95 * asked_m), rng);
-            let right_err_m = k * sample_truncated(m.linear[1], None, rng);
-            let yaw_err_rad = k * sample_truncated(m.rotation, None, rng);
-            // habitat's second linear component points right; ROS's base y points left.
-            let (moved, collision) = self.translate_in_base(asked_m + forward_err_m, -right_err_m);
-            self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + yaw_err_rad);
-            (moved, yaw_err_rad, collision, moved / a.linear_speed_mps)
+            let err = self.habitat_error(true, asked_m, 1.0);
+            let (moved, collision) = self.translate_in_base(asked_m + err.forward_m, err.left_m);
+            self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + err.rotation_rad);
+            (moved, err.rotation_rad, collision, moved / a.linear_speed_mps)
         } else {
-            let m = noise.rotational_motion;
             let sign = if action == DiscreteAction::TurnLeft { 1.0 } else { -1.0 };
             let asked_rad = a.turn_step_deg.to_radians() * a.turn_scale;
-            let forward_err_m = k * sample_truncated(m.linear[0], None, rng);
-            let right_err_m = k * sample_truncated(m.linear[1], None, rng);
-            let turn_err_rad = k * sample_truncated(m.rotation, Some(-0.95 * asked_rad), rng);
-            let (moved, collision) = self.translate_in_base(forward_err_m, -right_err_m);
-            let angle = sign * (asked_rad + turn_err_rad);
+            let err = self.habitat_error(false, asked_rad, 1.0);
+            let (moved, collision) = self.translate_in_base(err.forward_m, err.left_m);
+            let angle = sign * (asked_rad + err.rotation_rad);
             self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + angle);
             (moved, angle, collision, angle.abs() / a.angular_speed_dps.to_radians())
         }
     }
 
+    /// Draws habitat's error for a forward motion (`linear`) or a turn of `asked` metres or
+    /// radians worth `steps` discrete steps (the errors of `steps` independent steps add: mean and
+    /// variance scale by it). The commanded component is truncated at -0.95 x `asked`.
+    fn habitat_error(&mut self, linear: bool, asked: f64, steps: f64) -> HabitatError {
+        let a = self.config.actuation;
+        let noise = habitat_noise::locobot(a.habitat_controller);
+        let k = a.habitat_noise_multiplier;
+        let m = if linear { noise.linear_motion } else { noise.rotational_motion };
+        let scaled = |g: habitat_noise::MeanVariance| habitat_noise::MeanVariance {
+            mean: g.mean * steps,
+            variance: g.variance * steps,
+        };
+        let floor = Some(-0.95 * asked);
+        let rng = &mut self.actuation_rng;
+        let forward_m = k * sample_truncated(scaled(m.linear[0]), floor.filter(|_| linear), rng);
+        let right_m = k * sample_truncated(scaled(m.linear[1]), None, rng);
+        let rotation_rad = k * sample_truncated(scaled(m.rotation), floor.filter(|_| !linear), rng);
+        // habitat's second linear component points right; ROS's base y points left.
+        HabitatError { forward_m, left_m: -right_m, rotation_rad }
+    }
+
+    /// Follows the velocity-command segment under way; when the base is commanded still after
+    /// moving, draws the segment's error for the base to roll off. `start_yaw_rad`: the heading
+    /// before this command.
+    fn track_segment(&mut self, start_yaw_rad: f64, linear_mps: f64, angular_radps: f64, dt_s: f64) {
+        if linear_mps != 0.0 || angular_radps != 0.0 {
+            let seg = self.segment.get_or_insert(TwistSegment {
+                start_yaw_rad,
+                linear: false,
+                commanded_m: 0.0,
+                commanded_rad: 0.0,
+                turn_sign: 1.0,
+            });
+            seg.linear |= linear_mps != 0.0;
+            seg.commanded_m += linear_mps.abs() * dt_s;
+            seg.commanded_rad += angular_radps.abs() * dt_s;
+            if angular_radps != 0.0 {
+                seg.turn_sign = angular_radps.signum();
+            }
+            return;
+        }
+        let Some(seg) = self.segment.take() else {
+            return;
+        };
+        let a = self.config.actuation;
+        let (asked, step) = if seg.linear {
+            (seg.commanded_m, a.forward_step_m)
+        } else {
+            (seg.commanded_rad, a.turn_step_deg.to_radians())
+        };
+        if asked <= 0.0 || step <= 0.0 {
+            return;
+        }
+        let err = self.habitat_error(seg.linear, asked, asked / step);
+        let rotation_rad = if seg.linear { err.rotation_rad } else { seg.turn_sign * err.rotation_rad };
+        tracing::trace!(
+            linear = seg.linear,
+            asked,
+            forward_m = err.forward_m,
+            left_m = err.left_m,
+            rotation_rad,
+            "segment ended"
+        );
+        // A settle still under way (the base was commanded again before it came to rest) is
+        // finished in the new frame: the errors add.
+        let pending = self.settle.take().map_or((0.0, 0.0, 0.0), |p| {
+            let d = p.frame_yaw_rad - seg.start_yaw_rad;
+            (
+                p.forward_m * d.cos() - p.left_m * d.sin(),
+                p.forward_m * d.sin() + p.left_m * d.cos(),
+                p.rotation_rad,
+            )
+        });
+        self.settle = Some(Settle {
+            frame_yaw_rad: seg.start_yaw_rad,
+            forward_m: err.forward_m + pending.0,
+            left_m: err.left_m + pending.1,
+            rotation_rad: rotation_rad + pending.2,
+        });
+    }
+
+    /// Rolls off up to `dt_s` worth of the pending settle at the step speeds. Returns the distance
+    /// moved and what the base bumped into (contact ends the settle's translation).
+    fn roll_off_settle(&mut self, dt_s: f64) -> (f64, Option<Obstacle>) {
+        let Some(mut settle) = self.settle else {
+            return (0.0, None);
+        };
+        let a = self.config.actuation;
+        let dist_m = settle.forward_m.hypot(settle.left_m);
+        let (mut moved, mut hit) = (0.0, None);
+        if dist_m > 0.0 {
+            let part = (a.linear_speed_mps * dt_s / dist_m).min(1.0);
+            (moved, hit) =
+                self.translate_in_frame(settle.frame_yaw_rad, settle.forward_m * part, settle.left_m * part);
+            settle.forward_m *= 1.0 - part;
+            settle.left_m *= 1.0 - part;
+            if hit.is_some() || part >= 1.0 {
+                settle.forward_m = 0.0;
+                settle.left_m = 0.0;
+            }
+        }
+        let turn = settle
+            .rotation_rad
+            .clamp(-a.angular_speed_dps.to_radians() * dt_s, a.angular_speed_dps.to_radians() * dt_s);
+        self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + turn);
+        settle.rotation_rad -= turn;
+        let done = settle.forward_m == 0.0 && settle.left_m == 0.0 && settle.rotation_rad == 0.0;
+        self.settle = (!done).then_some(settle);
+        (moved, hit)
+    }
+
     /// Moves in a straight line by (`forward_m`, `left_m`) in the base frame, stopping at contact.
     fn translate_in_base(&mut self, forward_m: f64, left_m: f64) -> (f64, Option<Obstacle>) {
+        self.translate_in_frame(self.world_from_base.yaw_rad, forward_m, left_m)
+    }
+
+    /// Moves in a straight line by (`forward_m`, `left_m`) in a frame of heading `yaw_rad`, stopping
+    /// at contact; the heading of the base does not change.
+    fn translate_in_frame(&mut self, yaw_rad: f64, forward_m: f64, left_m: f64) -> (f64, Option<Obstacle>) {
         let dist = forward_m.hypot(left_m);
         if dist <= 0.0 {
             return (0.0, None);
         }
         let p = self.world_from_base;
-        let heading = p.yaw_rad + left_m.atan2(forward_m);
+        let heading = yaw_rad + left_m.atan2(forward_m);
         let dir = [heading.cos(), heading.sin()];
         let (moved, hit) = self.collision.sweep([p.x_m, p.y_m], dir, dist);
         self.world_from_base =

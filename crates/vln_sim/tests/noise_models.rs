@@ -397,6 +397,105 @@ fn habitat_turns_overshoot_and_the_multiplier_scales_the_noise() {
     assert!(fwd.iter().all(|f| (f - 0.25).abs() < 1e-12) && left.iter().chain(&yaw).all(|v| v.abs() < 1e-12));
 }
 
+/// Drives `action` through the velocity path as a driver would: constant speed for exactly one
+/// step's worth of motion in 20 ms ticks, then still for 4 s (the segment ends and the base
+/// rolls off its error).
+fn twist_step(sim: &mut Simulator, action: DiscreteAction) {
+    let a = sim.config().actuation;
+    let (linear_mps, angular_radps, duration_s) = match action {
+        DiscreteAction::MoveForward => (0.2, 0.0, a.forward_step_m / 0.2),
+        DiscreteAction::TurnLeft => (0.0, 0.5, a.turn_step_deg.to_radians() / 0.5),
+        DiscreteAction::TurnRight => (0.0, -0.5, a.turn_step_deg.to_radians() / 0.5),
+        DiscreteAction::Stop => (0.0, 0.0, 0.0),
+    };
+    let ticks = (duration_s / 0.02).round() as usize;
+    let dt_s = duration_s / ticks.max(1) as f64;
+    for _ in 0..ticks {
+        sim.apply_twist(linear_mps, angular_radps, dt_s).unwrap();
+    }
+    for _ in 0..200 {
+        let before = sim.true_pose();
+        sim.apply_twist(0.0, 0.0, 0.02).unwrap();
+        // The base rolls its error off at the step speeds; it never jumps.
+        let after = sim.true_pose();
+        assert!(after.distance_to(before) <= a.linear_speed_mps * 0.02 + 1e-9);
+        assert!(
+            vln_core::wrap_angle(after.yaw_rad - before.yaw_rad).abs()
+                <= a.angular_speed_dps.to_radians() * 0.02 + 1e-9
+        );
+    }
+}
+
+#[test]
+fn twist_segments_meet_the_discrete_steps_errors() {
+    // The same seed and the same actions, once as discrete steps (vln eval in process) and once as
+    // velocity commands from rest to rest (the ROS simulator under the bridge): the base ends at the
+    // same true pose, because each segment draws its step's error from the same stream.
+    let actions = [
+        DiscreteAction::MoveForward,
+        DiscreteAction::TurnLeft,
+        DiscreteAction::MoveForward,
+        DiscreteAction::MoveForward,
+        DiscreteAction::TurnRight,
+        DiscreteAction::TurnRight,
+        DiscreteAction::MoveForward,
+    ];
+    let start = Pose2::new(10.0, 10.0, 0.3);
+    for seed in 0..5 {
+        let config = SimConfig { seed, ..profile("paper_locobot") };
+        let mut discrete = Simulator::new(empty_room(20.0), config.clone(), start, Stamp::default()).unwrap();
+        let mut twist = Simulator::new(empty_room(20.0), config.clone(), start, Stamp::default()).unwrap();
+        for &action in &actions {
+            discrete.step(action);
+            twist_step(&mut twist, action);
+            let (d, t) = (discrete.true_pose(), twist.true_pose());
+            assert!(
+                d.distance_to(t) < 1e-3 && vln_core::wrap_angle(d.yaw_rad - t.yaw_rad).abs() < 1e-3,
+                "seed {seed}, after {action:?}: discrete {d:?}, twist {t:?}"
+            );
+        }
+        // And the error is really there: the base is not where exact steps would put it.
+        let exact = {
+            let mut c = config;
+            c.actuation.habitat_noise_multiplier = 0.0;
+            let mut sim = Simulator::new(empty_room(20.0), c, start, Stamp::default()).unwrap();
+            actions.iter().for_each(|&a| twist_step(&mut sim, a));
+            sim.true_pose()
+        };
+        assert!(twist.true_pose().distance_to(exact) > 0.01, "seed {seed}: no actuation error");
+    }
+    // The gaussian model keeps the velocity path exact (the defaults' behaviour).
+    let mut sim = Simulator::new(empty_room(20.0), SimConfig::default(), start, Stamp::default()).unwrap();
+    twist_step(&mut sim, DiscreteAction::MoveForward);
+    assert!((sim.true_pose().distance_to(start) - 0.25).abs() < 1e-9);
+}
+
+#[test]
+fn a_long_twist_segment_carries_the_error_of_the_steps_it_is_worth() {
+    // One 1 m segment is worth four 0.25 m steps: mean and variance of the forward error scale by 4
+    // (Proportional: mean 4 x 0.017 m, std sqrt(4 x 0.007) = 0.167 m; the +-3 sigma truncation
+    // narrows it by 1.3%).
+    let config = habitat_config(HabitatController::Proportional, 1.0);
+    let start = Pose2::new(10.0, 10.0, 0.0);
+    let mut sim = Simulator::new(empty_room(20.0), config, start, Stamp::default()).unwrap();
+    let mut forward = Vec::new();
+    for _ in 0..1000 {
+        sim.reset(start).unwrap();
+        for _ in 0..50 {
+            sim.apply_twist(0.2, 0.0, 0.1).unwrap();
+        }
+        for _ in 0..40 {
+            sim.apply_twist(0.0, 0.0, 0.1).unwrap();
+        }
+        forward.push(sim.true_pose().x_m - start.x_m);
+    }
+    let (m, s) = mean_std(&forward);
+    let (mean, std) = (1.0 + 4.0 * 0.017, (4.0f64 * 0.007).sqrt() * TRUNC3_STD);
+    println!("1 m segment, forward: mean {m:.4} (want {mean:.4}), std {s:.4} (want {std:.4})");
+    assert!((m - mean).abs() < 4.0 * std / 1000f64.sqrt(), "{m} vs {mean}");
+    assert!((s / std - 1.0).abs() < 0.08, "{s} vs {std}");
+}
+
 /// The odometry's reported distance over the true distance of a 2 m drive (8 forward steps),
 /// averaged over a few seeds.
 fn odometry_ratio(config: SimConfig) -> f64 {
