@@ -107,10 +107,15 @@ publish_rate_hz: 1.0
 # Mean processing time per frame (geometry, fusion, encoder, ms) logged at info level this often,
 # seconds; 0: never.
 timing_log_period_s: 10.0
-# The map file written by ~save and on shutdown (relative to the node's working directory); empty
-# turns saving off.
+# The map file written by ~save, every autosave_period_s and on shutdown (relative to the node's
+# working directory, ROS_HOME under roslaunch); empty turns saving off. Writes are atomic.
 save_path: vln_map.vlmap
 save_on_shutdown: true
+# Autosave period, seconds: a crash loses at most this much of the map; 0: off.
+autosave_period_s: 10.0
+# A node respawned in the same roslaunch run (/run_id, recorded beside the map in <save_path>.run)
+# continues from its autosave; a new launch starts empty.
+resume_same_run: true
 # A saved map to continue from; empty starts an empty map.
 load_path: ""
 

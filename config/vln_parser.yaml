@@ -29,3 +29,10 @@ llm:
   backoff_initial_s: 0.5
   backoff_max_s: 8.0
   max_tokens: 512
+
+# Topic and service names of the node (vln parse ignores them).
+topics:
+  instruction: /vln/instruction
+  plan: /vln/plan
+  status: ~status
+  parse_service: ~parse

@@ -17,13 +17,13 @@
   <node pkg="rosbag" type="play" name="rosbag_play" output="screen" required="true"
         args="--clock --quiet --rate $(arg rate) --start $(arg start_s) $(arg bag)"/>
 
-  <node pkg="vln" type="vln_parser" name="vln_parser" output="screen">
+  <node pkg="vln" type="vln_parser" name="vln_parser" output="screen" respawn="true" respawn_delay="1">
     <rosparam file="$(arg parser_config)" command="load"/>
   </node>
-  <node pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" required="true">
+  <node pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" respawn="true" respawn_delay="1">
     <rosparam file="$(arg mapper_config)" command="load"/>
   </node>
-  <node pkg="vln" type="vln_localizer" name="vln_localizer" output="screen">
+  <node pkg="vln" type="vln_localizer" name="vln_localizer" output="screen" respawn="true" respawn_delay="1">
     <rosparam file="$(arg localizer_config)" command="load"/>
   </node>
 

@@ -25,10 +25,12 @@
        visual_encoder:= / text_encoder:= for real ones (the generated visual encoder pairs with the
        generated bag-of-words text encoder). -->
   <arg name="encoder" default="ground_truth"/>
-  <arg name="visual_encoder" default="$(find vln)/../../models/generated/visual_encoder.onnx"/>
+  <!-- The repository's models folder (the launch folder's sibling). -->
+  <arg name="models_dir" default="$(dirname)/../models"/>
+  <arg name="visual_encoder" default="$(arg models_dir)/generated/visual_encoder.onnx"/>
   <!-- The profile's text encoder (its `text_encoder:`; a test checks they agree): the bag-of-words
        one for ideal and for encoder:=onnx with the generated visual encoder, else the lexical one. -->
-  <arg name="text_encoder" default="$(eval find('vln') + '/../../models/generated/' + ('text_encoder.onnx' if arg('profile') == 'ideal' or arg('encoder') != 'ground_truth' else 'text_encoder_lexical.onnx'))"/>
+  <arg name="text_encoder" default="$(eval arg('models_dir') + '/generated/' + ('text_encoder.onnx' if arg('profile') == 'ideal' or arg('encoder') != 'ground_truth' else 'text_encoder_lexical.onnx'))"/>
   <arg name="policy" default=""/>
 
   <param name="/use_sim_time" value="true"/>

@@ -16,9 +16,9 @@
   <arg name="bridge_config" default="$(find vln)/config/vln_bridge.yaml"/>
   <!-- The mapper's encoder: onnx (LSeg-style visual encoder) or ground_truth (simulator only). -->
   <arg name="encoder" default="onnx"/>
-  <arg name="visual_encoder" default="$(find vln)/../../models/lseg_vit_l16_480.onnx"/>
+  <arg name="visual_encoder" default="$(dirname)/../models/lseg_vit_l16_480.onnx"/>
   <!-- The CLIP text tower shared by mapper and localizer (sizes must match the visual encoder). -->
-  <arg name="text_encoder" default="$(find vln)/../../models/clip_text_vit_b32.onnx"/>
+  <arg name="text_encoder" default="$(dirname)/../models/clip_text_vit_b32.onnx"/>
   <!-- An evaluation profile (config/profiles/*.yaml, sim.launch's profile:=) whose `semantics` the
        mapper uses for encoder ground_truth; empty on the real robot. -->
   <arg name="profile_file" default=""/>
@@ -26,17 +26,17 @@
   <arg name="policy" default=""/>
   <!-- Where the mapper runs: empty = this machine. -->
   <arg name="mapper_host" default=""/>
-  <arg name="mapper_env_loader" default="$(find vln)/../../scripts/env_loader.sh"/>
+  <arg name="mapper_env_loader" default="$(dirname)/../scripts/env_loader.sh"/>
   <arg name="mapper_user" default="$(optenv USER root)"/>
 
   <machine if="$(eval mapper_host != '')" name="mapper_host" address="$(arg mapper_host)"
            env-loader="$(arg mapper_env_loader)" user="$(arg mapper_user)" default="never"/>
 
-  <node pkg="vln" type="vln_parser" name="vln_parser" output="screen" required="true">
+  <node pkg="vln" type="vln_parser" name="vln_parser" output="screen" respawn="true" respawn_delay="1">
     <rosparam file="$(arg parser_config)" command="load"/>
   </node>
 
-  <node pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" required="true"
+  <node pkg="vln" type="vln_mapper" name="vln_mapper" output="screen" respawn="true" respawn_delay="1"
         machine="$(eval 'mapper_host' if mapper_host != '' else '')">
     <rosparam file="$(arg mapper_config)" command="load"/>
     <param name="encoder" value="$(arg encoder)"/>

@@ -5,14 +5,26 @@
 #   3. the Python packages used to make the small test models, and the test models themselves,
 #   4. Python (genpy) bindings of vln_msgs so rostopic / rosbag understand them,
 #   5. the ROS package folder ros/vln that lets roslaunch / rosrun find the node binaries.
-# It is fast when everything is already there. Usage: scripts/setup.sh [--release]
+# It is fast when everything is already there. Usage: scripts/setup.sh [--build debug|release]
+# --build (or --release, the same as --build release) chooses which cargo build ros/vln (the
+# package your shell's roslaunch finds) runs; the choice stays until the next --build (the first
+# set-up picks debug). Tests never change it: they run their own build's nodes through
+# target/ros/<build>/vln.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
 ORT_VERSION="1.31.1"
-PROFILE_DIR="debug"
-[[ "${1:-}" == "--release" ]] && PROFILE_DIR="release"
+CHOSEN_BUILD=""
+case "${1:-}" in
+  "") ;;
+  --release) CHOSEN_BUILD="release" ;;
+  --build)
+    CHOSEN_BUILD="${2:-}"
+    [[ "$CHOSEN_BUILD" == "debug" || "$CHOSEN_BUILD" == "release" ]] \
+      || { echo "scripts/setup.sh: --build takes debug or release, not '${CHOSEN_BUILD}'" >&2; exit 2; } ;;
+  *) echo "scripts/setup.sh: unknown option '$1' (usage: scripts/setup.sh [--build debug|release])" >&2; exit 2 ;;
+esac
 
 log() { printf '[setup] %s\n' "$*"; }
 
@@ -114,10 +126,23 @@ if [[ ! -f "$PYKOB/.stamp" || "$(cat "$PYKOB/.stamp")" != "$want" ]]; then
   echo "$want" >"$PYKOB/.stamp"
 fi
 
-# 5. ROS package folder: roslaunch/rosrun find the binaries through ros/vln ---------------------
-mkdir -p "$REPO/ros/vln/bin"
-for bin in vln vln_parser vln_mapper vln_localizer vln_controller vln_bridge vln_sim; do
-  ln -sfn "../../../target/$PROFILE_DIR/$bin" "$REPO/ros/vln/bin/$bin"
+# 5. ROS package folders: roslaunch/rosrun find the binaries through a package named vln ---------
+BINS=(vln vln_parser vln_mapper vln_localizer vln_controller vln_bridge vln_sim)
+# One per build, for the tests (vln_testkit puts their own build's first on ROS_PACKAGE_PATH).
+for build in debug release; do
+  pkg="$REPO/target/ros/$build/vln"
+  mkdir -p "$pkg/bin"
+  for item in config launch package.xml; do ln -sfn "$REPO/ros/vln/$item" "$pkg/$item"; done
+  for bin in "${BINS[@]}"; do ln -sfn "$REPO/target/$build/$bin" "$pkg/bin/$bin"; done
 done
-log "ROS package folder: ros/vln (binaries from target/$PROFILE_DIR)"
+# The user's: ros/vln (scripts/env.sh), on the build chosen with --build.
+if [[ -z "$CHOSEN_BUILD" && ! -e "$REPO/ros/vln/bin/vln" && ! -L "$REPO/ros/vln/bin/vln" ]]; then
+  CHOSEN_BUILD="debug"
+fi
+mkdir -p "$REPO/ros/vln/bin"
+if [[ -n "$CHOSEN_BUILD" ]]; then
+  for bin in "${BINS[@]}"; do ln -sfn "../../../target/$CHOSEN_BUILD/$bin" "$REPO/ros/vln/bin/$bin"; done
+fi
+current="$(basename "$(dirname "$(readlink "$REPO/ros/vln/bin/vln")")")"
+log "ROS package folder: ros/vln runs the $current build (target/$current; change with --build debug|release)"
 log "done; 'source scripts/env.sh' for a shell with the ROS environment"

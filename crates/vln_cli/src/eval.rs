@@ -53,7 +53,7 @@ pub struct EvalArgs {
     #[arg(long)]
     ros: bool,
     /// With `--ros`: seconds for each task's graph to come up.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = crate::seconds, allow_negative_numbers = true)]
     wait_s: f64,
 }
 

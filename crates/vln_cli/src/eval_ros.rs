@@ -56,15 +56,31 @@ pub fn run_task(
     // A generous wall-clock bound: the step limit ends a wandering episode first.
     let timeout_s = 120.0 + 5.0 * f64::from(max_steps);
     let instruct_log = work_dir.join("instruct.log");
-    let status = Command::new(&exe)
+    let mut instruct = Command::new(&exe)
         .args(["instruct", "--timeout-s", &timeout_s.to_string(), "--wait-s", &eval.wait_s.to_string()])
         .args(["--max-steps", &max_steps.to_string(), "--out"])
         .arg(work_dir)
         .arg(&task.instruction)
         .stdout(log_file(&instruct_log)?)
         .stderr(log_file(&instruct_log.with_extension("err.log"))?)
-        .status()
+        .spawn()
         .context("running vln instruct")?;
+    // The graph ending first (a required node, the simulator, died) ends the task: nothing would
+    // answer the instruction any more.
+    let status = loop {
+        if let Some(status) = instruct.try_wait().context("waiting for vln instruct")? {
+            break status;
+        }
+        if let Some(launch_status) = launch.exited() {
+            let _ = instruct.kill();
+            let _ = instruct.wait();
+            bail!(
+                "the graph ended ({launch_status}) before the instruction did; see {}",
+                work_dir.join("roslaunch.log").display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
     launch.stop();
     let summary_path = work_dir.join("summary.json");
     let summary: Summary = match std::fs::read_to_string(&summary_path) {
@@ -177,6 +193,11 @@ impl Launch {
             .spawn()
             .context("starting roslaunch (is ROS installed and scripts/env.sh sourced?)")?;
         Ok(Self { child })
+    }
+
+    /// The exit status once roslaunch has ended.
+    fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.child.try_wait().ok().flatten()
     }
 
     /// Ctrl-C as a user would (nodes save and shut down), then the whole group if it lingers.

@@ -22,10 +22,10 @@ pub struct InstructArgs {
     /// The instruction, e.g. "Go to the left side of the green chair."
     pub text: String,
     /// Give up after this many seconds of wall-clock time.
-    #[arg(long, default_value_t = 900.0)]
+    #[arg(long, default_value_t = 900.0, value_parser = crate::seconds, allow_negative_numbers = true)]
     pub timeout_s: f64,
     /// How long to wait for the ROS master and for the parser to subscribe to the instruction topic.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = crate::seconds, allow_negative_numbers = true)]
     pub wait_s: f64,
     /// Write maps, trajectory and a JSON summary here when the episode ends.
     #[arg(long)]

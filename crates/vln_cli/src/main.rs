@@ -12,8 +12,19 @@ mod instruct;
 mod map;
 mod parse;
 
+/// A command-line duration in seconds: finite and not negative (clap reports anything else as a
+/// usage error, exit 2).
+pub(crate) fn seconds(text: &str) -> Result<f64, String> {
+    let s: f64 = text.trim().parse().map_err(|e| format!("'{text}' is not a number of seconds: {e}"))?;
+    if s.is_finite() && s >= 0.0 {
+        Ok(s)
+    } else {
+        Err(format!("seconds must be finite and >= 0, got {text}"))
+    }
+}
+
 #[derive(Debug, Parser)]
-#[command(name = "vln", version, about = "vln-ros: vision-and-language navigation tools")]
+#[command(name = "vln", version = vln_ros::VERSION, about = "vln-ros: vision-and-language navigation tools")]
 struct Cli {
     #[command(subcommand)]
     command: Command,

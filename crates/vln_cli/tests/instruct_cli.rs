@@ -60,3 +60,23 @@ fn instruct_says_when_no_parser_is_running() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("is vln_parser running"), "{stderr}");
 }
+
+#[test]
+fn bad_durations_are_usage_errors_not_panics() {
+    // No master is needed: the arguments are refused before anything starts.
+    for (flag, value) in
+        [("--timeout-s", "-1"), ("--wait-s", "nan"), ("--timeout-s", "inf"), ("--wait-s", "soon")]
+    {
+        let out = std::process::Command::new(VLN)
+            .args(["instruct", flag, value, "Move forward."])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(flag) && !stderr.contains("panicked"), "{flag} {value}: {stderr}");
+    }
+    let out = std::process::Command::new(VLN).args(["--version"]).output().unwrap();
+    let version = String::from_utf8_lossy(&out.stdout);
+    // Which commit and which cargo build: a user can tell what roslaunch starts.
+    assert!(version.contains("commit ") && version.contains(" build)"), "{version}");
+}

@@ -38,7 +38,8 @@ impl VlMap {
     /// Writes the map to `path` (through a temporary file renamed into place, so a crash never
     /// leaves half a map under the name).
     pub fn save(&self, path: &Path) -> Result<(), MapError> {
-        let tmp = path.with_extension("tmp-partial");
+        // Per process: two writers of the same map name never share a temporary file.
+        let tmp = path.with_extension(format!("tmp-partial-{}", std::process::id()));
         {
             let mut w = BufWriter::new(File::create(&tmp)?);
             self.write_to(&mut w)?;

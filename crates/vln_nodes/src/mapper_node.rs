@@ -129,10 +129,17 @@ pub struct MapperNodeConfig {
     /// The per-frame processing time (geometry, fusion, encoder; mean ms per frame) is logged at
     /// info level this often, seconds; 0: never.
     pub timing_log_period_s: f64,
-    /// Where the map is saved (`~save`, shutdown); empty: never saved.
+    /// Where the map is saved (`~save`, autosave, shutdown); empty: never saved.
     pub save_path: String,
     /// Save on shutdown.
     pub save_on_shutdown: bool,
+    /// The map is also saved to `save_path` this often, seconds, so that a crash loses at most this
+    /// much of it; 0: only on `~save` and shutdown.
+    pub autosave_period_s: f64,
+    /// On start, continue from the map at `save_path` when this same roslaunch run (the master's
+    /// `/run_id`) wrote it: a node respawned after a crash goes on with its map, a new launch
+    /// starts empty. Ignored when `load_path` is set.
+    pub resume_same_run: bool,
     /// A saved map to continue from; empty: start empty.
     pub load_path: String,
     /// Topic and service names.
@@ -180,6 +187,8 @@ impl Default for MapperNodeConfig {
             timing_log_period_s: 10.0,
             save_path: "vln_map.vlmap".into(),
             save_on_shutdown: true,
+            autosave_period_s: 10.0,
+            resume_same_run: true,
             load_path: String::new(),
             topics: MapperTopics::default(),
         }
@@ -637,12 +646,157 @@ pub fn save_path(config: &MapperNodeConfig) -> Option<PathBuf> {
     (!config.save_path.is_empty()).then(|| PathBuf::from(&config.save_path))
 }
 
+/// Where the mapper keeps its map across restarts: the map file (written atomically by
+/// [`VlMap::save`]) and beside it, in `<file>.run`, the roslaunch run that wrote it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapStore {
+    path: PathBuf,
+    run_id: Option<String>,
+}
+
+impl MapStore {
+    /// The store at `path` for the run `run_id` (`None`: not under roslaunch, never resumed).
+    pub fn new(path: PathBuf, run_id: Option<String>) -> Self {
+        Self { path, run_id: run_id.filter(|r| !r.is_empty()) }
+    }
+
+    /// The map file.
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
+    fn marker(&self) -> PathBuf {
+        let mut name = self.path.file_name().unwrap_or_default().to_os_string();
+        name.push(".run");
+        self.path.with_file_name(name)
+    }
+
+    /// Saves `map`, then marks the file as this run's.
+    pub fn save(&self, map: &VlMap) -> Result<()> {
+        map.save(&self.path).with_context(|| format!("saving the map to {}", self.path.display()))?;
+        let marker = self.marker();
+        match &self.run_id {
+            Some(run) => {
+                let tmp = marker.with_extension("run-partial");
+                std::fs::write(&tmp, run)
+                    .and_then(|()| std::fs::rename(&tmp, &marker))
+                    .with_context(|| format!("writing {}", marker.display()))?;
+            }
+            // Saved outside a run: no run may resume it.
+            None => match std::fs::remove_file(&marker) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(e).with_context(|| format!("removing {}", marker.display()))
+                }
+                _ => {}
+            },
+        }
+        Ok(())
+    }
+
+    /// Whether the map file was last saved by this run (the node is a respawn of itself).
+    pub fn saved_by_this_run(&self) -> bool {
+        let Some(run) = &self.run_id else {
+            return false;
+        };
+        self.path.is_file() && std::fs::read_to_string(self.marker()).is_ok_and(|m| m == *run)
+    }
+}
+
+/// The mapper's core at start-up: from `config.load_path` if set; else, with
+/// `config.resume_same_run`, from the map this run saved before a restart (a map that does not load
+/// is logged and the node starts empty, so a bad file never keeps a respawning node down); else
+/// empty. Returns the core and the number of observed cells resumed.
+pub fn start_core(
+    config: &MapperNodeConfig,
+    feature_dim: usize,
+    max_queued_jobs: usize,
+    store: Option<&MapStore>,
+) -> Result<(MapperCore, Option<usize>)> {
+    let resume =
+        store.filter(|s| config.load_path.is_empty() && config.resume_same_run && s.saved_by_this_run());
+    if let Some(store) = resume {
+        let from = MapperNodeConfig { load_path: store.path().display().to_string(), ..config.clone() };
+        match MapperCore::new(&from, feature_dim, max_queued_jobs) {
+            Ok(core) => {
+                let cells = core.pipeline.map().observed_cells();
+                info!(path = %store.path().display(), cells, "resumed the map this run saved before a restart");
+                return Ok((core, Some(cells)));
+            }
+            Err(e) => warn!(path = %store.path().display(), error = format!("{e:#}"),
+                "the map this run saved does not load: starting empty"),
+        }
+    }
+    Ok((MapperCore::new(config, feature_dim, max_queued_jobs)?, None))
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use vln_core::MapFrame;
     use vln_msgs::geometry_msgs;
+
+    fn config_saving_to(path: &std::path::Path) -> MapperNodeConfig {
+        MapperNodeConfig {
+            encoder: EncoderKind::None,
+            map: MapperConfig { feature_dim: 4, ..MapperConfig::default() },
+            save_path: path.display().to_string(),
+            ..MapperNodeConfig::default()
+        }
+    }
+
+    fn map_with_cells(n: i32) -> VlMap {
+        let mut map = VlMap::new(MapperConfig { feature_dim: 4, ..MapperConfig::default() }).unwrap();
+        for i in 0..n {
+            map.set_feature(Cell { col: i, row: 2 * i }, &[1.0, 0.0, 0.0, 0.0], 1).unwrap();
+        }
+        map
+    }
+
+    #[test]
+    fn a_respawned_mapper_resumes_only_its_own_runs_map() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("vln_map.vlmap");
+        let config = config_saving_to(&path);
+        let this_run = MapStore::new(path.clone(), Some("run-a".into()));
+        this_run.save(&map_with_cells(7)).unwrap();
+        assert!(this_run.saved_by_this_run());
+        // The same run (a respawn) goes on with the 7 cells.
+        let (core, resumed) = start_core(&config, 4, 0, Some(&this_run)).unwrap();
+        assert_eq!(resumed, Some(7));
+        assert_eq!(core.pipeline.map().observed_cells(), 7);
+        // Another launch, a node outside roslaunch, or resume turned off: an empty map.
+        for store in [MapStore::new(path.clone(), Some("run-b".into())), MapStore::new(path.clone(), None)] {
+            assert!(!store.saved_by_this_run());
+            let (core, resumed) = start_core(&config, 4, 0, Some(&store)).unwrap();
+            assert_eq!((resumed, core.pipeline.map().observed_cells()), (None, 0));
+        }
+        let off = MapperNodeConfig { resume_same_run: false, ..config.clone() };
+        assert_eq!(start_core(&off, 4, 0, Some(&this_run)).unwrap().1, None);
+        // A save outside a run drops the marker: no later run resumes it.
+        MapStore::new(path.clone(), None).save(&map_with_cells(3)).unwrap();
+        assert!(!this_run.saved_by_this_run());
+    }
+
+    #[test]
+    fn a_map_that_does_not_load_starts_the_respawned_mapper_empty() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("vln_map.vlmap");
+        let config = config_saving_to(&path);
+        let store = MapStore::new(path.clone(), Some("run-a".into()));
+        store.save(&map_with_cells(5)).unwrap();
+        // Truncated (a disk that filled up mid-write under another tool).
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let (core, resumed) = start_core(&config, 4, 0, Some(&store)).unwrap();
+        assert_eq!((resumed, core.pipeline.map().observed_cells()), (None, 0));
+        // A map of another feature size is refused the same way.
+        store.save(&VlMap::new(MapperConfig { feature_dim: 8, ..MapperConfig::default() }).unwrap()).unwrap();
+        assert_eq!(start_core(&config, 4, 0, Some(&store)).unwrap().1, None);
+        // An explicit load_path that fails is still an error (the user asked for that map).
+        let explicit = MapperNodeConfig { load_path: path.display().to_string(), ..config };
+        assert!(start_core(&explicit, 4, 0, Some(&store)).is_err());
+    }
 
     #[test]
     fn tf_chain_composes_parents() {

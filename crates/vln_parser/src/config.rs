@@ -41,6 +41,8 @@ pub struct ParserConfig {
     pub max_input_chars: usize,
     /// The LLM service.
     pub llm: LlmConfig,
+    /// The node's topic and service names (the library and `vln parse` do not use them).
+    pub topics: ParserTopics,
 }
 
 impl Default for ParserConfig {
@@ -51,6 +53,32 @@ impl Default for ParserConfig {
             max_steps: 16,
             max_input_chars: 2000,
             llm: LlmConfig::default(),
+            topics: ParserTopics::default(),
+        }
+    }
+}
+
+/// Topic and service names of the `vln_parser` node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ParserTopics {
+    /// Instructions in (std_msgs/String).
+    pub instruction: String,
+    /// Plans out (vln_msgs/Plan, latched).
+    pub plan: String,
+    /// Which backend answered and why (std_msgs/String, latched).
+    pub status: String,
+    /// The parse service (vln_msgs/ParseInstruction).
+    pub parse_service: String,
+}
+
+impl Default for ParserTopics {
+    fn default() -> Self {
+        Self {
+            instruction: "/vln/instruction".into(),
+            plan: "/vln/plan".into(),
+            status: "~status".into(),
+            parse_service: "~parse".into(),
         }
     }
 }

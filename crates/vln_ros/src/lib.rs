@@ -9,9 +9,20 @@ pub mod node;
 pub mod occupancy;
 
 pub use node::{
-    init_logging, lay_profile_over, load_config, load_config_with_profile, start_node, ProfileSection,
-    RosClock,
+    abort_on_panic, init_logging, lay_profile_over, load_config, load_config_with_profile, start_node,
+    ProfileSection, RosClock,
 };
+
+/// The version, commit and cargo build profile of this build, e.g. `0.1.0 (commit 8c42a21f0e1d,
+/// release build)`: `vln --version` and every node's start-up line say it.
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("VLN_GIT_COMMIT"),
+    ", ",
+    env!("VLN_BUILD_PROFILE"),
+    " build)"
+);
 
 /// Errors of the ROS glue.
 #[derive(Debug, thiserror::Error)]

@@ -13,12 +13,25 @@ use crate::RosError;
 /// (SIGINT, as roslaunch sends) asks the handle to shut down, so `ros.is_ok()` loops end.
 pub fn start_node(default_name: &str) -> Result<Arc<Ros>, RosError> {
     init_logging("info");
+    abort_on_panic();
     let ros = Arc::new(Ros::new(default_name).map_err(|e| RosError::Ros(format!("{e}")))?);
     let shutdown = ros.shutdown_sender();
     // A second handler (tests that start several nodes in one process) is not an error.
     let _ = ctrlc::set_handler(move || shutdown.shutdown());
-    info!(node = ros.name(), master = %rosrust_master_uri(), "node started");
+    info!(node = ros.name(), master = %rosrust_master_uri(), version = crate::VERSION, "node started");
     Ok(ros)
+}
+
+/// Makes a panic on any thread end the process at once, logged: a callback thread that panicked
+/// would otherwise leave a poisoned lock behind and a node that stays up doing nothing. The launch
+/// files respawn the nodes, so a node comes back in a known state instead (docs/faults.md).
+pub fn abort_on_panic() {
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        tracing::error!(panic = %info, "panic: the node stops (roslaunch respawns it)");
+        default_hook(info);
+        std::process::abort();
+    }));
 }
 
 fn rosrust_master_uri() -> String {

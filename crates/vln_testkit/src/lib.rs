@@ -46,21 +46,36 @@ pub fn workspace_binary(name: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
+/// The ROS package folder holding the `vln` package of the build this test binary belongs to
+/// (`target/ros/<build>`, made by scripts/setup.sh): roslaunch in a test starts that build's
+/// nodes, whichever build the user's `ros/vln` is on.
+pub fn ros_package_dir() -> PathBuf {
+    let exe = std::env::current_exe().ok();
+    // target/<build>/deps/<test> or target/<build>/<binary>
+    let build = exe
+        .as_deref()
+        .and_then(|e| e.ancestors().find(|a| a.parent().is_some_and(|p| p.ends_with("target"))))
+        .and_then(|b| b.file_name())
+        .map_or_else(|| "debug".to_owned(), |n| n.to_string_lossy().into_owned());
+    repo_root().join("target/ros").join(build)
+}
+
 /// The environment Debian's ROS tools need, as (name, value) pairs, for a master at `uri`.
 pub fn ros_env(uri: &str, log_dir: &Path) -> Vec<(String, String)> {
     let repo = repo_root();
     let path = std::env::var("PATH").unwrap_or_default();
     let py = std::env::var("PYTHONPATH").unwrap_or_default();
+    let packages = ros_package_dir();
     vec![
         ("ROS_MASTER_URI".into(), uri.into()),
         ("ROS_HOSTNAME".into(), "localhost".into()),
         ("ROS_LOG_DIR".into(), log_dir.display().to_string()),
         ("ROS_HOME".into(), log_dir.display().to_string()),
         // Debian's python3 first: ROS scripts need its rospy, not pyenv's python.
-        ("PATH".into(), format!("/usr/bin:{}:{path}", repo.join("ros/vln/bin").display())),
+        ("PATH".into(), format!("/usr/bin:{}:{path}", packages.join("vln/bin").display())),
         (
             "ROS_PACKAGE_PATH".into(),
-            format!("{}:{}:/usr/share", repo.join("ros").display(), repo.join("msg").display()),
+            format!("{}:{}:/usr/share", packages.display(), repo.join("msg").display()),
         ),
         ("PYTHONPATH".into(), format!("{}:{py}", repo.join(".vendor/ros_py").display())),
     ]

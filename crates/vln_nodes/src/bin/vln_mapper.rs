@@ -1,7 +1,8 @@
 //! `vln_mapper` node: RealSense colour + aligned depth + CameraInfo, /odom, /tf_static (and the
 //! simulator's label topics for `encoder: ground_truth`) in; /vln/vlmap/occupancy and
 //! /vln/vlmap/semantic out at `publish_rate_hz`; /vln/vlmap/query (vln_msgs/QueryMap) and ~save
-//! (std_srvs/Trigger) served; the map saved on shutdown. Geometry runs in the image callbacks; the
+//! (std_srvs/Trigger) served; the map saved every `autosave_period_s` and on shutdown, and resumed
+//! when roslaunch respawns the node in the same run. Geometry runs in the image callbacks; the
 //! encoder runs on its own thread on the newest integrated frame. Config: `config/vln_mapper.yaml`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -9,11 +10,11 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 use vln_msgs::{nav_msgs, sensor_msgs, std_msgs, std_srvs, tf2_msgs, vln_msgs as vm};
 use vln_nodes::mapper_node::{
-    answer_query, label_names_from_json, occupancy_msg, save_path, semantic_msg, EncoderKind, Encoders,
-    FrameTiming, FrameWork, MapperCore, MapperNodeConfig,
+    answer_query, label_names_from_json, occupancy_msg, save_path, semantic_msg, start_core, EncoderKind,
+    Encoders, FrameTiming, FrameWork, MapStore, MapperCore, MapperNodeConfig,
 };
 use vln_ros::convert::stamp_from_time;
 
@@ -23,9 +24,18 @@ fn main() -> Result<()> {
     let sections = [vln_ros::ProfileSection { from: "semantics", to: &["semantics"] }];
     let config: MapperNodeConfig = vln_ros::load_config_with_profile(&ros, &sections)?;
     config.map.validate().context("config map")?;
+    anyhow::ensure!(
+        config.autosave_period_s.is_finite() && config.autosave_period_s >= 0.0,
+        "config autosave_period_s must be >= 0, got {}",
+        config.autosave_period_s
+    );
     let encoders = Encoders::load(&config)?;
-    let core = MapperCore::new(&config, encoders.feature_dim(), usize::from(encoders.wants_frames()))?;
-    info!(encoder = ?config.encoder, feature_dim = encoders.feature_dim(), "mapper ready");
+    // roslaunch gives every launch a run id; a respawned node sees its own run's.
+    let run_id = ros.param("/run_id").and_then(|p| p.get::<String>().ok());
+    let store = save_path(&config).map(|p| MapStore::new(p, run_id));
+    let (core, resumed_cells) =
+        start_core(&config, encoders.feature_dim(), usize::from(encoders.wants_frames()), store.as_ref())?;
+    info!(encoder = ?config.encoder, feature_dim = encoders.feature_dim(), resumed_cells, "mapper ready");
     let core = Arc::new(Mutex::new((core, FrameTiming::new(config.timing_log_period_s, Instant::now()))));
     let t = &config.topics;
     let ros_err = |e: rosrust::error::Error| anyhow::anyhow!("ROS: {e}");
@@ -189,20 +199,44 @@ fn main() -> Result<()> {
             Ok(answer_query(k.0.pipeline.map(), &req))
         })
         .map_err(ros_err)?;
+    // Autosave: the map is copied under the lock and written outside it.
+    let autosave = (config.autosave_period_s > 0.0).then_some(()).and(store.clone()).map(|store| {
+        let (c, r) = (Arc::clone(&core), Arc::clone(&ros));
+        let period = Duration::from_secs_f64(config.autosave_period_s);
+        std::thread::spawn(move || {
+            let mut last = Instant::now();
+            while r.is_ok() {
+                std::thread::sleep(Duration::from_millis(50));
+                if last.elapsed() < period {
+                    continue;
+                }
+                last = Instant::now();
+                let Some(map) = c.lock().ok().map(|k| k.0.pipeline.map().clone()) else { break };
+                match store.save(&map) {
+                    Ok(()) => debug!(cells = map.observed_cells(), ms = last.elapsed().as_secs_f64() * 1e3,
+                        path = %store.path().display(), "map autosaved"),
+                    Err(e) => warn!(error = %format!("{e:#}"), "autosave failed; the map stays in memory"),
+                }
+            }
+        })
+    });
+
     let c = Arc::clone(&core);
-    let path = save_path(&config);
-    let save_to = path.clone();
+    let save_to = store.clone();
     let _save = ros
         .service::<std_srvs::Trigger, _>(&t.save_service, move |_req| {
             let mut res = std_srvs::TriggerRes::default();
             match (&save_to, c.lock()) {
-                (Some(p), Ok(k)) => match k.0.pipeline.map().save(p) {
+                (Some(store), Ok(k)) => match store.save(k.0.pipeline.map()) {
                     Ok(()) => {
                         res.success = true;
-                        res.message =
-                            format!("saved {} cells to {}", k.0.pipeline.map().observed_cells(), p.display());
+                        res.message = format!(
+                            "saved {} cells to {}",
+                            k.0.pipeline.map().observed_cells(),
+                            store.path().display()
+                        );
                     }
-                    Err(e) => res.message = format!("saving {}: {e}", p.display()),
+                    Err(e) => res.message = format!("{e:#}"),
                 },
                 (None, _) => res.message = "save_path is empty: saving is off".into(),
                 (_, Err(_)) => res.message = "map lock poisoned".into(),
@@ -215,14 +249,17 @@ fn main() -> Result<()> {
     ros.spin();
     let _ = worker.join();
     let _ = publisher.join();
+    if let Some(a) = autosave {
+        let _ = a.join();
+    }
     let guard = core.lock().map_err(|_| anyhow::anyhow!("map lock poisoned"))?;
     let k = &guard.0;
     let stats = k.pipeline.stats();
     info!(frames_used = stats.frames_used, frames_fused = stats.frames_fused, skipped = ?stats.skipped,
           cells = k.pipeline.map().observed_cells(), "mapper stopping");
-    if let (Some(p), true) = (path, config.save_on_shutdown) {
-        k.pipeline.map().save(&p).with_context(|| format!("saving the map to {}", p.display()))?;
-        info!(path = %p.display(), "map saved");
+    if let (Some(store), true) = (&store, config.save_on_shutdown) {
+        store.save(k.pipeline.map())?;
+        info!(path = %store.path().display(), "map saved");
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `vln_parser` node: `/vln/instruction` (std_msgs/String) in, `/vln/plan` (vln_msgs/Plan, latched)
 //! out, plus the `~parse` service, and `~status` (std_msgs/String, latched) saying which backend
-//! answered the last instruction and why it fell back or failed. Config: `config/vln_parser.yaml`.
+//! answered the last instruction and why it fell back or failed; every name is a parameter
+//! (`topics.*`). Config: `config/vln_parser.yaml`.
 
 use std::sync::{Arc, Mutex};
 
@@ -16,9 +17,10 @@ fn main() -> Result<()> {
     let parser = Arc::new(build_parser(&config).context("building the configured parser")?);
     info!(backend = parser.primary_backend().as_str(), "parser ready");
 
-    let mut plan_pub = ros.publish::<vm::Plan>("/vln/plan", 10).map_err(ros_err)?;
+    let t = &config.topics;
+    let mut plan_pub = ros.publish::<vm::Plan>(&t.plan, 10).map_err(ros_err)?;
     plan_pub.set_latching(true);
-    let mut status_pub = ros.publish::<std_msgs::String>("~status", 10).map_err(ros_err)?;
+    let mut status_pub = ros.publish::<std_msgs::String>(&t.status, 10).map_err(ros_err)?;
     status_pub.set_latching(true);
     let publishers = Arc::new(Mutex::new((plan_pub, status_pub)));
 
@@ -26,7 +28,7 @@ fn main() -> Result<()> {
     let sub_pubs = Arc::clone(&publishers);
     let sub_ros = Arc::clone(&ros);
     let _sub = ros
-        .subscribe("/vln/instruction", 10, move |msg: std_msgs::String| {
+        .subscribe(&t.instruction, 10, move |msg: std_msgs::String| {
             let (status, plan) = handle(&sub_parser, &msg.data);
             let Ok(pubs) = sub_pubs.lock() else { return };
             if let Some(mut plan) = plan {
@@ -43,7 +45,7 @@ fn main() -> Result<()> {
 
     let srv_parser = Arc::clone(&parser);
     let _srv = ros
-        .service::<vm::ParseInstruction, _>("~parse", move |req| {
+        .service::<vm::ParseInstruction, _>(&t.parse_service, move |req| {
             let mut res = vm::ParseInstructionRes::default();
             match srv_parser.parse_reporting(&req.instruction) {
                 Ok(parsed) => {
