@@ -13,8 +13,8 @@ OUT="$REPO/out/demo"
 # VLN_PROFILE=debug reuses the test build (faster to build, slower to run).
 PROFILE="${VLN_PROFILE:-release}"
 case "$PROFILE" in
-  release) scripts/setup.sh --release; cargo_profile=(--release) ;;
-  debug) scripts/setup.sh; cargo_profile=() ;;
+  release) scripts/setup.sh --build release; cargo_profile=(--release) ;;
+  debug) scripts/setup.sh --build debug; cargo_profile=() ;;
   *) echo "VLN_PROFILE must be release or debug, not '$PROFILE'" >&2; exit 2 ;;
 esac
 # shellcheck source=env.sh
