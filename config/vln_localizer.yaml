@@ -11,6 +11,10 @@ query_timeout_s: 5.0
 max_query_failures: 5
 # Longest plan accepted, steps.
 max_plan_steps: 32
+# The running plan and the roslaunch run (/run_id) are recorded here (relative: ROS_HOME under
+# roslaunch; empty: off): a node respawned after a crash does not run the parser's latched copy of
+# that plan again (it would repeat its motions) but fails it with the reason and stops the base.
+state_path: vln_localizer_plan.json
 
 # CLIP text encoder; its embedding size must equal the mapper's feature size. The BPE
 # vocabulary compiled into vln_models is used unless vocab_path is given.

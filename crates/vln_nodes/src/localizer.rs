@@ -13,7 +13,7 @@ use vln_localizer::{
 };
 use vln_models::{TextEncoder, TextEncoderConfig};
 use vln_msgs::{geometry_msgs, std_msgs, visualization_msgs as viz, vln_msgs as vm};
-use vln_ros::convert::{quaternion_from_yaw, time_from_stamp};
+use vln_ros::convert::{quaternion_from_yaw, stamp_from_time, time_from_stamp};
 
 /// Topic and service names of the localizer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,6 +75,10 @@ pub struct LocalizerNodeConfig {
     pub max_query_failures: u32,
     /// Longest plan accepted, steps.
     pub max_plan_steps: usize,
+    /// Where the node records the plan it runs and the roslaunch run (`/run_id`), so that a node
+    /// respawned in the same run does not run that plan again when the parser's latched copy
+    /// reaches it (relative: the node's working directory, ROS_HOME under roslaunch); empty: off.
+    pub state_path: String,
 }
 
 impl Default for LocalizerNodeConfig {
@@ -88,6 +92,7 @@ impl Default for LocalizerNodeConfig {
             query_timeout_s: 5.0,
             max_query_failures: 5,
             max_plan_steps: 32,
+            state_path: "vln_localizer_plan.json".into(),
         }
     }
 }
@@ -184,6 +189,48 @@ pub fn label_grid_from_response(
     })
 }
 
+/// The plan the localizer runs, recorded with the roslaunch run so that a respawned node knows
+/// which plan its previous life was running (JSON, written atomically).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRecord {
+    path: std::path::PathBuf,
+    run_id: String,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct PlanRecordFile {
+    run_id: String,
+    plan_stamp_ns: i64,
+}
+
+impl PlanRecord {
+    /// The record at `path` for the run `run_id`; `None` when recording is off (empty path) or the
+    /// node runs outside roslaunch (no run id).
+    pub fn new(path: &str, run_id: String) -> Option<Self> {
+        (!path.is_empty() && !run_id.is_empty()).then(|| Self { path: path.into(), run_id })
+    }
+
+    /// Records that the plan stamped `stamp` is running.
+    pub fn save(&self, stamp: Stamp) -> anyhow::Result<()> {
+        use anyhow::Context;
+        let text = serde_json::to_string(&PlanRecordFile {
+            run_id: self.run_id.clone(),
+            plan_stamp_ns: stamp.nanos,
+        })?;
+        let tmp = self.path.with_extension(format!("partial-{}", std::process::id()));
+        std::fs::write(&tmp, text)
+            .and_then(|()| std::fs::rename(&tmp, &self.path))
+            .with_context(|| format!("writing {}", self.path.display()))
+    }
+
+    /// The plan this run's previous life of the node was running, if the record is this run's.
+    pub fn running_before_restart(&self) -> Option<Stamp> {
+        let text = std::fs::read_to_string(&self.path).ok()?;
+        let file: PlanRecordFile = serde_json::from_str(&text).ok()?;
+        (file.run_id == self.run_id).then_some(Stamp { nanos: file.plan_stamp_ns })
+    }
+}
+
 /// What one update (or plan) asks the node to publish.
 #[derive(Debug, Clone, Default)]
 pub struct LocalizerOut {
@@ -213,6 +260,12 @@ pub struct LocalizerNode<Q> {
     /// Moving actions (forward, turns) the bridge completed for the current plan: the episode's
     /// steps, as the paper and `vln eval` count them.
     moving_steps: u32,
+    /// The stamp of the plan that was running when this node's previous life ended (same run).
+    plan_before_restart: Option<Stamp>,
+    /// The stamp of the last plan started.
+    plan_stamp: Option<Stamp>,
+    /// The base is to be stopped (a goal where it stands) as soon as a pose is known.
+    stop_pending: bool,
 }
 
 impl<Q: MapQuery> LocalizerNode<Q> {
@@ -232,7 +285,23 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             query_failures: 0,
             last_status: None,
             moving_steps: 0,
+            plan_before_restart: None,
+            plan_stamp: None,
+            stop_pending: false,
         })
+    }
+
+    /// The stamp of the plan that was running when this node's previous life (a crash, in the
+    /// same roslaunch run) ended. When the parser's latched copy of that plan arrives, it is not
+    /// run again: that would repeat its motions ("move forward 1 m" twice). It fails with the
+    /// reason and the base is stopped.
+    pub fn set_plan_before_restart(&mut self, stamp: Option<Stamp>) {
+        self.plan_before_restart = stamp.filter(|s| *s > Stamp::default());
+    }
+
+    /// The stamp of the last plan started (for the node to record).
+    pub fn plan_stamp(&self) -> Option<Stamp> {
+        self.plan_stamp
     }
 
     /// The config in force.
@@ -253,12 +322,28 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     /// A new plan replaces the running one; a plan that does not validate is refused with the
     /// reason (in the status when nothing runs) and the running one goes on.
     pub fn on_plan(&mut self, msg: &vm::Plan, now: Stamp) -> LocalizerOut {
+        let given_at = stamp_from_time(msg.header.stamp);
+        if self.plan_before_restart == Some(given_at) {
+            self.plan_before_restart = None;
+            let reason = format!(
+                "the localizer restarted while running this plan (given at {:.1} s): it is not run \
+                 again, as that would repeat its motions; the base is stopped. Give the instruction again",
+                given_at.as_secs_f64()
+            );
+            tracing::warn!(instruction = %msg.instruction, %reason, "plan from before a restart");
+            self.instruction = msg.instruction.clone();
+            self.failure = Some((0, reason));
+            self.last_status = None;
+            self.stop_pending = true;
+            return self.update(now);
+        }
         let started = crate::plan::plan_from_msg(msg, self.config.max_plan_steps)
             .map_err(|e| format!("{e:#}"))
             .and_then(|plan| self.executor.start(plan.actions().to_vec()).map_err(|e| e.to_string()));
         match started {
             Ok(()) => {
                 tracing::info!(instruction = %msg.instruction, steps = msg.actions.len(), "plan started");
+                self.plan_stamp = Some(given_at);
                 self.instruction = msg.instruction.clone();
                 self.failure = None;
                 self.query_failures = 0;
@@ -309,7 +394,8 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     pub fn update(&mut self, now: Stamp) -> LocalizerOut {
         if self.failure.is_some() {
             let status = self.status_msg(&self.executor.status(), now);
-            return LocalizerOut { status: self.changed(status), ..LocalizerOut::default() };
+            let goal = self.stop_goal(now);
+            return LocalizerOut { status: self.changed(status), goal, ..LocalizerOut::default() };
         }
         let Some(pose) = self.pose else {
             let mut status = self.status_msg(&self.executor.status(), now);
@@ -377,6 +463,19 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         }
         out.status = self.changed(status);
         out
+    }
+
+    /// When a stop is pending and the pose is known: a goal where the base stands (the controller
+    /// is done at once and stops).
+    fn stop_goal(&mut self, now: Stamp) -> Option<vm::PointGoal> {
+        let pose = self.pose.filter(|_| self.stop_pending)?;
+        self.stop_pending = false;
+        let mut msg = vm::PointGoal { target_yaw_rad: f64::NAN, ..Default::default() };
+        msg.header.frame_id = self.config.odom_frame.clone();
+        msg.header.stamp = time_from_stamp(now);
+        msg.target.x = pose.x_m;
+        msg.target.y = pose.y_m;
+        Some(msg)
     }
 
     /// "Where is X?": every cluster of `label`, nearest first.
@@ -595,6 +694,67 @@ mod tests {
         // A new plan starts counting again.
         node.on_plan(&plan, t);
         assert_eq!(node.status_msg(&node.executor.status(), t).step, 0);
+    }
+
+    #[test]
+    fn a_respawned_localizer_does_not_repeat_the_plan_it_was_running() {
+        let empty = LabelGrid {
+            frame: MapFrame::new(0.05, 10.0, 10.0).unwrap(),
+            origin: Cell { col: 0, row: 0 },
+            width: 0,
+            height: 0,
+            data: Vec::new(),
+        };
+        let node = || {
+            LocalizerNode::new(LocalizerNodeConfig::default(), vln_localizer::FixedAnswer(empty.clone()))
+                .unwrap()
+        };
+        let mut plan = vm::Plan {
+            instruction: "move forward 1 m".into(),
+            actions: vec![vm::MacroAction { name: "move_forward".into(), dist_m: 1.0, ..Default::default() }],
+            ..Default::default()
+        };
+        plan.header.stamp = time_from_stamp(Stamp::from_secs_f64(40.0));
+        let t = Stamp::from_secs_f64(41.0);
+        // The first life runs it and says which plan it runs.
+        let mut first = node();
+        assert_eq!(first.on_plan(&plan, t).status.unwrap().state, vm::EpisodeStatus::RUNNING);
+        assert_eq!(first.plan_stamp(), Some(Stamp::from_secs_f64(40.0)));
+        // The second life is told, and the parser's latched copy of that plan reaches it.
+        let mut second = node();
+        second.set_plan_before_restart(first.plan_stamp());
+        let out = second.on_plan(&plan, t);
+        let status = out.status.expect("a status");
+        assert_eq!(status.state, vm::EpisodeStatus::FAILED);
+        assert_eq!(status.instruction, "move forward 1 m");
+        assert!(status.reason.contains("not run again"), "{}", status.reason);
+        // No pose yet: the stop goal waits for one, then is a goal where the base stands, once.
+        assert!(out.goal.is_none());
+        second.on_odometry(Pose2::new(1.5, -0.5, 0.3));
+        let goal = second.update(t).goal.expect("the stop goal");
+        assert_eq!((goal.target.x, goal.target.y, goal.rho_m), (1.5, -0.5, 0.0));
+        assert!(second.update(t).goal.is_none(), "sent once");
+        // The same instruction given again (a new stamp) runs.
+        plan.header.stamp = time_from_stamp(Stamp::from_secs_f64(45.0));
+        assert_eq!(second.on_plan(&plan, t).status.unwrap().state, vm::EpisodeStatus::RUNNING);
+        // The record on disk: this run's previous life is found, another run's is not.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plan.json");
+        let record = PlanRecord::new(path.to_str().unwrap(), "run-a".into()).unwrap();
+        assert_eq!(record.running_before_restart(), None);
+        record.save(Stamp::from_secs_f64(40.0)).unwrap();
+        assert_eq!(record.running_before_restart(), Some(Stamp::from_secs_f64(40.0)));
+        let other = PlanRecord::new(path.to_str().unwrap(), "run-b".into()).unwrap();
+        assert_eq!(other.running_before_restart(), None);
+        assert!(
+            PlanRecord::new("", "run-a".into()).is_none()
+                && PlanRecord::new("p.json", String::new()).is_none()
+        );
+        // A node that was not restarted runs whatever comes, unstamped plans too.
+        let mut fresh = node();
+        fresh.set_plan_before_restart(None);
+        plan.header.stamp = time_from_stamp(Stamp::default());
+        assert_eq!(fresh.on_plan(&plan, t).status.unwrap().state, vm::EpisodeStatus::RUNNING);
     }
 
     #[test]

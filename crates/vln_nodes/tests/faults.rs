@@ -1,7 +1,9 @@
 //! Faults inside a full episode on a real roscore: `roslaunch vln sim.launch` in the lab,
 //! `vln instruct "Go to the box."`, and mid-episode the mapper is killed with SIGKILL. roslaunch
 //! respawns it, it resumes the map it autosaved in this run, and the episode still succeeds by the
-//! simulator's ground truth. Measured: time to recover, cells lost.
+//! simulator's ground truth. Measured: time to recover, cells lost. Then, in the same graph, the
+//! localizer is killed during a half turn: respawned, it must not run the plan again but fail it
+//! with the reason and stop the base.
 //!
 //! One master per test binary (rosrust reads ROS_MASTER_URI once), so this file has one test.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -24,15 +26,6 @@ fn cells_at(log: &CellLog, t: Instant) -> usize {
     log.lock().unwrap().iter().rev().find(|(at, _)| *at <= t).map_or(0, |(_, c)| *c)
 }
 
-/// The pid of this graph's mapper (other tests' graphs run beside it: match its log folder).
-fn mapper_pid(log_dir: &str) -> Option<u32> {
-    let out = Command::new("pgrep")
-        .args(["-f", &format!("vln_mapper __name:=vln_mapper __log:={log_dir}")])
-        .output()
-        .ok()?;
-    String::from_utf8_lossy(&out.stdout).lines().next()?.trim().parse().ok()
-}
-
 /// The value of `field=N` on the first line of `log` containing `marker`.
 fn logged_number(log: &Path, marker: &str, field: &str) -> Option<usize> {
     let text = std::fs::read_to_string(log).ok()?;
@@ -42,7 +35,7 @@ fn logged_number(log: &Path, marker: &str, field: &str) -> Option<usize> {
 }
 
 #[test]
-fn a_mapper_killed_mid_episode_comes_back_with_its_map_and_the_episode_succeeds() {
+fn a_killed_mapper_comes_back_with_its_map_and_a_killed_localizer_does_not_repeat_its_plan() {
     let master = RosMaster::start().unwrap();
     let env: std::collections::HashMap<String, String> = master.env().into_iter().collect();
     let ros_home = PathBuf::from(&env["ROS_HOME"]);
@@ -78,7 +71,7 @@ fn a_mapper_killed_mid_episode_comes_back_with_its_map_and_the_episode_succeeds(
     });
     assert!(saved.is_some(), "no autosave in {}:\n{}", ros_home.display(), tail(&log));
     std::thread::sleep(Duration::from_secs(6));
-    let pid = mapper_pid(&ros_home.display().to_string()).expect("the mapper's pid");
+    let pid = node_pid("vln_mapper", &ros_home.display().to_string()).expect("the mapper's pid");
     let killed_at = Instant::now();
     let at_kill = cells_at(&cells, killed_at);
     let status = Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
@@ -121,9 +114,55 @@ fn a_mapper_killed_mid_episode_comes_back_with_its_map_and_the_episode_succeeds(
     // The box (config/worlds/lab.yaml) is centred at (5.6, 1.9), 0.5 m x 0.4 m.
     let from_box_m = (x - 5.6).hypot(y - 1.9);
     assert!(from_box_m < 1.0 && from_box_m > 0.3, "stopped {from_box_m:.2} m from the box centre");
+    // Second fault, same graph: the localizer killed during "turn right 180 degrees". Respawned, it
+    // sees the parser's latched plan again; it must not run it again (a second half turn), but fail
+    // it with the reason and stop the base.
+    let out2 = tempfile::tempdir().unwrap();
+    let mut turn = master
+        .spawn(
+            vln.to_str().unwrap(),
+            &[
+                "instruct",
+                "--timeout-s",
+                "120",
+                "--out",
+                out2.path().to_str().unwrap(),
+                "Turn right by 180 degrees.",
+            ],
+        )
+        .unwrap();
+    let started = wait_for(Duration::from_secs(60), || {
+        std::fs::read_to_string(&log).ok()?.contains("plan started instruction=Turn right").then_some(())
+    });
+    assert!(started.is_some(), "the turn never started:\n{}", tail(&log));
+    std::thread::sleep(Duration::from_secs(3));
+    let localizer = node_pid("vln_localizer", &ros_home.display().to_string()).expect("the localizer's pid");
+    assert!(Command::new("kill").args(["-9", &localizer.to_string()]).status().unwrap().success());
+    let run = turn.wait_output(Duration::from_secs(150)).unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+    println!("localizer killed mid-plan: vln instruct exited {:?}:\n{stdout}", run.status.code());
+    assert_eq!(run.status.code(), Some(1), "{stdout}\n{}", tail(&log));
+    assert!(stdout.contains("not run again"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.path().join("summary.json")).unwrap()).unwrap();
+    let yaws: Vec<f64> =
+        summary["trajectory_in_world"].as_array().unwrap().iter().map(|p| p[2].as_f64().unwrap()).collect();
+    let turned_deg: f64 =
+        yaws.windows(2).map(|w| vln_core::wrap_angle(w[1] - w[0])).sum::<f64>().to_degrees();
+    println!("turned {turned_deg:.0} deg of the asked -180 before the stop");
+    assert!(turned_deg > -200.0 && turned_deg < 0.0, "turned {turned_deg:.0} deg: the plan ran again?");
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(!text.contains("panicked"), "a node panicked:\n{}", tail(&log));
     let _ = launch.interrupt(Duration::from_secs(20));
+}
+
+/// The pid of this graph's `name` node (other tests' graphs run beside it: match its log folder).
+fn node_pid(name: &str, log_dir: &str) -> Option<u32> {
+    let out = Command::new("pgrep")
+        .args(["-f", &format!("{name} __name:={name} __log:={log_dir}")])
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&out.stdout).lines().next()?.trim().parse().ok()
 }
 
 /// The lines of the graph's log that explain a failure.

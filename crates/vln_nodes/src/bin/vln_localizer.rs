@@ -11,7 +11,8 @@ use tracing::{info, warn};
 use vln_core::Clock;
 use vln_msgs::{visualization_msgs as viz, vln_msgs as vm};
 use vln_nodes::localizer::{
-    load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, RosQueryTransport, ServiceMapQuery,
+    load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, PlanRecord, RosQueryTransport,
+    ServiceMapQuery,
 };
 use vln_nodes::{subscribe_occupancy, subscribe_odometry, WarnOnce};
 use vln_ros::RosClock;
@@ -41,6 +42,7 @@ fn main() -> Result<()> {
     let ros = vln_ros::start_node("vln_localizer")?;
     let config: LocalizerNodeConfig = vln_ros::load_config(&ros)?;
     let topics = config.topics.clone();
+    let state_path = config.state_path.clone();
     let encoder = load_text_encoder(&config.text_encoder)
         .map_err(|e| anyhow!(e))
         .context("loading the text encoder")?;
@@ -50,8 +52,13 @@ fn main() -> Result<()> {
     let node: Node = LocalizerNode::new(config, ServiceMapQuery::new(encoder, transport))
         .map_err(|e| anyhow!(e))
         .context("localizer config")?;
-    let node = Arc::new(Mutex::new(node));
     let clock = RosClock::new(Arc::clone(&ros));
+    // roslaunch gives every launch a run id; a respawned node sees its own run's.
+    let run_id = ros.param("/run_id").and_then(|p| p.get::<String>().ok()).unwrap_or_default();
+    let state = PlanRecord::new(&state_path, run_id);
+    let mut node = node;
+    node.set_plan_before_restart(state.as_ref().and_then(PlanRecord::running_before_restart));
+    let node = Arc::new(Mutex::new(node));
     let mut status = ros.publish(&topics.status, 10).map_err(ros_err)?;
     status.set_latching(true);
     let io = Arc::new(Io {
@@ -70,7 +77,13 @@ fn main() -> Result<()> {
     let _plan = ros
         .subscribe(&topics.plan, 10, move |msg: vm::Plan| {
             let Ok(mut n) = n.lock() else { return };
+            let before = n.plan_stamp();
             o.send(n.on_plan(&msg, c.now()));
+            if let (Some(record), Some(stamp)) = (&state, n.plan_stamp().filter(|s| Some(*s) != before)) {
+                if let Err(e) = record.save(stamp) {
+                    warn!(error = %format!("{e:#}"), "could not record the running plan");
+                }
+            }
         })
         .map_err(ros_err)?;
     let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
