@@ -331,9 +331,12 @@ mod tests {
         let out = b.on_action(&vm::DiscreteAction { action: 1, step: 8, ..Default::default() }, t);
         let done = &out.done[0];
         assert!(!done.success && done.step == 8 && done.reason.contains("still running"), "{done:?}");
-        // Odometry reaches 10 deg: the turn finishes (not the configured 15).
+        // Odometry reaches 10 deg: the turn finishes (not the configured 15), reported once the
+        // base has been still for the executor's still window (0.1 s).
         b.on_odometry(&odom(0.0, 10f64.to_radians(), 1.5)).unwrap();
-        let out = b.tick(Stamp::from_secs_f64(1.5));
+        assert!(b.tick(Stamp::from_secs_f64(1.5)).done.is_empty(), "reported before the base is at rest");
+        b.on_odometry(&odom(0.0, 10f64.to_radians(), 1.62)).unwrap();
+        let out = b.tick(Stamp::from_secs_f64(1.62));
         let done = &out.done[0];
         assert!(
             done.success && done.step == 7 && (done.turn_rad.to_degrees() - 10.0).abs() < 1e-9,
