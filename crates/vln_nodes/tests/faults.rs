@@ -149,8 +149,10 @@ fn a_killed_mapper_comes_back_with_its_map_and_a_killed_localizer_does_not_repea
         summary["trajectory_in_world"].as_array().unwrap().iter().map(|p| p[2].as_f64().unwrap()).collect();
     let turned_deg: f64 =
         yaws.windows(2).map(|w| vln_core::wrap_angle(w[1] - w[0])).sum::<f64>().to_degrees();
-    println!("turned {turned_deg:.0} deg of the asked -180 before the stop");
-    assert!(turned_deg > -200.0 && turned_deg < 0.0, "turned {turned_deg:.0} deg: the plan ran again?");
+    // A heading 180 deg away may be reached turning either way; a second half turn would make it
+    // more than 180.
+    println!("turned {turned_deg:.0} deg of the asked 180 before the stop");
+    assert!(turned_deg.abs() < 200.0, "turned {turned_deg:.0} deg: the plan ran again?");
     let text = std::fs::read_to_string(&log).unwrap();
     assert!(!text.contains("panicked"), "a node panicked:\n{}", tail(&log));
     let _ = launch.interrupt(Duration::from_secs(20));
