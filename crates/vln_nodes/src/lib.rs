@@ -97,3 +97,13 @@ pub fn subscribe_occupancy<N: Send + 'static>(
         },
     )
 }
+
+/// Writes `bytes` to `path` through a temporary file of this process renamed into place, so that
+/// a crash never leaves half a file under the name (the nodes' state kept across restarts).
+pub fn write_atomically(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".partial-{}", std::process::id()));
+    let tmp = path.with_file_name(name);
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
+}

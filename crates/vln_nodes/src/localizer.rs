@@ -217,9 +217,7 @@ impl PlanRecord {
             run_id: self.run_id.clone(),
             plan_stamp_ns: stamp.nanos,
         })?;
-        let tmp = self.path.with_extension(format!("partial-{}", std::process::id()));
-        std::fs::write(&tmp, text)
-            .and_then(|()| std::fs::rename(&tmp, &self.path))
+        crate::write_atomically(&self.path, text.as_bytes())
             .with_context(|| format!("writing {}", self.path.display()))
     }
 
@@ -664,8 +662,8 @@ impl QueryTransport for RosQueryTransport {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_status_counts_the_moving_actions_of_the_current_plan() {
+    /// A node whose map answers every query with no labelled cell.
+    fn node_with_empty_map() -> LocalizerNode<vln_localizer::FixedAnswer> {
         let empty = LabelGrid {
             frame: MapFrame::new(0.05, 10.0, 10.0).unwrap(),
             origin: Cell { col: 0, row: 0 },
@@ -673,8 +671,12 @@ mod tests {
             height: 0,
             data: Vec::new(),
         };
-        let mut node =
-            LocalizerNode::new(LocalizerNodeConfig::default(), vln_localizer::FixedAnswer(empty)).unwrap();
+        LocalizerNode::new(LocalizerNodeConfig::default(), vln_localizer::FixedAnswer(empty)).unwrap()
+    }
+
+    #[test]
+    fn the_status_counts_the_moving_actions_of_the_current_plan() {
+        let mut node = node_with_empty_map();
         node.on_odometry(Pose2::default());
         let plan = vm::Plan {
             instruction: "move forward 2 m".into(),

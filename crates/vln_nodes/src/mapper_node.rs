@@ -677,9 +677,7 @@ impl MapStore {
         let marker = self.marker();
         match &self.run_id {
             Some(run) => {
-                let tmp = marker.with_extension("run-partial");
-                std::fs::write(&tmp, run)
-                    .and_then(|()| std::fs::rename(&tmp, &marker))
+                crate::write_atomically(&marker, run.as_bytes())
                     .with_context(|| format!("writing {}", marker.display()))?;
             }
             // Saved outside a run: no run may resume it.

@@ -9,8 +9,8 @@ pub mod node;
 pub mod occupancy;
 
 pub use node::{
-    abort_on_panic, init_logging, lay_profile_over, load_config, load_config_with_profile, start_node,
-    ProfileSection, RosClock,
+    abort_on_panic, init_logging, launch_run_id, lay_profile_over, load_config, load_config_with_profile,
+    start_node, ProfileSection, RosClock,
 };
 
 /// The version, commit and cargo build profile of this build, e.g. `0.1.0 (commit 8c42a21f0e1d,

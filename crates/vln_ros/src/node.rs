@@ -34,6 +34,12 @@ pub fn abort_on_panic() {
     }));
 }
 
+/// The id roslaunch gives each launch (the master's `/run_id`): a respawned node sees its own
+/// run's. `None` outside roslaunch.
+pub fn launch_run_id(ros: &Ros) -> Option<String> {
+    ros.param("/run_id").and_then(|p| p.get::<String>().ok()).filter(|r| !r.is_empty())
+}
+
 fn rosrust_master_uri() -> String {
     std::env::var("ROS_MASTER_URI").unwrap_or_else(|_| "(from __master:=)".into())
 }

@@ -53,9 +53,7 @@ fn main() -> Result<()> {
         .map_err(|e| anyhow!(e))
         .context("localizer config")?;
     let clock = RosClock::new(Arc::clone(&ros));
-    // roslaunch gives every launch a run id; a respawned node sees its own run's.
-    let run_id = ros.param("/run_id").and_then(|p| p.get::<String>().ok()).unwrap_or_default();
-    let state = PlanRecord::new(&state_path, run_id);
+    let state = vln_ros::launch_run_id(&ros).and_then(|run_id| PlanRecord::new(&state_path, run_id));
     let mut node = node;
     node.set_plan_before_restart(state.as_ref().and_then(PlanRecord::running_before_restart));
     let node = Arc::new(Mutex::new(node));

@@ -30,9 +30,7 @@ fn main() -> Result<()> {
         config.autosave_period_s
     );
     let encoders = Encoders::load(&config)?;
-    // roslaunch gives every launch a run id; a respawned node sees its own run's.
-    let run_id = ros.param("/run_id").and_then(|p| p.get::<String>().ok());
-    let store = save_path(&config).map(|p| MapStore::new(p, run_id));
+    let store = save_path(&config).map(|p| MapStore::new(p, vln_ros::launch_run_id(&ros)));
     let (core, resumed_cells) =
         start_core(&config, encoders.feature_dim(), usize::from(encoders.wants_frames()), store.as_ref())?;
     info!(encoder = ?config.encoder, feature_dim = encoders.feature_dim(), resumed_cells, "mapper ready");
