@@ -8,7 +8,17 @@ encoder: onnx
 visual_encoder:
   # The encoder in the contract's form (models/export_lseg.py, see models/README.md).
   model_path: models/lseg_vit_l16_480.onnx
-  # input_size: [480, 360]   (required only when the model's H and W are dynamic; no null here)
+  # input_size: [480, 360]   (for a model whose H and W are dynamic: the size frames are fitted
+  #                            to; unset, frames go in at their own size. A fixed model's size is
+  #                            its own; a different input_size is an error.)
+  # How a frame is fitted to the input: resize (squash to it), letterbox (keep the aspect, pad with
+  # black), or windows (VLMaps: long side to windows.long_side_px, pad, input-sized windows
+  # windows.stride_px apart, overlaps averaged; 2 model runs per 640x480 frame at 480x480). The
+  # features are placed back on the depth pixels they came from in every mode.
+  preprocess: letterbox
+  windows:
+    long_side_px: 520
+    stride_px: 320
   mean: [0.5, 0.5, 0.5]
   std: [0.5, 0.5, 0.5]
   runtime:

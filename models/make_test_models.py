@@ -63,16 +63,22 @@ def l2_normalise_nodes(src, dst, axis, prefix):
     ], [numpy_helper.from_array(np.array(1e-12, dtype=np.float32), prefix + "_eps")]
 
 
-def visual_encoder(channels, stride, seed, in_channels=3):
+def visual_encoder(channels, stride, seed, in_channels=3, fixed_size=None):
     """image f32 [1,3,H,W] -> features f32 [1,C,H/stride,W/stride], L2-normalised per pixel.
 
     A strided convolution (a patch embedding, as a ViT's first layer) then a per-pixel normalisation.
-    in_channels != 3 makes the wrong-contract model for the negative test.
+    in_channels != 3 makes the wrong-contract model for the negative test; fixed_size (width, height)
+    fixes H and W in the graph, as export_lseg.py's export does.
     """
     rng = np.random.default_rng(seed)
     weight = rng.normal(0.0, 1.0, size=(channels, in_channels, stride, stride)).astype(np.float32)
     bias = rng.normal(0.0, 0.1, size=(channels,)).astype(np.float32)
     norm_nodes, norm_inits = l2_normalise_nodes("conv", "features", 1, "l2")
+    if fixed_size is None:
+        width, height, feature_width, feature_height = "width", "height", "feature_width", "feature_height"
+    else:
+        width, height = fixed_size
+        feature_width, feature_height = width // stride, height // stride
     nodes = [
         helper.make_node("Conv", ["image", "W", "B"], ["conv"], kernel_shape=[stride, stride],
                          strides=[stride, stride]),
@@ -80,9 +86,9 @@ def visual_encoder(channels, stride, seed, in_channels=3):
     graph = helper.make_graph(
         nodes,
         "visual_encoder",
-        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, in_channels, "height", "width"])],
-        [helper.make_tensor_value_info("features", TensorProto.FLOAT,
-                                       [1, channels, "feature_height", "feature_width"])],
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, in_channels, height, width])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT, [1, channels, feature_height,
+                                                                       feature_width])],
         [numpy_helper.from_array(weight, "W"), numpy_helper.from_array(bias, "B")] + norm_inits,
     )
     return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
@@ -718,6 +724,8 @@ def main():
         # C = 512 (as LSeg / CLIP ViT-B/32) for benchmarks.
         "visual_encoder_c512.onnx": visual_encoder(512, stride=8, seed=3),
         "text_encoder_c512.onnx": text_encoder(512, seed=4),
+        # LSeg's exported contract: a fixed 480 x 480 input, 512 channels at H/2 (the DPT head's).
+        "visual_encoder_lseg480.onnx": visual_encoder(512, stride=2, seed=10, fixed_size=(480, 480)),
         # CLIP-like similarities from WordNet (C = 64): for the LSeg-like semantics stand-in.
         "text_encoder_lexical.onnx": lexical_text_encoder(
             os.path.join(here, "clip", "bpe_simple_vocab_16e6.txt.gz"), args.wordnet),

@@ -118,6 +118,77 @@ impl CameraMount {
     }
 }
 
+/// Where a feature image lies over the camera frame it was computed from: the feature-image
+/// coordinate of frame coordinate `x` is `offset_x + x * scale_x` (and the same along y), in
+/// continuous pixel coordinates where pixel `i` spans `[i, i + 1)`. An encoder that resizes,
+/// pads or tiles the frame says here exactly where each frame pixel went, so a feature is fused
+/// with the depth pixels it came from (a plain resize is [`FeatureGrid::stretch`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeatureGrid {
+    /// Feature pixels per frame pixel along x.
+    pub scale_x: f64,
+    /// Feature pixels per frame pixel along y.
+    pub scale_y: f64,
+    /// Feature x of the frame's left edge.
+    pub offset_x: f64,
+    /// Feature y of the frame's top edge.
+    pub offset_y: f64,
+}
+
+impl FeatureGrid {
+    /// A feature image of `feature_w` x `feature_h` covering exactly a `frame_w` x `frame_h` frame.
+    pub fn stretch(frame_w: usize, frame_h: usize, feature_w: usize, feature_h: usize) -> Self {
+        Self {
+            scale_x: feature_w as f64 / frame_w.max(1) as f64,
+            scale_y: feature_h as f64 / frame_h.max(1) as f64,
+            offset_x: 0.0,
+            offset_y: 0.0,
+        }
+    }
+
+    /// Checks the grid can place pixels (positive finite scales, finite offsets).
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let scales = [self.scale_x, self.scale_y];
+        let offsets = [self.offset_x, self.offset_y];
+        if scales.iter().any(|s| !s.is_finite() || *s <= 0.0) || offsets.iter().any(|o| !o.is_finite()) {
+            return Err(CoreError::InvalidFeatureGrid(format!("{self:?}")));
+        }
+        Ok(())
+    }
+
+    /// `starts[i]..starts[i + 1]` are the frame columns (`axis` 0) or rows (1), of `frame` in all,
+    /// whose centre lies in feature column or row `i` (of `feature`); `starts` has `feature + 1`
+    /// entries. Frame pixels whose centre falls outside the feature image are in no range.
+    pub fn coverage(&self, axis: usize, frame: usize, feature: usize) -> Vec<usize> {
+        let (scale, offset) = if axis == 0 { (self.scale_x, self.offset_x) } else { (self.scale_y, self.offset_y) };
+        // The feature index of each frame pixel's centre is non-decreasing (scale > 0).
+        let index = |s: usize| (offset + (s as f64 + 0.5) * scale).floor();
+        let mut starts = vec![frame; feature + 1];
+        let mut next = 0usize;
+        for s in 0..frame {
+            let d = index(s);
+            if d < 0.0 {
+                continue;
+            }
+            if d >= feature as f64 {
+                break;
+            }
+            let d = d as usize;
+            while next <= d {
+                starts[next] = s;
+                next += 1;
+            }
+        }
+        // The first feature index past the last frame pixel placed: its range ends there.
+        let end = (0..frame).rev().find(|&s| (0.0..feature as f64).contains(&index(s))).map_or(0, |s| s + 1);
+        for item in starts.iter_mut().skip(next) {
+            *item = end;
+        }
+        starts
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,5 +236,45 @@ mod tests {
         k.width = 0;
         assert!(k.validate().is_err());
         assert!(Intrinsics::D435_640X480.validate().is_ok());
+    }
+
+    /// The feature index of a frame pixel's centre, by the definition (no range bookkeeping).
+    fn owner(grid: &FeatureGrid, axis: usize, s: usize, feature: usize) -> Option<usize> {
+        let (scale, offset) = if axis == 0 { (grid.scale_x, grid.offset_x) } else { (grid.scale_y, grid.offset_y) };
+        let d = (offset + (s as f64 + 0.5) * scale).floor();
+        (d >= 0.0 && d < feature as f64).then_some(d as usize)
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn feature_grid_coverage_puts_each_pixel_in_the_feature_its_centre_is_in(
+            frame in 1usize..700, feature in 1usize..300, scale in 0.05f64..3.0, offset in -200.0f64..200.0,
+        ) {
+            let grid = FeatureGrid { scale_x: scale, scale_y: scale, offset_x: offset, offset_y: offset };
+            for axis in [0, 1] {
+                let starts = grid.coverage(axis, frame, feature);
+                proptest::prop_assert_eq!(starts.len(), feature + 1);
+                for s in 0..frame {
+                    let by_range = (0..feature).find(|&i| (starts[i]..starts[i + 1]).contains(&s));
+                    proptest::prop_assert_eq!(by_range, owner(&grid, axis, s, feature), "pixel {}", s);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn letterboxed_grid_leaves_the_padding_out() {
+        // 640 x 480 letterboxed into 480 x 480 (60 rows of padding above), features at half size:
+        // frame rows 0..480 land on feature rows 30..210, columns on all 240.
+        let grid = FeatureGrid { scale_x: 0.375, scale_y: 0.375, offset_x: 0.0, offset_y: 30.0 };
+        let rows = grid.coverage(1, 480, 240);
+        assert!(rows[..=30].iter().all(|&r| r == 0));
+        assert_eq!(rows[31], 3); // frame rows 0, 1, 2 have centres in feature row 30
+        assert!(rows[210..].iter().all(|&r| r == 480));
+        assert_eq!(grid.coverage(0, 640, 240)[1], 3);
+        assert_eq!(FeatureGrid::stretch(640, 480, 160, 120).coverage(0, 640, 160)[1], 4);
+        assert!(FeatureGrid { scale_x: 0.0, ..grid }.validate().is_err());
+        assert!(FeatureGrid { offset_y: f64::NAN, ..grid }.validate().is_err());
+        assert!(grid.validate().is_ok());
     }
 }

@@ -14,7 +14,7 @@ pub mod pose;
 pub mod window;
 
 pub use action::{ActionSteps, DiscreteAction};
-pub use camera::{CameraMount, Intrinsics};
+pub use camera::{CameraMount, FeatureGrid, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
 pub use labels::MATTERPORT_40;
@@ -33,6 +33,9 @@ pub enum CoreError {
     /// An action index outside habitat's 0..=3.
     #[error("invalid action index {0} (0 stop, 1 move_forward, 2 turn_left, 3 turn_right)")]
     InvalidActionIndex(i64),
+    /// A feature grid that cannot place a frame's pixels.
+    #[error("invalid feature grid {0} (scales must be positive, offsets finite)")]
+    InvalidFeatureGrid(String),
     /// Step sizes that no base can execute.
     #[error("invalid action steps: {0}")]
     InvalidSteps(String),

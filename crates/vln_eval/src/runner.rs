@@ -472,6 +472,7 @@ impl Episode<'_> {
                         height: features.h,
                         width: features.w,
                         data: &features.data,
+                        grid: features.grid,
                     };
                     if let Err(e) = self.map.fuse_features(&depth_frame, &view) {
                         tracing::debug!(error = %e, "features skipped");

@@ -76,7 +76,7 @@ fn bench_frames(crit: &mut Criterion) {
     for c in [64usize, 512] {
         for (w, h) in [(160usize, 120usize), (320, 240)] {
             let data = features(c, w, h);
-            let feats = FeatureImage { channels: c, height: h, width: w, data: &data };
+            let feats = FeatureImage { channels: c, height: h, width: w, data: &data, grid: None };
             let mut map =
                 VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
             let id = format!("C{c}_{w}x{h}");
@@ -177,7 +177,7 @@ fn bench_query(crit: &mut Criterion) {
         let data = features(c, 160, 120);
         let mut one = VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
         let stats = one
-            .fuse_features(&frame, &FeatureImage { channels: c, height: 120, width: 160, data: &data })
+            .fuse_features(&frame, &FeatureImage { channels: c, height: 120, width: 160, data: &data, grid: None })
             .expect("fuse");
         println!("one 640x480 frame (floor and a wall 2.5 m ahead) changes {} cells", stats.cells_updated);
         let mem = cached.memory();

@@ -2,7 +2,7 @@
 //! image. Views, so the node can hand over decoded message buffers without copying.
 
 use nalgebra::Isometry3;
-use vln_core::{CameraMount, Intrinsics, Pose2, Stamp};
+use vln_core::{CameraMount, FeatureGrid, Intrinsics, Pose2, Stamp};
 
 use crate::MapError;
 
@@ -102,7 +102,7 @@ pub fn check_color_matches_depth(
 }
 
 /// An encoder output: `channels` x `height` x `width` f32 values (CHW, as the ONNX model gives
-/// them), L2-normalised per pixel. It covers the same field of view as the depth image.
+/// them), L2-normalised per pixel, and where it lies over the depth image.
 #[derive(Debug, Clone, Copy)]
 pub struct FeatureImage<'a> {
     /// Channels C.
@@ -113,6 +113,9 @@ pub struct FeatureImage<'a> {
     pub width: usize,
     /// `channels * height * width` values, channel-major.
     pub data: &'a [f32],
+    /// Where the features lie over the frame (the encoder's resize, padding or windows); `None`:
+    /// stretched over the whole frame, which must then have the feature image's aspect (to 5 %).
+    pub grid: Option<FeatureGrid>,
 }
 
 impl FeatureImage<'_> {
@@ -126,6 +129,9 @@ impl FeatureImage<'_> {
         }
         if self.width == 0 || self.height == 0 {
             return Err(MapError::FeatureMismatch(format!("empty {}x{} image", self.width, self.height)));
+        }
+        if let Some(grid) = &self.grid {
+            grid.validate().map_err(|e| MapError::FeatureMismatch(e.to_string()))?;
         }
         let expected = self.channels.checked_mul(self.height).and_then(|v| v.checked_mul(self.width));
         if expected != Some(self.data.len()) {

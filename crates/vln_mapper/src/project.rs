@@ -9,7 +9,7 @@
 use nalgebra::{Rotation3, Vector3};
 use serde::Serialize;
 use tracing::trace;
-use vln_core::Cell;
+use vln_core::{Cell, FeatureGrid};
 
 use crate::frame::{DepthFrame, DepthImage, FeatureImage};
 use crate::fuse_kernel::{sum_pairs, CellSums, Pair};
@@ -721,14 +721,21 @@ impl VlMap {
         features.validate(self.arena.dim)?;
         let (dw, dh) = (frame.intrinsics.width as usize, frame.intrinsics.height as usize);
         let (fw, fh) = (features.width, features.height);
-        // Same field of view: the aspect ratios must agree (to 5 %).
-        let aspect_depth = dw as f64 / dh.max(1) as f64;
-        let aspect_feat = fw as f64 / fh as f64;
-        if (aspect_depth / aspect_feat - 1.0).abs() > 0.05 {
-            return Err(MapError::FeatureMismatch(format!(
-                "feature image {fw}x{fh} does not have the aspect of the depth image {dw}x{dh}"
-            )));
-        }
+        let grid = match features.grid {
+            Some(grid) => grid,
+            None => {
+                // Stretched over the frame: the aspect ratios must agree (to 5 %).
+                let aspect_depth = dw as f64 / dh.max(1) as f64;
+                let aspect_feat = fw as f64 / fh as f64;
+                if (aspect_depth / aspect_feat - 1.0).abs() > 0.05 {
+                    return Err(MapError::FeatureMismatch(format!(
+                        "feature image {fw}x{fh} does not have the aspect of the depth image {dw}x{dh} \
+                         (and says nothing of where it lies over it)"
+                    )));
+                }
+                FeatureGrid::stretch(dw, dh, fw, fh)
+            }
+        };
         let proj = self.project(frame)?;
         let Some((lo, hi)) = proj.bbox else {
             return Ok(FeatureStats::default());
@@ -742,10 +749,10 @@ impl VlMap {
         s.touched_counts.clear();
         s.pairs.clear();
 
-        // Depth pixel u lies in encoder column floor((u + 0.5) w / W): the encoder pixel covering
-        // the depth pixel's centre. Both maps are monotone, so each encoder pixel covers a range.
-        let col_start = coverage_starts(dw, fw);
-        let row_start = coverage_starts(dh, fh);
+        // Depth pixel u takes the encoder pixel its centre falls in (the grid's placement). The
+        // placement is monotone, so each encoder pixel covers a range; padding covers none.
+        let col_start = grid.coverage(0, dw, fw);
+        let row_start = grid.coverage(1, dh, fh);
         let mut samples = 0usize;
         for ey in 0..fh {
             for ex in 0..fw {
@@ -812,25 +819,6 @@ impl VlMap {
         trace!(stamp_ns = frame.stamp.nanos, samples, cells = stats.cells_updated, "features fused");
         Ok(stats)
     }
-}
-
-/// `starts[i]..starts[i + 1]` are the source pixels (of `src` in all) whose centre lies in
-/// destination pixel `i` (of `dst`); `starts` has `dst + 1` entries.
-fn coverage_starts(src: usize, dst: usize) -> Vec<usize> {
-    let mut starts = vec![src; dst + 1];
-    let mut next = 0usize;
-    for s in 0..src {
-        let d = (((s as f64 + 0.5) * dst as f64 / src as f64).floor() as usize).min(dst - 1);
-        while next <= d {
-            starts[next] = s;
-            next += 1;
-        }
-    }
-    // Destination pixels no source centre falls in get an empty range.
-    for item in starts.iter_mut().skip(next) {
-        *item = src;
-    }
-    starts
 }
 
 /// The depth image in metres, invalid values (0, NaN, negative) as NaN.
@@ -1016,9 +1004,9 @@ mod tests {
     }
 
     #[test]
-    fn coverage_partitions_the_source() {
+    fn stretched_coverage_partitions_the_source() {
         for (src, dst) in [(640, 320), (640, 160), (480, 120), (640, 520), (10, 10), (3, 7)] {
-            let starts = coverage_starts(src, dst);
+            let starts = FeatureGrid::stretch(src, 1, dst, 1).coverage(0, src, dst);
             assert_eq!(starts.len(), dst + 1);
             assert_eq!(starts[dst], src);
             for i in 0..dst {
@@ -1029,7 +1017,7 @@ mod tests {
                 }
             }
         }
-        assert_eq!(coverage_starts(640, 320)[1], 2);
+        assert_eq!(FeatureGrid::stretch(640, 480, 320, 240).coverage(0, 640, 320)[1], 2);
     }
 
     #[test]

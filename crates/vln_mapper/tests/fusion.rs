@@ -36,7 +36,7 @@ fn first_feature_is_stored_then_the_mean_over_n_plus_one() {
     let mut counts: HashMap<Cell, u32> = HashMap::new();
     for (i, (value, expected_mean)) in steps.iter().enumerate() {
         let data = constant_features(value, 16, 12);
-        let feats = FeatureImage { channels: 3, height: 12, width: 16, data: &data };
+        let feats = FeatureImage { channels: 3, height: 12, width: 16, data: &data, grid: None };
         let stats = map.fuse_features(&frame, &feats).unwrap();
         assert!(stats.samples > 1000);
         if i == 0 {
@@ -123,7 +123,7 @@ fn fused_means_match_a_per_pixel_reference() {
         let mut rng = common::rng(7);
         for pose in [Pose2::new(0.0, 0.0, 0.0), Pose2::new(0.3, 0.1, 0.2), Pose2::new(0.5, -0.2, -0.1)] {
             let data: Vec<f32> = (0..dim * fw * fh).map(|_| rng.gen_range(-1.0..1.0)).collect();
-            let feats = FeatureImage { channels: dim, height: fh, width: fw, data: &data };
+            let feats = FeatureImage { channels: dim, height: fh, width: fw, data: &data, grid: None };
             let frame = DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, pose);
             map.fuse_features(&frame, &feats).unwrap();
             reference_fuse(&mut reference, &map, &k, &depth, pose, &feats);
@@ -153,7 +153,7 @@ fn geometry_and_features_are_separate_updates() {
     assert_eq!(map.feature_cells(), 0);
     let before: Vec<_> = map.records().iter().map(|r| (r.cell, r.obstacle_points, r.floor_points)).collect();
     let data = constant_features(&[0.5; 4], 16, 12);
-    map.fuse_features(&frame, &FeatureImage { channels: 4, height: 12, width: 16, data: &data }).unwrap();
+    map.fuse_features(&frame, &FeatureImage { channels: 4, height: 12, width: 16, data: &data, grid: None }).unwrap();
     // Fusion adds features but leaves the geometry's counts alone.
     let after: Vec<_> = map
         .records()

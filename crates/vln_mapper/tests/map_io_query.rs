@@ -22,7 +22,7 @@ fn built_map() -> Result<VlMap, MapError> {
         let frame = DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, pose);
         map.integrate_depth(&frame)?;
         let data: Vec<f32> = (0..DIM * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data })?;
+        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data, grid: None })?;
     }
     Ok(map)
 }
@@ -161,7 +161,7 @@ fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
     let mount = CameraMount::default();
     let good = common::render_floor_and_wall(&k, &mount, Some(2.0));
     let feats_data = vec![0.1f32; DIM * 20 * 15];
-    let feats = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data };
+    let feats = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data, grid: None };
     let fr = |depth: &'static [f32], k: Intrinsics, pose: Pose2| {
         DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(depth), k, &mount, pose)
     };
@@ -190,15 +190,15 @@ fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
     let e = map.integrate_depth(&fr(good, k, nan_pose)).unwrap_err();
     assert!(matches!(e, MapError::InvalidPose { .. }), "{e}");
     // Features: wrong channel count, wrong buffer, wrong aspect.
-    let f7 = FeatureImage { channels: DIM - 1, height: 15, width: 20, data: &feats_data[..(DIM - 1) * 300] };
+    let f7 = FeatureImage { channels: DIM - 1, height: 15, width: 20, data: &feats_data[..(DIM - 1) * 300], grid: None };
     let e = map.fuse_features(&fr(good, k, Pose2::default()), &f7).unwrap_err();
     assert!(matches!(e, MapError::FeatureMismatch(_)), "{e}");
-    let short_f = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data[1..] };
+    let short_f = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data[1..], grid: None };
     assert!(matches!(
         map.fuse_features(&fr(good, k, Pose2::default()), &short_f),
         Err(MapError::FeatureMismatch(_))
     ));
-    let square = FeatureImage { channels: DIM, height: 15, width: 15, data: &feats_data[..DIM * 225] };
+    let square = FeatureImage { channels: DIM, height: 15, width: 15, data: &feats_data[..DIM * 225], grid: None };
     assert!(matches!(
         map.fuse_features(&fr(good, k, Pose2::default()), &square),
         Err(MapError::FeatureMismatch(_))
@@ -327,7 +327,7 @@ fn cached_queries_equal_uncached_ones_and_score_only_changes() {
             Pose2::new(0.2, 0.3, 0.4),
         );
         let data: Vec<f32> = (0..dim * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let feats = FeatureImage { channels: dim, height: 15, width: 20, data: &data };
+        let feats = FeatureImage { channels: dim, height: 15, width: 20, data: &data, grid: None };
         let fused = cached.fuse_features(&frame, &feats).unwrap();
         uncached.fuse_features(&frame, &feats).unwrap();
         assert!(fused.cells_updated > 0);

@@ -207,7 +207,7 @@ fn features_are_fused_with_the_pose_of_their_own_frame() {
     p.process();
     assert_eq!(job.odom_from_base().x_m, 0.2);
     let data = vec![0.5f32; 4 * 12 * 16];
-    let feats = FeatureImage { channels: 4, height: 12, width: 16, data: &data };
+    let feats = FeatureImage { channels: 4, height: 12, width: 16, data: &data, grid: None };
     p.fuse(&job, &feats).unwrap();
     // The cells with features are exactly those the 0.2 s frame alone gives.
     let mut alone = VlMap::new(config()).unwrap();
@@ -226,7 +226,7 @@ fn features_are_fused_with_the_pose_of_their_own_frame() {
         assert_eq!(p.map().feature(rec.cell), alone.feature(rec.cell));
     }
     // A feature image with the wrong channel count is refused and counted.
-    let bad = FeatureImage { channels: 3, height: 12, width: 16, data: &data[..3 * 12 * 16] };
+    let bad = FeatureImage { channels: 3, height: 12, width: 16, data: &data[..3 * 12 * 16], grid: None };
     let before = p.map().clone();
     assert!(p.fuse(&job, &bad).is_none());
     assert_eq!(p.stats().skipped.get(&SkipReason::FeaturesRejected), Some(&1));

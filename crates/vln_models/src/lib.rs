@@ -23,6 +23,6 @@ pub use semantics::SemanticsConfig;
 pub use text::{ClipTokenizer, OnnxTextEncoder, TextEmbeddings, TextEncoder, TextEncoderConfig};
 pub use visual::{
     CameraFrame, FeatureImage, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, LsegEncoderConfig,
-    OnnxVisualEncoder, VisualEncoder,
+    OnnxVisualEncoder, Preprocess, VisualEncoder, WindowsConfig,
 };
 pub use vln_core::DiscreteAction;

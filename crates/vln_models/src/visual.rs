@@ -2,9 +2,11 @@
 //! feature image of C channels (L2-normalised per pixel, in the text embeddings' space) out, at the
 //! encoder's own resolution (the mapper samples it per depth pixel).
 //!
-//! - [`OnnxVisualEncoder`]: the LSeg-style ONNX encoder of the contract. The frame is resized to the
-//!   model's input size (bilinear, on the 8-bit image as VLMaps' cv2 resize does) and normalised as
-//!   LSeg: `(x / 255 - 0.5) / 0.5` per channel (mean and std configurable).
+//! - [`OnnxVisualEncoder`]: the LSeg-style ONNX encoder of the contract. The frame is fitted to the
+//!   model's input ([`Preprocess`]: resized, letterboxed, or VLMaps' sliding windows; bilinear on
+//!   the 8-bit image as VLMaps' cv2 resize does), normalised as LSeg: `(x / 255 - 0.5) / 0.5` per
+//!   channel (mean and std configurable), and the features come back with the [`FeatureGrid`] that
+//!   places them exactly over the frame.
 //! - [`GroundTruthSemanticEncoder`]: for the simulator only. It turns the simulator's object-id image
 //!   into the text embeddings of the objects' labels, measuring the rest of the system without a
 //!   vision-language model's errors (the ground-truth-semantics ablation of the literature).
@@ -16,6 +18,8 @@ use image::{imageops, ImageBuffer, Rgb};
 use ort::session::Session;
 use ort::value::TensorRef;
 use serde::{Deserialize, Serialize};
+
+use vln_core::FeatureGrid;
 
 use crate::contract::{ModelContract, ModelKind};
 use crate::runtime::{open_session, RuntimeOptions};
@@ -61,6 +65,8 @@ pub struct FeatureImage {
     pub w: usize,
     /// `c * h * w` values, index `(channel * h + y) * w + x`.
     pub data: Vec<f32>,
+    /// Where the features lie over the camera frame; `None`: stretched over all of it.
+    pub grid: Option<FeatureGrid>,
 }
 
 impl FeatureImage {
@@ -72,7 +78,7 @@ impl FeatureImage {
                 data.len()
             )));
         }
-        Ok(Self { c, h, w, data })
+        Ok(Self { c, h, w, data, grid: None })
     }
 
     /// One value; `None` outside the image.
@@ -105,15 +111,51 @@ pub trait VisualEncoder: Send {
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError>;
 }
 
+/// How a camera frame is fitted to the encoder's input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preprocess {
+    /// Resize to the input size, squashing the frame when the aspects differ (cheapest; the
+    /// features are placed back exactly, but objects look thinner to the model).
+    Resize,
+    /// Resize to fit inside the input keeping the aspect, centred, the rest padded with black.
+    Letterbox,
+    /// VLMaps' sliding windows: resize the frame so its long side is `windows.long_side_px`, pad
+    /// it (right and bottom, black) to at least the input size, run the model on input-sized
+    /// windows `windows.stride_px` apart, and average the overlaps (then L2-normalise again).
+    Windows,
+}
+
+/// The sliding windows of [`Preprocess::Windows`] (VLMaps' `lseg_utils.py`: base size 520,
+/// stride 320 with LSeg's 480 x 480 crop).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindowsConfig {
+    /// The frame's long side after resizing, pixels.
+    pub long_side_px: u32,
+    /// Distance between window origins, pixels (the last window is moved back to end at the edge).
+    pub stride_px: u32,
+}
+
+impl Default for WindowsConfig {
+    fn default() -> Self {
+        Self { long_side_px: 520, stride_px: 320 }
+    }
+}
+
 /// Config of the LSeg-style ONNX visual encoder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LsegEncoderConfig {
     /// The encoder in the contract's form (`models/export_lseg.py`).
     pub model_path: PathBuf,
-    /// Model input size [width, height]; required when the model's H and W are dynamic, and must
-    /// equal them when they are fixed (None: take them from the model).
+    /// Model input size [width, height] for a model whose H and W are dynamic; must equal them
+    /// when they are fixed. None: the model's fixed size, or for a dynamic model the frame's own.
     pub input_size: Option<[u32; 2]>,
+    /// How a frame is fitted to the input.
+    pub preprocess: Preprocess,
+    /// The windows of `preprocess: windows`.
+    pub windows: WindowsConfig,
     /// Per-channel mean after scaling to 0..1 (LSeg: 0.5).
     pub mean: [f32; 3],
     /// Per-channel standard deviation (LSeg: 0.5).
@@ -127,9 +169,56 @@ impl Default for LsegEncoderConfig {
         Self {
             model_path: PathBuf::from("models/lseg_vit_l16_480.onnx"),
             input_size: None,
+            preprocess: Preprocess::Letterbox,
+            windows: WindowsConfig::default(),
             mean: [0.5; 3],
             std: [0.5; 3],
             runtime: RuntimeOptions::default(),
+        }
+    }
+}
+
+/// Where a frame of one size goes in the model's input: resized, placed on a padded canvas, and
+/// cut into model-input windows (one for resize and letterbox).
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Layout {
+    frame: (u32, u32),
+    input: (u32, u32),
+    resized: (u32, u32),
+    canvas: (u32, u32),
+    /// Top-left of the resized frame on the canvas.
+    place: (u32, u32),
+    /// Top-left of each window on the canvas.
+    windows: Vec<(u32, u32)>,
+}
+
+impl Layout {
+    fn new(frame: (u32, u32), input: (u32, u32), preprocess: Preprocess, windows: &WindowsConfig) -> Self {
+        let (fw, fh) = (f64::from(frame.0), f64::from(frame.1));
+        let scaled = |s: f64| ((fw * s).round().max(1.0) as u32, (fh * s).round().max(1.0) as u32);
+        match preprocess {
+            Preprocess::Resize => {
+                Self { frame, input, resized: input, canvas: input, place: (0, 0), windows: vec![(0, 0)] }
+            }
+            Preprocess::Letterbox => {
+                let s = (f64::from(input.0) / fw).min(f64::from(input.1) / fh);
+                let (rw, rh) = scaled(s);
+                let resized = (rw.min(input.0), rh.min(input.1));
+                let place = ((input.0 - resized.0) / 2, (input.1 - resized.1) / 2);
+                Self { frame, input, resized, canvas: input, place, windows: vec![(0, 0)] }
+            }
+            Preprocess::Windows => {
+                let resized = scaled(f64::from(windows.long_side_px) / fw.max(fh));
+                let canvas = (resized.0.max(input.0), resized.1.max(input.1));
+                let starts = |extent: u32, size: u32| -> Vec<u32> {
+                    let stride = windows.stride_px.max(1);
+                    let n = (extent - size).div_ceil(stride) + 1;
+                    (0..n).map(|k| (k * stride).min(extent - size)).collect()
+                };
+                let (xs, ys) = (starts(canvas.0, input.0), starts(canvas.1, input.1));
+                let windows = ys.iter().flat_map(|&y| xs.iter().map(move |&x| (x, y))).collect();
+                Self { frame, input, resized, canvas, place: (0, 0), windows }
+            }
         }
     }
 }
@@ -138,10 +227,14 @@ impl Default for LsegEncoderConfig {
 pub struct OnnxVisualEncoder {
     session: Session,
     channels: usize,
-    input_width: u32,
-    input_height: u32,
+    /// The configured or fixed input size; None: each frame's own size (a dynamic model).
+    input_size: Option<(u32, u32)>,
+    preprocess: Preprocess,
+    windows: WindowsConfig,
     scale: [f32; 3],
     offset: [f32; 3],
+    layout: Option<Layout>,
+    canvas: Vec<f32>,
     input: Vec<f32>,
 }
 
@@ -149,8 +242,8 @@ impl std::fmt::Debug for OnnxVisualEncoder {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("OnnxVisualEncoder")
             .field("channels", &self.channels)
-            .field("input_width", &self.input_width)
-            .field("input_height", &self.input_height)
+            .field("input_size", &self.input_size)
+            .field("preprocess", &self.preprocess)
             .finish_non_exhaustive()
     }
 }
@@ -164,6 +257,14 @@ impl OnnxVisualEncoder {
             return Err(ModelError::Config(format!(
                 "visual encoder mean {:?} / std {:?}: std must be positive",
                 config.mean, config.std
+            )));
+        }
+        if config.preprocess == Preprocess::Windows
+            && (config.windows.long_side_px == 0 || config.windows.stride_px == 0)
+        {
+            return Err(ModelError::Config(format!(
+                "visual encoder windows {:?}: long_side_px and stride_px must be positive",
+                config.windows
             )));
         }
         let path = &config.model_path;
@@ -187,7 +288,7 @@ impl OnnxVisualEncoder {
             }
         };
         let (model_h, model_w) = (shapes.inputs[0][2], shapes.inputs[0][3]);
-        let (input_width, input_height) = match (config.input_size, model_w > 0 && model_h > 0) {
+        let input_size = match (config.input_size, model_w > 0 && model_h > 0) {
             (Some([w, h]), true) if (i64::from(w), i64::from(h)) != (model_w, model_h) => {
                 return Err(contract.shape_error(
                     path,
@@ -196,49 +297,161 @@ impl OnnxVisualEncoder {
                     format!("f32 [1,3,{model_h},{model_w}]"),
                 ))
             }
-            (_, true) => (model_w as u32, model_h as u32),
-            (Some([w, h]), false) if w > 0 && h > 0 => (w, h),
-            _ => {
+            (_, true) => Some((model_w as u32, model_h as u32)),
+            (Some([w, h]), false) if w > 0 && h > 0 => Some((w, h)),
+            (Some([w, h]), false) => {
+                return Err(ModelError::Config(format!("visual encoder input_size [{w}, {h}] must be positive")))
+            }
+            (None, false) if config.preprocess == Preprocess::Windows => {
                 return Err(ModelError::Config(format!(
-                    "visual encoder {}: the model's input size is dynamic, set input_size [width, height]",
+                    "visual encoder {}: preprocess windows needs a window size; the model's input is \
+                     dynamic, so set input_size [width, height]",
                     path.display()
                 )))
             }
+            (None, false) => None,
         };
+        tracing::info!(
+            path = %path.display(),
+            channels,
+            input = %input_size.map_or("the frame's own size".to_string(), |(w, h)| format!("{w}x{h}")),
+            preprocess = ?config.preprocess,
+            "visual encoder loaded"
+        );
         // (x / 255 - mean) / std = x * scale + offset
         let scale = [0, 1, 2].map(|i| 1.0 / (255.0 * config.std[i]));
         let offset = [0, 1, 2].map(|i| -config.mean[i] / config.std[i]);
-        Ok(Self { session, channels, input_width, input_height, scale, offset, input: Vec::new() })
+        Ok(Self {
+            session,
+            channels,
+            input_size,
+            preprocess: config.preprocess,
+            windows: config.windows.clone(),
+            scale,
+            offset,
+            layout: None,
+            canvas: Vec::new(),
+            input: Vec::new(),
+        })
     }
 
-    /// The model's input size (width, height).
-    pub fn input_size(&self) -> (u32, u32) {
-        (self.input_width, self.input_height)
+    /// The model's input size (width, height); None: each frame's own size.
+    pub fn input_size(&self) -> Option<(u32, u32)> {
+        self.input_size
     }
 
-    /// Fills `self.input` with the resized, normalised CHW image.
-    fn prepare(&mut self, frame: &CameraFrame<'_>) -> Result<(), ModelError> {
-        frame.check_rgb()?;
-        let (w, h) = (self.input_width, self.input_height);
+    /// The layout of frames of this size (kept while the size stays).
+    fn layout_for(&mut self, frame: (u32, u32)) -> Layout {
+        match &self.layout {
+            Some(l) if l.frame == frame => l.clone(),
+            _ => {
+                let input = self.input_size.unwrap_or(frame);
+                let layout = Layout::new(frame, input, self.preprocess, &self.windows);
+                tracing::debug!(?layout, "visual encoder layout");
+                self.layout = Some(layout.clone());
+                layout
+            }
+        }
+    }
+
+    /// Fills `self.canvas` with the resized, placed, normalised CHW frame (padding is black).
+    fn prepare(&mut self, frame: &CameraFrame<'_>, layout: &Layout) -> Result<(), ModelError> {
+        let (rw, rh) = layout.resized;
         let resized;
-        let rgb: &[u8] = if (frame.width, frame.height) == (w, h) {
+        let rgb: &[u8] = if (frame.width, frame.height) == (rw, rh) {
             frame.rgb
         } else {
             let source: ImageBuffer<Rgb<u8>, &[u8]> =
                 ImageBuffer::from_raw(frame.width, frame.height, frame.rgb)
                     .ok_or_else(|| ModelError::InvalidInput("rgb frame does not match its size".into()))?;
-            resized = imageops::resize(&source, w, h, imageops::FilterType::Triangle);
+            resized = imageops::resize(&source, rw, rh, imageops::FilterType::Triangle);
             resized.as_raw()
         };
-        let plane = w as usize * h as usize;
-        self.input.resize(3 * plane, 0.0);
-        for (i, px) in rgb.chunks_exact(3).enumerate() {
-            for (channel, &value) in px.iter().enumerate() {
-                self.input[channel * plane + i] =
-                    f32::from(value) * self.scale[channel] + self.offset[channel];
+        let (cw, ch) = (layout.canvas.0 as usize, layout.canvas.1 as usize);
+        let plane = cw * ch;
+        self.canvas.clear();
+        for channel in 0..3 {
+            self.canvas.extend(std::iter::repeat_n(self.offset[channel], plane));
+        }
+        let (px, py) = (layout.place.0 as usize, layout.place.1 as usize);
+        for (y, row) in rgb.chunks_exact(rw as usize * 3).enumerate() {
+            let base = (py + y) * cw + px;
+            for (x, pixel) in row.chunks_exact(3).enumerate() {
+                for (channel, &value) in pixel.iter().enumerate() {
+                    self.canvas[channel * plane + base + x] =
+                        f32::from(value) * self.scale[channel] + self.offset[channel];
+                }
             }
         }
         Ok(())
+    }
+
+    /// Runs the model on the input-sized window at `origin` of the canvas.
+    fn run_window(&mut self, layout: &Layout, origin: (u32, u32)) -> Result<FeatureImage, ModelError> {
+        let (iw, ih) = (layout.input.0 as usize, layout.input.1 as usize);
+        let buffer = if layout.canvas == layout.input {
+            &self.canvas
+        } else {
+            let (cw, ch) = (layout.canvas.0 as usize, layout.canvas.1 as usize);
+            let (ox, oy) = (origin.0 as usize, origin.1 as usize);
+            self.input.clear();
+            for channel in 0..3 {
+                for y in 0..ih {
+                    let start = channel * cw * ch + (oy + y) * cw + ox;
+                    self.input.extend_from_slice(&self.canvas[start..start + iw]);
+                }
+            }
+            &self.input
+        };
+        let shape = [1usize, 3, ih, iw];
+        let input = TensorRef::from_array_view((shape, buffer.as_slice()))
+            .map_err(|e| ModelError::ort("preparing the image tensor", e))?;
+        let outputs = self
+            .session
+            .run(ort::inputs!["image" => input])
+            .map_err(|e| ModelError::ort("running the visual encoder", e))?;
+        let (shape, data) = outputs["features"]
+            .try_extract_tensor::<f32>()
+            .map_err(|e| ModelError::ort("reading the visual features", e))?;
+        if shape.len() != 4 || shape[0] != 1 || shape[1] as usize != self.channels || shape[2] < 1 || shape[3] < 1
+        {
+            return Err(ModelError::InvalidInput(format!(
+                "visual encoder returned shape {:?}, expected [1,{},h,w]",
+                &shape[..],
+                self.channels
+            )));
+        }
+        tracing::trace!(h = shape[2], w = shape[3], "visual encoder ran");
+        FeatureImage::new(self.channels, shape[2] as usize, shape[3] as usize, data.to_vec())
+    }
+}
+
+/// Feature pixels of each of `positions` (window origins and the canvas extent, in input
+/// pixels) along one axis, when they all fall on the feature grid; else the error names them.
+fn feature_steps(input: u32, feature: usize, positions: &[u32], axis: &str) -> Result<Vec<usize>, ModelError> {
+    positions
+        .iter()
+        .map(|&p| {
+            let scaled = p as usize * feature;
+            if scaled % input as usize == 0 {
+                Ok(scaled / input as usize)
+            } else {
+                Err(ModelError::Config(format!(
+                    "visual encoder windows: {axis} position {p} of a {input}-pixel input does not fall on \
+                     the model's {feature}-pixel feature grid; choose windows.stride_px and \
+                     long_side_px so window origins are multiples of {}",
+                    input as usize / gcd(input as usize, feature)
+                )))
+            }
+        })
+        .collect()
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
     }
 }
 
@@ -248,26 +461,64 @@ impl VisualEncoder for OnnxVisualEncoder {
     }
 
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
-        self.prepare(frame)?;
-        let shape = [1usize, 3, self.input_height as usize, self.input_width as usize];
-        let input = TensorRef::from_array_view((shape, self.input.as_slice()))
-            .map_err(|e| ModelError::ort("preparing the image tensor", e))?;
-        let outputs = self
-            .session
-            .run(ort::inputs!["image" => input])
-            .map_err(|e| ModelError::ort("running the visual encoder", e))?;
-        let (shape, data) = outputs["features"]
-            .try_extract_tensor::<f32>()
-            .map_err(|e| ModelError::ort("reading the visual features", e))?;
-        if shape.len() != 4 || shape[0] != 1 || shape[1] as usize != self.channels {
-            return Err(ModelError::InvalidInput(format!(
-                "visual encoder returned shape {:?}, expected [1,{},h,w]",
-                &shape[..],
-                self.channels
-            )));
+        frame.check_rgb()?;
+        let layout = self.layout_for((frame.width, frame.height));
+        self.prepare(frame, &layout)?;
+        let (iw, ih) = layout.input;
+        let first = self.run_window(&layout, layout.windows[0])?;
+        let (fw, fh) = (first.w, first.h);
+        let (rw, rh) = (f64::from(layout.resized.0), f64::from(layout.resized.1));
+        let (qx, qy) = (fw as f64 / f64::from(iw), fh as f64 / f64::from(ih));
+        // Feature x of frame x: (place + x * resized / frame) * features / input.
+        let grid = FeatureGrid {
+            scale_x: rw / f64::from(frame.width) * qx,
+            scale_y: rh / f64::from(frame.height) * qy,
+            offset_x: f64::from(layout.place.0) * qx,
+            offset_y: f64::from(layout.place.1) * qy,
+        };
+        if layout.windows.len() == 1 {
+            return Ok(FeatureImage { grid: Some(grid), ..first });
         }
-        tracing::trace!(h = shape[2], w = shape[3], "visual encoder ran");
-        FeatureImage::new(self.channels, shape[2] as usize, shape[3] as usize, data.to_vec())
+        // Windows: each one's features go to their place on the canvas' feature grid; overlaps
+        // are averaged and normalised again (the contract's unit features).
+        let mut xs: Vec<u32> = layout.windows.iter().map(|w| w.0).collect();
+        let mut ys: Vec<u32> = layout.windows.iter().map(|w| w.1).collect();
+        xs.push(layout.canvas.0);
+        ys.push(layout.canvas.1);
+        let fx = feature_steps(iw, fw, &xs, "x")?;
+        let fy = feature_steps(ih, fh, &ys, "y")?;
+        let (cw, ch) = (fx[fx.len() - 1], fy[fy.len() - 1]);
+        let c = self.channels;
+        let plane = cw * ch;
+        let mut sum = vec![0.0f32; c * plane];
+        let mut count = vec![0u16; plane];
+        for (k, &origin) in layout.windows.iter().enumerate() {
+            let window = if k == 0 { first.clone() } else { self.run_window(&layout, origin)? };
+            if (window.w, window.h) != (fw, fh) {
+                return Err(ModelError::InvalidInput(format!(
+                    "visual encoder returned {}x{} features for one window and {fw}x{fh} for another",
+                    window.w, window.h
+                )));
+            }
+            let (ox, oy) = (fx[k], fy[k]);
+            for y in 0..fh {
+                let row = (oy + y) * cw + ox;
+                count[row..row + fw].iter_mut().for_each(|n| *n += 1);
+                for channel in 0..c {
+                    let src = &window.data[(channel * fh + y) * fw..][..fw];
+                    let dst = &mut sum[channel * plane + row..][..fw];
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+                }
+            }
+        }
+        for (i, &n) in count.iter().enumerate() {
+            if n < 2 {
+                continue;
+            }
+            let norm = (0..c).map(|channel| sum[channel * plane + i].powi(2)).sum::<f32>().sqrt().max(1e-12);
+            (0..c).for_each(|channel| sum[channel * plane + i] /= norm);
+        }
+        Ok(FeatureImage { grid: Some(grid), ..FeatureImage::new(c, ch, cw, sum)? })
     }
 }
 

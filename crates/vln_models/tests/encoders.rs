@@ -56,8 +56,19 @@ fn visual_encoder_resizes_frames_to_its_input_size() {
 }
 
 #[test]
-fn visual_encoder_with_dynamic_size_needs_input_size() {
-    let err = visual("visual_encoder.onnx", None).unwrap_err();
+fn visual_encoder_with_dynamic_size_runs_at_the_frame_size() {
+    let mut encoder = visual("visual_encoder.onnx", None).unwrap();
+    assert_eq!(encoder.input_size(), None);
+    let rgb = vec![128u8; 80 * 48 * 3];
+    let f = encoder.encode(&CameraFrame { width: 80, height: 48, rgb: &rgb, object_ids: None }).unwrap();
+    assert_eq!((f.h, f.w), (12, 20));
+    // Sliding windows need a window size.
+    let err = OnnxVisualEncoder::load(&LsegEncoderConfig {
+        model_path: model("visual_encoder.onnx"),
+        preprocess: vln_models::Preprocess::Windows,
+        ..Default::default()
+    })
+    .unwrap_err();
     assert!(matches!(err, ModelError::Config(_)), "{err}");
     assert!(err.to_string().contains("input_size"), "{err}");
 }

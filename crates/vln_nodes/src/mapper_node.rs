@@ -863,7 +863,7 @@ impl Encoders {
 pub fn encode_and_fuse(pipeline: &mut FramePipeline, encoders: &mut Encoders, job: &EncodeJob) {
     match encoders.encode(job) {
         Ok(f) => {
-            let view = FeatureImage { channels: f.c, height: f.h, width: f.w, data: &f.data };
+            let view = FeatureImage { channels: f.c, height: f.h, width: f.w, data: &f.data, grid: f.grid };
             pipeline.fuse(job, &view);
         }
         Err(e) => pipeline.encoder_failed(job, &format!("{e:#}")),

@@ -155,6 +155,7 @@ fn main() -> Result<()> {
                             height: f.h,
                             width: f.w,
                             data: &f.data,
+                            grid: f.grid,
                         };
                         if let Ok(mut guard) = c.lock() {
                             let (k, timing) = &mut *guard;
