@@ -95,6 +95,77 @@ def visual_encoder(channels, stride, seed, in_channels=3, fixed_size=None):
                              producer_name="vln-ros make_test_models.py")
 
 
+def text_table(channels, seed):
+    """The bag-of-words text encoder's per-token vectors (row = token id mod TEXT_TABLE_ROWS)."""
+    rng = np.random.default_rng(seed)
+    return rng.normal(0.0, 1.0, size=(TEXT_TABLE_ROWS, channels)).astype(np.float32)
+
+
+# Colour words of the palette encoder and the colour each stands for.
+PALETTE = [("red", (200, 40, 40)), ("green", (40, 160, 60)), ("blue", (50, 60, 170)),
+           ("yellow", (200, 190, 50)), ("brown", (140, 100, 60)), ("gray", (128, 128, 128))]
+# Sharpness of the palette's soft nearest-colour choice, per squared chromaticity distance.
+PALETTE_SHARPNESS = 4000.0
+
+
+def palette_visual_encoder(vocab, text_seed, channels, size, stride=2):
+    """image f32 [1,3,H,W] (fixed size) -> features f32 [1,C,H/stride,W/stride]: the text embedding
+    (of the bag-of-words text encoder with `text_seed`) of the colour word whose colour is nearest.
+
+    A vision-language encoder with known answers: a pixel's chromaticity r/(r+g+b), g/(..), b/(..)
+    (unchanged by shading) picks the nearest PALETTE colour by a sharp softmax, and the pixel's
+    feature is that word's embedding, exactly what the text encoder gives for the one-word label.
+    So `where_is green` on a map it built finds the green things of the scene.
+    """
+    ids = {token: i for i, token in enumerate(vocab)}
+    table = text_table(channels, text_seed)
+    rows = [table[ids[word + "</w>"] % TEXT_TABLE_ROWS] for word, _ in PALETTE]
+    embeddings = np.stack([r / np.linalg.norm(r) for r in rows]).astype(np.float32)  # [K,C]
+    colours = np.array([c for _, c in PALETTE], dtype=np.float64)
+    chroma = colours / colours.sum(axis=1, keepdims=True)  # [K,3]
+    k = len(PALETTE)
+    # logits_k = -sharpness * |x - p_k|^2 = sharpness * (2 p_k.x - |p_k|^2 - |x|^2)
+    weight = (2.0 * PALETTE_SHARPNESS * chroma).reshape(k, 3, 1, 1).astype(np.float32)
+    bias = (-PALETTE_SHARPNESS * (chroma ** 2).sum(axis=1)).astype(np.float32)
+    width, height = size
+    norm_nodes, norm_inits = l2_normalise_nodes("mixed", "features", 1, "l2")
+    nodes = [
+        # (x/255 - 0.5) / 0.5 + 1 = 2x/255: proportional to the 8-bit colour.
+        helper.make_node("Add", ["image", "one"], ["raw"]),
+        helper.make_node("AveragePool", ["raw"], ["pooled"], kernel_shape=[stride, stride],
+                         strides=[stride, stride]),
+        helper.make_node("ReduceSum", ["pooled", "axis_channels"], ["total"], keepdims=1),
+        helper.make_node("Add", ["total", "eps"], ["total_safe"]),
+        helper.make_node("Div", ["pooled", "total_safe"], ["chroma"]),
+        helper.make_node("Mul", ["chroma", "chroma"], ["chroma_sq"]),
+        helper.make_node("ReduceSum", ["chroma_sq", "axis_channels"], ["chroma_norm"], keepdims=1),
+        helper.make_node("Mul", ["chroma_norm", "sharpness"], ["chroma_term"]),
+        helper.make_node("Conv", ["chroma", "P", "PB"], ["dots"], kernel_shape=[1, 1]),
+        helper.make_node("Sub", ["dots", "chroma_term"], ["logits"]),
+        helper.make_node("Softmax", ["logits"], ["weights"], axis=1),
+        helper.make_node("Conv", ["weights", "E"], ["mixed"], kernel_shape=[1, 1]),
+    ] + norm_nodes
+    inits = [
+        numpy_helper.from_array(np.array(1.0, dtype=np.float32), "one"),
+        numpy_helper.from_array(np.array(1e-6, dtype=np.float32), "eps"),
+        numpy_helper.from_array(np.array(PALETTE_SHARPNESS, dtype=np.float32), "sharpness"),
+        numpy_helper.from_array(np.array([1], dtype=np.int64), "axis_channels"),
+        numpy_helper.from_array(weight, "P"),
+        numpy_helper.from_array(bias, "PB"),
+        numpy_helper.from_array(embeddings.T.reshape(channels, k, 1, 1).copy(), "E"),
+    ] + norm_inits
+    graph = helper.make_graph(
+        nodes,
+        "palette_visual_encoder",
+        [helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, height, width])],
+        [helper.make_tensor_value_info("features", TensorProto.FLOAT,
+                                       [1, channels, height // stride, width // stride])],
+        inits,
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                             producer_name="vln-ros make_test_models.py")
+
+
 def text_encoder(channels, seed):
     """token ids i64 [K,77] -> embeddings f32 [K,C], L2-normalised.
 
@@ -102,8 +173,7 @@ def text_encoder(channels, seed):
     start and end tokens are masked out; the vectors are summed and normalised. Phrases that share words
     therefore have close embeddings ("green chair" ~ "chair"), unrelated words are nearly orthogonal.
     """
-    rng = np.random.default_rng(seed)
-    table = rng.normal(0.0, 1.0, size=(TEXT_TABLE_ROWS, channels)).astype(np.float32)
+    table = text_table(channels, seed)
     norm_nodes, norm_inits = l2_normalise_nodes("summed", "embeddings", 1, "l2")
     nodes = [
         helper.make_node("Mod", ["token_ids", "rows"], ["row_ids"]),
@@ -726,6 +796,10 @@ def main():
         "text_encoder_c512.onnx": text_encoder(512, seed=4),
         # LSeg's exported contract: a fixed 480 x 480 input, 512 channels at H/2 (the DPT head's).
         "visual_encoder_lseg480.onnx": visual_encoder(512, stride=2, seed=10, fixed_size=(480, 480)),
+        # The same geometry with known answers: colour words of text_encoder_c512 (PALETTE).
+        "visual_encoder_palette480.onnx": palette_visual_encoder(
+            clip_vocabulary(os.path.join(here, "clip", "bpe_simple_vocab_16e6.txt.gz")), text_seed=4,
+            channels=512, size=(480, 480)),
         # CLIP-like similarities from WordNet (C = 64): for the LSeg-like semantics stand-in.
         "text_encoder_lexical.onnx": lexical_text_encoder(
             os.path.join(here, "clip", "bpe_simple_vocab_16e6.txt.gz"), args.wordnet),

@@ -119,7 +119,42 @@ pub fn run(args: &MapArgs) -> Result<ExitCode> {
         write!(std::io::stderr(), "{}", report.table()).context("writing the truth table")?;
     }
     println!("{}", serde_json::to_string_pretty(&summary)?);
+    if let Some(problem) = no_semantics(&config, &summary) {
+        tracing::error!("{problem}");
+        return Ok(ExitCode::from(NO_SEMANTICS_EXIT));
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `vln map`'s exit status when an encoder was configured, frames were mapped, and not one frame's
+/// features went into the map (the map and summary are still written).
+pub const NO_SEMANTICS_EXIT: u8 = 3;
+
+/// Why a run with an encoder has a map without semantics, when it has one.
+fn no_semantics(config: &MapperNodeConfig, summary: &serde_json::Value) -> Option<String> {
+    let count = |key: &str| summary[key].as_u64().unwrap_or(0);
+    if config.encoder == EncoderKind::None || count("frames_used") == 0 || count("frames_fused") > 0 {
+        return None;
+    }
+    let skipped = &summary["skipped"];
+    let reason = |key: &str| skipped[key].as_u64().unwrap_or(0);
+    let why = match (reason("features_rejected"), reason("encoder_failed")) {
+        (0, 0) if config.encoder == EncoderKind::GroundTruth => {
+            "no label image came on the label_image topic (a recording without the simulator's labels: \
+             use --encoder none for geometry only, or --encoder onnx)"
+                .to_string()
+        }
+        (0, 0) => "the encoder was given no frame".to_string(),
+        (rejected, failed) => format!(
+            "the map refused the features of {rejected} frames and the encoder failed on {failed} \
+             (the first reason of each is logged above)"
+        ),
+    };
+    Some(format!(
+        "encoder {:?} fused the features of none of the {} frames mapped: {why}; the map has geometry only",
+        config.encoder,
+        count("frames_used")
+    ))
 }
 
 /// `topics` with each NAME=TOPIC of `remaps` applied; an unknown NAME is an error listing the names.

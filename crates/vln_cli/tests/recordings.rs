@@ -190,14 +190,17 @@ fn a_recording_without_label_images_maps_geometry_with_ground_truth_semantics_an
         .args(["--encoder", "ground_truth", "--topic", "label_image=/not/recorded", "--where-is", "box"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Geometry is mapped and written, but a run whose encoder fused nothing says so and fails.
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let (raw_summary, _) = raw();
     assert_eq!(summary["frames_used"], raw_summary["frames_used"], "{summary}");
     assert_eq!(summary["frames_fused"], 0, "{summary}");
+    assert!(out_dir.join("map.vlmap").is_file());
     assert_eq!(summary["landmarks"]["box"].as_array().unwrap().len(), 0, "{summary}");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("no label image has come"), "{err}");
+    assert!(err.contains("fused the features of none of the") && err.contains("--encoder none"), "{err}");
 }
 
 #[test]
