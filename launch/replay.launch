@@ -27,10 +27,11 @@
   <arg name="encoder" default="ground_truth"/>
   <!-- The repository's models folder (the launch folder's sibling). -->
   <arg name="models_dir" default="$(dirname)/../models"/>
-  <arg name="visual_encoder" default="$(arg models_dir)/generated/visual_encoder.onnx"/>
-  <!-- The generated bag-of-words text encoder pairs with exact ground-truth semantics and with the
-       generated visual encoder; real models need the CLIP text tower (models/README.md). -->
-  <arg name="text_encoder" default="$(arg models_dir)/generated/text_encoder.onnx"/>
+  <arg name="visual_encoder" default="$(arg models_dir)/generated/visual_encoder_palette480.onnx"/>
+  <!-- The generated bag-of-words text encoder pairs with exact ground-truth semantics, its 512-d
+       version with the generated palette encoder (encoder:=onnx); real models need the CLIP text
+       tower (models/README.md). -->
+  <arg name="text_encoder" default="$(eval arg('models_dir') + '/generated/' + ('text_encoder_c512.onnx' if arg('encoder') == 'onnx' else 'text_encoder.onnx'))"/>
   <!-- An evaluation profile whose `semantics` the mapper uses for encoder ground_truth (for
        instance config/profiles/paper_locobot.yaml with text_encoder:=.../text_encoder_lexical.onnx);
        empty: the mapper config's. -->

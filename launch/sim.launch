@@ -23,16 +23,18 @@
   <!-- The mapper kernels' SIMD path (portable, avx2, avx512; empty: the best). -->
   <arg name="simd" default="$(optenv VLN_SIMD)"/>
   <!-- The simulator's semantics (the profile's stand-in: exact ground truth or LSeg-like) with the
-       profile's generated text encoder: no real model weights needed. encoder:=onnx with
-       visual_encoder:= / text_encoder:= for real ones (the generated visual encoder pairs with the
-       generated bag-of-words text encoder). -->
+       profile's generated text encoder: no real model weights needed. encoder:=onnx runs the ONNX
+       path on the rendered colour images, by default with the generated palette encoder (the
+       exported LSeg's 480 x 480 geometry, C = 512; its features are the colour words of the
+       generated 512-d text encoder, so "the green chair" is found); visual_encoder:= and
+       text_encoder:= for real ones (models/README.md). -->
   <arg name="encoder" default="ground_truth"/>
   <!-- The repository's models folder (the launch folder's sibling). -->
   <arg name="models_dir" default="$(dirname)/../models"/>
-  <arg name="visual_encoder" default="$(arg models_dir)/generated/visual_encoder.onnx"/>
+  <arg name="visual_encoder" default="$(arg models_dir)/generated/visual_encoder_palette480.onnx"/>
   <!-- The profile's text encoder (its `text_encoder:`; a test checks they agree): the bag-of-words
-       one for ideal and for encoder:=onnx with the generated visual encoder, else the lexical one. -->
-  <arg name="text_encoder" default="$(eval arg('models_dir') + '/generated/' + ('text_encoder.onnx' if arg('profile') == 'ideal' or arg('encoder') != 'ground_truth' else 'text_encoder_lexical.onnx'))"/>
+       one for ideal, its 512-d version for encoder:=onnx with the palette encoder, else the lexical one. -->
+  <arg name="text_encoder" default="$(eval arg('models_dir') + '/generated/' + ('text_encoder_c512.onnx' if arg('encoder') == 'onnx' else 'text_encoder.onnx' if arg('profile') == 'ideal' or arg('encoder') != 'ground_truth' else 'text_encoder_lexical.onnx'))"/>
   <arg name="policy" default=""/>
 
   <param name="/use_sim_time" value="true"/>

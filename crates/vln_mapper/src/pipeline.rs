@@ -610,6 +610,11 @@ impl FramePipeline {
         self.want_labels && self.labels_seen
     }
 
+    /// Encoder jobs waiting.
+    pub fn queued_jobs(&self) -> usize {
+        self.jobs.len()
+    }
+
     /// The oldest waiting encoder job (with `max_queued_jobs: 1`, the newest frame).
     pub fn take_job(&mut self) -> Option<EncodeJob> {
         self.jobs.pop_front()

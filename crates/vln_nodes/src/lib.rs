@@ -6,6 +6,7 @@ pub mod bridge;
 pub mod controller;
 pub mod localizer;
 pub mod mapper_node;
+pub mod mapper_worker;
 pub mod plan;
 pub mod sensor_faults;
 pub mod sim_node;

@@ -861,12 +861,26 @@ impl Encoders {
 
 /// Runs the encoder on a job and fuses the result (or counts the failure).
 pub fn encode_and_fuse(pipeline: &mut FramePipeline, encoders: &mut Encoders, job: &EncodeJob) {
-    match encoders.encode(job) {
+    let encoded = encoders.encode(job);
+    fuse_encoded(pipeline, job, encoded);
+}
+
+/// Fuses the encoder's output for `job` (with the job's own depth and pose), or counts the
+/// encoder's failure; true when features went into the map.
+pub fn fuse_encoded(
+    pipeline: &mut FramePipeline,
+    job: &EncodeJob,
+    encoded: Result<vln_models::FeatureImage>,
+) -> bool {
+    match encoded {
         Ok(f) => {
             let view = FeatureImage { channels: f.c, height: f.h, width: f.w, data: &f.data, grid: f.grid };
-            pipeline.fuse(job, &view);
+            pipeline.fuse(job, &view).is_some()
         }
-        Err(e) => pipeline.encoder_failed(job, &format!("{e:#}")),
+        Err(e) => {
+            pipeline.encoder_failed(job, &format!("{e:#}"));
+            false
+        }
     }
 }
 

@@ -83,7 +83,9 @@ fn sim_launch_runs_the_simulator_and_the_five_nodes_with_their_configs() {
     }
     let onnx = params_of(&["vln", "sim.launch", "encoder:=onnx"]);
     let onnx_text = onnx["/vln_mapper/text_encoder/model_path"].as_str().unwrap();
-    assert!(onnx_text.ends_with("models/generated/text_encoder.onnx"), "{onnx_text}");
+    assert!(onnx_text.ends_with("models/generated/text_encoder_c512.onnx"), "{onnx_text}");
+    let onnx_visual = onnx["/vln_mapper/visual_encoder/model_path"].as_str().unwrap();
+    assert!(onnx_visual.ends_with("models/generated/visual_encoder_palette480.onnx"), "{onnx_visual}");
     let with_rviz = nodes_of(&["vln", "sim.launch", "rviz:=true"]);
     assert!(with_rviz.contains(&"/rviz".to_string()), "{with_rviz:?}");
 }
