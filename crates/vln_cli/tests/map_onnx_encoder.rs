@@ -64,22 +64,21 @@ fn nearest_m(summary: &serde_json::Value, label: &str, truth: [f64; 2]) -> f64 {
 
 #[test]
 fn fixed_480_encoder_fuses_every_frame_and_finds_the_chairs() {
-    for preprocess in ["letterbox"] {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("map_onnx_{preprocess}"));
-        let (code, summary, stderr) = vln_map(&dir, "visual_encoder_palette480.onnx", preprocess);
-        assert_eq!(code, Some(0), "{preprocess}: {stderr}");
-        let used = summary["frames_used"].as_u64().unwrap();
-        assert!(used > 15, "{summary}");
-        assert_eq!(summary["frames_fused"].as_u64(), Some(used), "{preprocess}: {summary}");
-        assert!(summary["skipped"].get("features_rejected").is_none(), "{preprocess}: {summary}");
-        assert_eq!(summary["feature_dim"], 512);
-        let green = nearest_m(&summary, "green", GREEN_CHAIR);
-        let red = nearest_m(&summary, "red", RED_CHAIR);
-        println!("{preprocess}: green chair {green:.2} m, red chair {red:.2} m from a cluster centre");
-        // The camera sees the chairs' near faces: a centre within the chair's half-diagonal and a cell.
-        assert!(green < 0.45, "{preprocess}: green chair {green:.2} m off: {}", summary["landmarks"]);
-        assert!(red < 0.45, "{preprocess}: red chair {red:.2} m off: {}", summary["landmarks"]);
-    }
+    let preprocess = "letterbox";
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("map_onnx_{preprocess}"));
+    let (code, summary, stderr) = vln_map(&dir, "visual_encoder_palette480.onnx", preprocess);
+    assert_eq!(code, Some(0), "{preprocess}: {stderr}");
+    let used = summary["frames_used"].as_u64().unwrap();
+    assert!(used > 15, "{summary}");
+    assert_eq!(summary["frames_fused"].as_u64(), Some(used), "{preprocess}: {summary}");
+    assert!(summary["skipped"].get("features_rejected").is_none(), "{preprocess}: {summary}");
+    assert_eq!(summary["feature_dim"], 512);
+    let green = nearest_m(&summary, "green", GREEN_CHAIR);
+    let red = nearest_m(&summary, "red", RED_CHAIR);
+    println!("{preprocess}: green chair {green:.2} m, red chair {red:.2} m from a cluster centre");
+    // The camera sees the chairs' near faces: a centre within the chair's half-diagonal and a cell.
+    assert!(green < 0.45, "{preprocess}: green chair {green:.2} m off: {}", summary["landmarks"]);
+    assert!(red < 0.45, "{preprocess}: red chair {red:.2} m off: {}", summary["landmarks"]);
 }
 
 #[test]

@@ -161,7 +161,8 @@ impl FeatureGrid {
     /// whose centre lies in feature column or row `i` (of `feature`); `starts` has `feature + 1`
     /// entries. Frame pixels whose centre falls outside the feature image are in no range.
     pub fn coverage(&self, axis: usize, frame: usize, feature: usize) -> Vec<usize> {
-        let (scale, offset) = if axis == 0 { (self.scale_x, self.offset_x) } else { (self.scale_y, self.offset_y) };
+        let (scale, offset) =
+            if axis == 0 { (self.scale_x, self.offset_x) } else { (self.scale_y, self.offset_y) };
         // The feature index of each frame pixel's centre is non-decreasing (scale > 0).
         let index = |s: usize| (offset + (s as f64 + 0.5) * scale).floor();
         let mut starts = vec![frame; feature + 1];
@@ -240,7 +241,8 @@ mod tests {
 
     /// The feature index of a frame pixel's centre, by the definition (no range bookkeeping).
     fn owner(grid: &FeatureGrid, axis: usize, s: usize, feature: usize) -> Option<usize> {
-        let (scale, offset) = if axis == 0 { (grid.scale_x, grid.offset_x) } else { (grid.scale_y, grid.offset_y) };
+        let (scale, offset) =
+            if axis == 0 { (grid.scale_x, grid.offset_x) } else { (grid.scale_y, grid.offset_y) };
         let d = (offset + (s as f64 + 0.5) * scale).floor();
         (d >= 0.0 && d < feature as f64).then_some(d as usize)
     }

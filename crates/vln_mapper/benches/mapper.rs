@@ -177,7 +177,10 @@ fn bench_query(crit: &mut Criterion) {
         let data = features(c, 160, 120);
         let mut one = VlMap::new(MapperConfig { feature_dim: c, ..MapperConfig::default() }).expect("config");
         let stats = one
-            .fuse_features(&frame, &FeatureImage { channels: c, height: 120, width: 160, data: &data, grid: None })
+            .fuse_features(
+                &frame,
+                &FeatureImage { channels: c, height: 120, width: 160, data: &data, grid: None },
+            )
             .expect("fuse");
         println!("one 640x480 frame (floor and a wall 2.5 m ahead) changes {} cells", stats.cells_updated);
         let mem = cached.memory();

@@ -153,7 +153,8 @@ fn geometry_and_features_are_separate_updates() {
     assert_eq!(map.feature_cells(), 0);
     let before: Vec<_> = map.records().iter().map(|r| (r.cell, r.obstacle_points, r.floor_points)).collect();
     let data = constant_features(&[0.5; 4], 16, 12);
-    map.fuse_features(&frame, &FeatureImage { channels: 4, height: 12, width: 16, data: &data, grid: None }).unwrap();
+    map.fuse_features(&frame, &FeatureImage { channels: 4, height: 12, width: 16, data: &data, grid: None })
+        .unwrap();
     // Fusion adds features but leaves the geometry's counts alone.
     let after: Vec<_> = map
         .records()

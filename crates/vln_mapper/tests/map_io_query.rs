@@ -22,7 +22,10 @@ fn built_map() -> Result<VlMap, MapError> {
         let frame = DepthFrame::with_mount(Stamp::default(), DepthImage::F32M(&depth), k, &mount, pose);
         map.integrate_depth(&frame)?;
         let data: Vec<f32> = (0..DIM * 20 * 15).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        map.fuse_features(&frame, &FeatureImage { channels: DIM, height: 15, width: 20, data: &data, grid: None })?;
+        map.fuse_features(
+            &frame,
+            &FeatureImage { channels: DIM, height: 15, width: 20, data: &data, grid: None },
+        )?;
     }
     Ok(map)
 }
@@ -190,7 +193,13 @@ fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
     let e = map.integrate_depth(&fr(good, k, nan_pose)).unwrap_err();
     assert!(matches!(e, MapError::InvalidPose { .. }), "{e}");
     // Features: wrong channel count, wrong buffer, wrong aspect.
-    let f7 = FeatureImage { channels: DIM - 1, height: 15, width: 20, data: &feats_data[..(DIM - 1) * 300], grid: None };
+    let f7 = FeatureImage {
+        channels: DIM - 1,
+        height: 15,
+        width: 20,
+        data: &feats_data[..(DIM - 1) * 300],
+        grid: None,
+    };
     let e = map.fuse_features(&fr(good, k, Pose2::default()), &f7).unwrap_err();
     assert!(matches!(e, MapError::FeatureMismatch(_)), "{e}");
     let short_f = FeatureImage { channels: DIM, height: 15, width: 20, data: &feats_data[1..], grid: None };
@@ -198,7 +207,8 @@ fn bad_inputs_give_distinct_errors_and_leave_the_map_unchanged() {
         map.fuse_features(&fr(good, k, Pose2::default()), &short_f),
         Err(MapError::FeatureMismatch(_))
     ));
-    let square = FeatureImage { channels: DIM, height: 15, width: 15, data: &feats_data[..DIM * 225], grid: None };
+    let square =
+        FeatureImage { channels: DIM, height: 15, width: 15, data: &feats_data[..DIM * 225], grid: None };
     assert!(matches!(
         map.fuse_features(&fr(good, k, Pose2::default()), &square),
         Err(MapError::FeatureMismatch(_))

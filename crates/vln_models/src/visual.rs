@@ -300,7 +300,9 @@ impl OnnxVisualEncoder {
             (_, true) => Some((model_w as u32, model_h as u32)),
             (Some([w, h]), false) if w > 0 && h > 0 => Some((w, h)),
             (Some([w, h]), false) => {
-                return Err(ModelError::Config(format!("visual encoder input_size [{w}, {h}] must be positive")))
+                return Err(ModelError::Config(format!(
+                    "visual encoder input_size [{w}, {h}] must be positive"
+                )))
             }
             (None, false) if config.preprocess == Preprocess::Windows => {
                 return Err(ModelError::Config(format!(
@@ -413,7 +415,11 @@ impl OnnxVisualEncoder {
         let (shape, data) = outputs["features"]
             .try_extract_tensor::<f32>()
             .map_err(|e| ModelError::ort("reading the visual features", e))?;
-        if shape.len() != 4 || shape[0] != 1 || shape[1] as usize != self.channels || shape[2] < 1 || shape[3] < 1
+        if shape.len() != 4
+            || shape[0] != 1
+            || shape[1] as usize != self.channels
+            || shape[2] < 1
+            || shape[3] < 1
         {
             return Err(ModelError::InvalidInput(format!(
                 "visual encoder returned shape {:?}, expected [1,{},h,w]",
@@ -428,7 +434,12 @@ impl OnnxVisualEncoder {
 
 /// Feature pixels of each of `positions` (window origins and the canvas extent, in input
 /// pixels) along one axis, when they all fall on the feature grid; else the error names them.
-fn feature_steps(input: u32, feature: usize, positions: &[u32], axis: &str) -> Result<Vec<usize>, ModelError> {
+fn feature_steps(
+    input: u32,
+    feature: usize,
+    positions: &[u32],
+    axis: &str,
+) -> Result<Vec<usize>, ModelError> {
     positions
         .iter()
         .map(|&p| {

@@ -145,7 +145,9 @@ impl SharedMapper {
                 (state.core.pipeline.take_job(), state.label_names.take())
             };
             if let Some(text) = names {
-                if let Err(e) = label_names_from_json(&text).and_then(|names| encoders.set_label_names(&names)) {
+                if let Err(e) =
+                    label_names_from_json(&text).and_then(|names| encoders.set_label_names(&names))
+                {
                     warn!(error = %format!("{e:#}"), "label names refused");
                 }
             }
@@ -159,7 +161,12 @@ impl SharedMapper {
             let fused = fuse_encoded(&mut state.core.pipeline, &job, encoded);
             state.timing.record(FrameWork::Fusion, u64::from(fused), fuse_start.elapsed());
             state.timing.record(FrameWork::Encoder, 1, encode_time);
-            trace!(stamp_ns = job.stamp.nanos, encode_ms = encode_time.as_secs_f64() * 1e3, fused, "frame encoded");
+            trace!(
+                stamp_ns = job.stamp.nanos,
+                encode_ms = encode_time.as_secs_f64() * 1e3,
+                fused,
+                "frame encoded"
+            );
             state.timing.log_if_due(Instant::now());
         }
     }

@@ -5,7 +5,7 @@
 //! one. The cells are found by fusing the same frame with exact per-pixel features, so the check
 //! follows the mapper's own projection, not a copy of it.
 
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::PathBuf;
 
@@ -63,7 +63,8 @@ fn depth_frame(depth: &[f32]) -> DepthFrame<'_> {
 }
 
 fn new_map(dim: usize) -> VlMap {
-    VlMap::new(MapperConfig { feature_dim: dim, depth_filter_radius_px: 0, ..MapperConfig::default() }).unwrap()
+    VlMap::new(MapperConfig { feature_dim: dim, depth_filter_radius_px: 0, ..MapperConfig::default() })
+        .unwrap()
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
@@ -90,7 +91,8 @@ fn reference_cells(depth: &[f32], margin: u32) -> (Vec<Cell>, Vec<Cell>) {
     for v in 0..H {
         for u in 0..W {
             let i = (v * W + u) as usize;
-            let inside = |m: u32, u: u32, v: u32| (u0 + m..u1 - m).contains(&u) && (v0 + m..v1 - m).contains(&v);
+            let inside =
+                |m: u32, u: u32, v: u32| (u0 + m..u1 - m).contains(&u) && (v0 + m..v1 - m).contains(&v);
             let outside = !((u0.saturating_sub(margin)..u1 + margin).contains(&u)
                 && (v0.saturating_sub(margin)..v1 + margin).contains(&v));
             if inside(margin, u, v) {
@@ -131,7 +133,12 @@ fn check(name: &str, config: LsegEncoderConfig, expected_features: (usize, usize
     let depth = vec![HEIGHT_M; (W * H) as usize];
     let (red_cells, grey_cells) = reference_cells(&depth, margin);
     // 120 px at 1.5 m is 0.29 m: cells in the square's middle are filled by red pixels alone.
-    assert!(red_cells.len() >= 2 && grey_cells.len() > 100, "{name}: {} {}", red_cells.len(), grey_cells.len());
+    assert!(
+        red_cells.len() >= 2 && grey_cells.len() > 100,
+        "{name}: {} {}",
+        red_cells.len(),
+        grey_cells.len()
+    );
     let mut map = new_map(features.c);
     let frame = depth_frame(&depth);
     map.integrate_depth(&frame).unwrap();
@@ -166,7 +173,11 @@ fn config(name: &str, input_size: Option<[u32; 2]>, preprocess: Preprocess) -> L
 fn fixed_480_lseg_contract_model_letterboxed() {
     // 640 x 480 -> 480 x 360 on a 480 x 480 input, 60 rows of padding above and below; the
     // features are 240 x 240 with the frame on rows 30..210.
-    check("lseg480 letterbox", config("visual_encoder_lseg480.onnx", None, Preprocess::Letterbox), (240, 240));
+    check(
+        "lseg480 letterbox",
+        config("visual_encoder_lseg480.onnx", None, Preprocess::Letterbox),
+        (240, 240),
+    );
 }
 
 #[test]
@@ -185,8 +196,16 @@ fn fixed_480_lseg_contract_model_in_vlmaps_windows() {
 fn dynamic_model_at_the_frame_size_and_at_a_configured_size() {
     check("dynamic frame size", config("visual_encoder.onnx", None, Preprocess::Letterbox), (160, 120));
     // A configured input of another aspect: letterboxed left and right.
-    check("dynamic 320x320", config("visual_encoder.onnx", Some([320, 320]), Preprocess::Letterbox), (80, 80));
-    check("dynamic 200x240 resize", config("visual_encoder.onnx", Some([200, 240]), Preprocess::Resize), (50, 60));
+    check(
+        "dynamic 320x320",
+        config("visual_encoder.onnx", Some([320, 320]), Preprocess::Letterbox),
+        (80, 80),
+    );
+    check(
+        "dynamic 200x240 resize",
+        config("visual_encoder.onnx", Some([200, 240]), Preprocess::Resize),
+        (50, 60),
+    );
     check(
         "dynamic windows 160x160",
         LsegEncoderConfig {

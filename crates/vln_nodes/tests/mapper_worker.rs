@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 use rosbag::{ChunkRecord, MessageRecord, RosBag};
 use vln_core::Cell;
 use vln_models::{
-    CameraFrame, FeatureImage, LsegEncoderConfig, ModelError, OnnxTextEncoder, TextEncoder, TextEncoderConfig,
-    VisualEncoder,
+    CameraFrame, FeatureImage, LsegEncoderConfig, ModelError, OnnxTextEncoder, TextEncoder,
+    TextEncoderConfig, VisualEncoder,
 };
 use vln_nodes::mapper_node::{EncoderKind, Encoders, MapperCore, MapperNodeConfig};
 use vln_nodes::mapper_worker::SharedMapper;
@@ -126,7 +126,8 @@ fn a_slow_encoder_never_holds_geometry_back_and_features_keep_their_frames_pose(
 
     // The callbacks' side: every record, paced at 4x the recorded rate.
     let records = records();
-    let mut no_encoder = Encoders::load(&MapperNodeConfig { encoder: EncoderKind::None, ..config.clone() }).unwrap();
+    let mut no_encoder =
+        Encoders::load(&MapperNodeConfig { encoder: EncoderKind::None, ..config.clone() }).unwrap();
     let start = Instant::now();
     let t0 = records[0].0;
     let colour_images = records.iter().filter(|r| r.1 == config.topics.color).count() as u64;
@@ -158,7 +159,11 @@ fn a_slow_encoder_never_holds_geometry_back_and_features_keep_their_frames_pose(
     // The encoder took only what it could: the newest frame each time, the rest dropped.
     assert!(stats.jobs_dropped > 0, "{stats:?}");
     assert!(stats.frames_fused >= 3 && stats.frames_fused * 2 < stats.frames_used, "{stats:?}");
-    assert_eq!(stats.frames_fused + stats.jobs_dropped + stats.skipped_total(), stats.frames_used, "{stats:?}");
+    assert_eq!(
+        stats.frames_fused + stats.jobs_dropped + stats.skipped_total(),
+        stats.frames_used,
+        "{stats:?}"
+    );
 
     // Each cell's word, from the features: red and green cells lie on red and green things.
     let map = state.core.pipeline.map();
@@ -181,7 +186,10 @@ fn a_slow_encoder_never_holds_geometry_back_and_features_keep_their_frames_pose(
             off[best] += 1;
         }
     }
-    println!("red cells on / off the red chair: {} / {}; green on / off: {} / {}", on[0], off[0], on[1], off[1]);
+    println!(
+        "red cells on / off the red chair: {} / {}; green on / off: {} / {}",
+        on[0], off[0], on[1], off[1]
+    );
     for (i, word) in ["red", "green"].iter().enumerate() {
         assert!(on[i] >= 5, "{word}: only {} cells on its objects", on[i]);
         assert!(off[i] * 20 <= on[i] + off[i], "{word}: {} of {} cells elsewhere", off[i], on[i] + off[i]);
@@ -238,7 +246,11 @@ fn a_finished_motion_gets_its_layers_right_after_the_next_frame() {
     let built = vln_testkit::wait_for(Duration::from_secs(5), || published.lock().unwrap().get(1).copied());
     let (at, used) = built.expect("a build after the requested frame");
     assert!(used > used_at_request, "built from {used} frames, the request came at {used_at_request}");
-    assert!(at.duration_since(fed_frame_at) < Duration::from_millis(500), "{:?}", at.duration_since(fed_frame_at));
+    assert!(
+        at.duration_since(fed_frame_at) < Duration::from_millis(500),
+        "{:?}",
+        at.duration_since(fed_frame_at)
+    );
     shared.stop();
     publisher.join().unwrap();
 }

@@ -102,7 +102,10 @@ fn main() -> Result<()> {
     } else {
         // A finished motion asks for the layers right after the next frame (the controller plans on them).
         let c = Arc::clone(&core);
-        Some(ros.subscribe(&t.action_done, 10, move |_: vm::DiscreteAction| c.request_publish()).map_err(ros_err)?)
+        Some(
+            ros.subscribe(&t.action_done, 10, move |_: vm::DiscreteAction| c.request_publish())
+                .map_err(ros_err)?,
+        )
     };
     let (_labels, _names) = if config.encoder == EncoderKind::GroundTruth {
         let c = Arc::clone(&core);
@@ -149,7 +152,9 @@ fn main() -> Result<()> {
                     warn!(error = %e, "could not publish the occupancy");
                 }
                 let sem: Option<Result<vln_mapper::SemanticImage, vln_mapper::MapError>> = sem;
-                match sem.map(|s| s.map_err(anyhow::Error::from).and_then(|s| semantic_msg(&s, &frame_id, stamp))) {
+                match sem
+                    .map(|s| s.map_err(anyhow::Error::from).and_then(|s| semantic_msg(&s, &frame_id, stamp)))
+                {
                     Some(Ok(msg)) => {
                         if let Err(e) = sem_pub.send(msg) {
                             warn!(error = %e, "could not publish the semantic layer");
