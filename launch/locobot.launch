@@ -10,6 +10,11 @@
   <!-- The mapper kernels' SIMD path (portable, avx2, avx512; empty: the best). -->
   <arg name="simd" default="$(optenv VLN_SIMD)"/>
   <arg name="mapper_config" default="$(find vln)/config/vln_mapper.yaml"/>
+  <!-- The exported models (models/README.md; check them with `vln models check`). Empty policy:
+       the map planner decides. -->
+  <arg name="visual_encoder" default="$(dirname)/../models/lseg_vit_l16_480.onnx"/>
+  <arg name="text_encoder" default="$(dirname)/../models/clip_text_vit_b32.onnx"/>
+  <arg name="policy" default=""/>
 
   <group if="$(arg drivers)">
     <!-- RealSense D435: colour and depth at 640x480, 30 Hz, depth aligned to colour. -->
@@ -32,6 +37,9 @@
     <arg name="mapper_host" value="$(arg mapper_host)"/>
     <arg name="simd" value="$(arg simd)"/>
     <arg name="mapper_config" value="$(arg mapper_config)"/>
+    <arg name="visual_encoder" value="$(arg visual_encoder)"/>
+    <arg name="text_encoder" value="$(arg text_encoder)"/>
+    <arg name="policy" value="$(arg policy)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find vln)/config/vln.rviz"/>

@@ -63,12 +63,13 @@ def l2_normalise_nodes(src, dst, axis, prefix):
     ], [numpy_helper.from_array(np.array(1e-12, dtype=np.float32), prefix + "_eps")]
 
 
-def visual_encoder(channels, stride, seed, in_channels=3, fixed_size=None):
+def visual_encoder(channels, stride, seed, in_channels=3, fixed_size=None, normalised=True):
     """image f32 [1,3,H,W] -> features f32 [1,C,H/stride,W/stride], L2-normalised per pixel.
 
     A strided convolution (a patch embedding, as a ViT's first layer) then a per-pixel normalisation.
     in_channels != 3 makes the wrong-contract model for the negative test; fixed_size (width, height)
-    fixes H and W in the graph, as export_lseg.py's export does.
+    fixes H and W in the graph, as export_lseg.py's export does; normalised=False leaves out the
+    per-pixel normalisation (an export that forgot LSegNet.forward's last step, for `vln models check`).
     """
     rng = np.random.default_rng(seed)
     weight = rng.normal(0.0, 1.0, size=(channels, in_channels, stride, stride)).astype(np.float32)
@@ -79,6 +80,8 @@ def visual_encoder(channels, stride, seed, in_channels=3, fixed_size=None):
     else:
         width, height = fixed_size
         feature_width, feature_height = width // stride, height // stride
+    if not normalised:
+        norm_nodes, norm_inits = [helper.make_node("Identity", ["conv"], ["features"])], []
     nodes = [
         helper.make_node("Conv", ["image", "W", "B"], ["conv"], kernel_shape=[stride, stride],
                          strides=[stride, stride]),
@@ -807,8 +810,10 @@ def main():
         "point_goal_policy_goal2.onnx": point_goal_policy(seed=6, goal_dims=2),
         # DD-PPO-sized (ResNet-50 + 2-layer LSTM 512), random weights: for timing only.
         "point_goal_policy_resnet50.onnx": resnet50_point_goal_policy(seed=9),
-        # Negative tests: a 1-channel image input, and a policy with 3 action logits.
+        # Negative tests: a 1-channel image input, and a policy with 3 action logits; features
+        # without the per-pixel normalisation (the contract holds, `vln models check` must see it).
         "wrong_visual_encoder.onnx": visual_encoder(c, stride=4, seed=7, in_channels=1),
+        "unnormalised_visual_encoder.onnx": visual_encoder(c, stride=4, seed=12, normalised=False),
         "wrong_point_goal_policy.onnx": point_goal_policy(seed=8, num_actions=3),
     }
     for name, model in files.items():

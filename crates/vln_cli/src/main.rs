@@ -11,6 +11,7 @@ mod eval_ros;
 mod instruct;
 mod latency;
 mod map;
+mod models;
 mod parse;
 mod truth;
 
@@ -42,6 +43,8 @@ enum Command {
     Map(map::MapArgs),
     /// Run a task file closed-loop in the simulated LoCoBot; prints JSON per task and a summary.
     Eval(eval::EvalArgs),
+    /// Check exported model files against the contracts the nodes load them with.
+    Models(models::ModelsArgs),
 }
 
 /// Checks `VLN_SIMD` before a command that maps.
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         // VLN_SIMD (portable | avx2 | avx512) chooses the mapper kernels' path.
         Command::Map(args) => init_simd().and_then(|()| map::run(args)),
         Command::Eval(args) => init_simd().and_then(|()| eval::run(args)),
+        Command::Models(args) => models::run(args),
     };
     match result {
         Ok(code) => code,

@@ -3,8 +3,10 @@
 //! model kind must meet, checked at load time ([`contract`]), the pixel-wise visual encoders behind
 //! the [`VisualEncoder`] trait (the LSeg-style ONNX encoder, and for the simulator the ground-truth
 //! semantics encoder and the LSeg-like stand-in, chosen by [`SemanticsConfig`]), the CLIP tokenizer and text encoder behind [`TextEncoder`] (with a per-label cache),
-//! and the recurrent DD-PPO point-goal policy wrapper [`PointGoalPolicy`]. Nothing here knows ROS.
+//! the recurrent DD-PPO point-goal policy wrapper [`PointGoalPolicy`], and the checks of a user's
+//! exported files against all of it ([`check`], `vln models check`). Nothing here knows ROS.
 
+pub mod check;
 pub mod contract;
 mod error;
 pub mod lseg_like;
