@@ -15,6 +15,11 @@ openai/CLIP's clip/clip.py, under https://openaipublic.azureedge.net/clip/models
 `--pretrained /path/ViT-B-32.pt`.
 
     python models/export_clip_text.py --out models/clip_text_vit_b32.onnx
+    python models/export_clip_text.py --random-weights --out /tmp/clip_random.onnx  # no download
+
+--random-weights builds the same ViT-B/32 text tower (open_clip, no pretrained tag) with random
+weights and runs the whole export and check: it proves the script and the Rust loader on the real
+graph, and times it (the cost does not depend on the weights).
 """
 
 import argparse
@@ -27,7 +32,9 @@ CONTEXT_LENGTH = 77
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pretrained", default="openai", help="open_clip tag or a local ViT-B-32.pt")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--pretrained", default="openai", help="open_clip tag or a local ViT-B-32.pt")
+    source.add_argument("--random-weights", action="store_true", help="same tower, random weights")
     parser.add_argument("--out", default="clip_text_vit_b32.onnx")
     parser.add_argument("--opset", type=int, default=17)
     args = parser.parse_args()
@@ -37,7 +44,8 @@ def main():
     import open_clip
     import torch
 
-    model, _, _ = open_clip.create_model_and_transforms("ViT-B-32", pretrained=args.pretrained)
+    pretrained = None if args.random_weights else args.pretrained
+    model, _, _ = open_clip.create_model_and_transforms("ViT-B-32", pretrained=pretrained)
     model = model.float().eval()
     tokenizer = open_clip.get_tokenizer("ViT-B-32")
 

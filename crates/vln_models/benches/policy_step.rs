@@ -1,7 +1,9 @@
 //! One DD-PPO policy step (depth preprocessing + model run) with the generated test policy, from a
 //! 640 x 480 depth frame (resized and centre-cropped) and from a frame already at the input size;
 //! the same with a ResNet-50-sized policy of DD-PPO's architecture (random weights); plus one
-//! visual-encoder frame with the generated C = 512 encoder for scale.
+//! visual-encoder frame with the generated C = 512 encoder for scale, and a 640 x 480 frame through
+//! the exported LSeg's geometry (fixed 480 x 480 input, 512 x 240 x 240 out) letterboxed and in
+//! VLMaps' two windows, the output given back as the mapper does.
 
 // criterion_group! generates an undocumented function; a bench that cannot load its model should stop.
 #![allow(missing_docs, clippy::unwrap_used)]
@@ -13,7 +15,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use vln_core::PolarGoal;
 use vln_models::{
-    CameraFrame, DepthImage, LsegEncoderConfig, OnnxVisualEncoder, PointGoalPolicy, PolicyConfig,
+    CameraFrame, DepthImage, LsegEncoderConfig, OnnxVisualEncoder, PointGoalPolicy, PolicyConfig, Preprocess,
     VisualEncoder,
 };
 
@@ -68,5 +70,28 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+fn lseg_geometry(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lseg480");
+    group.sample_size(20);
+    let rgb: Vec<u8> = (0..640 * 480 * 3).map(|i| (i % 251) as u8).collect();
+    for preprocess in [Preprocess::Letterbox, Preprocess::Windows] {
+        let mut encoder = OnnxVisualEncoder::load(&LsegEncoderConfig {
+            model_path: model("visual_encoder_lseg480.onnx"),
+            preprocess,
+            ..Default::default()
+        })
+        .unwrap();
+        group.bench_function(format!("visual encoder 640x480 frame, {preprocess:?}"), |b| {
+            b.iter(|| {
+                let f = encoder
+                    .encode(&CameraFrame { width: 640, height: 480, rgb: black_box(&rgb), object_ids: None })
+                    .unwrap();
+                encoder.recycle(f);
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench, lseg_geometry);
 criterion_main!(benches);

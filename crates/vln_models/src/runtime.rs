@@ -206,12 +206,18 @@ pub fn open_session(
     }
     let context = format!("opening {kind} model {}", path.display());
     let mut builder = Session::builder(&runtime.environment).map_err(|e| ModelError::ort(&context, e))?;
+    // Each run's tensors come from the CPU arena, which keeps freed memory for the next run; ort's
+    // CPU provider leaves the arena off, and the memory pattern plans one fresh block per run. With
+    // both defaults an LSeg-sized encoder (512 x 240 x 240 out) touched 345 MB of fresh pages per
+    // frame: `vln map` on lab_corner.bag with the generated palette encoder took 219 ms per frame
+    // of features and 2.7 M page faults, 87 ms and 0.11 M with the arena and no pattern.
+    builder = builder.with_memory_pattern(false).map_err(|e| ModelError::ort(&context, e))?;
     if options.intra_threads > 0 {
         builder =
             builder.with_intra_threads(options.intra_threads).map_err(|e| ModelError::ort(&context, e))?;
     }
     let provider = match asked {
-        ExecutionProvider::Cpu => ort::ep::CPU::default().build(),
+        ExecutionProvider::Cpu => ort::ep::CPU::default().with_arena_allocator(true).build(),
         ExecutionProvider::Cuda => ort::ep::CUDA::default().with_device_id(options.device_id).build(),
         ExecutionProvider::Tensorrt => ort::ep::TensorRT::default().with_device_id(options.device_id).build(),
     };

@@ -109,6 +109,12 @@ pub trait VisualEncoder: Send {
     fn feature_dim(&self) -> usize;
     /// Encodes one frame.
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError>;
+    /// Takes back a feature image once it is fused, so that the next frame's features reuse its
+    /// memory (LSeg's 512 x 240 x 240 features are 118 MB: fresh pages every frame cost more than
+    /// fusing them). Encoders that do not pool drop it.
+    fn recycle(&mut self, features: FeatureImage) {
+        drop(features);
+    }
 }
 
 /// How a camera frame is fitted to the encoder's input.
@@ -236,6 +242,8 @@ pub struct OnnxVisualEncoder {
     layout: Option<Layout>,
     canvas: Vec<f32>,
     input: Vec<f32>,
+    /// Feature buffers given back by [`VisualEncoder::recycle`], reused before allocating.
+    spare: Vec<Vec<f32>>,
 }
 
 impl std::fmt::Debug for OnnxVisualEncoder {
@@ -334,6 +342,7 @@ impl OnnxVisualEncoder {
             layout: None,
             canvas: Vec::new(),
             input: Vec::new(),
+            spare: Vec::new(),
         })
     }
 
@@ -428,7 +437,18 @@ impl OnnxVisualEncoder {
             )));
         }
         tracing::trace!(h = shape[2], w = shape[3], "visual encoder ran");
-        FeatureImage::new(self.channels, shape[2] as usize, shape[3] as usize, data.to_vec())
+        let mut out = self.spare.pop().unwrap_or_default();
+        out.clear();
+        out.extend_from_slice(data);
+        FeatureImage::new(self.channels, shape[2] as usize, shape[3] as usize, out)
+    }
+
+    /// A zeroed buffer of `len` values, from the spares when there is one.
+    fn zeroed(&mut self, len: usize) -> Vec<f32> {
+        let mut out = self.spare.pop().unwrap_or_default();
+        out.clear();
+        out.resize(len, 0.0);
+        out
     }
 }
 
@@ -471,6 +491,13 @@ impl VisualEncoder for OnnxVisualEncoder {
         self.channels
     }
 
+    fn recycle(&mut self, features: FeatureImage) {
+        // Two cover the windows' sum and one window's output.
+        if self.spare.len() < 2 {
+            self.spare.push(features.data);
+        }
+    }
+
     fn encode(&mut self, frame: &CameraFrame<'_>) -> Result<FeatureImage, ModelError> {
         frame.check_rgb()?;
         let layout = self.layout_for((frame.width, frame.height));
@@ -501,10 +528,14 @@ impl VisualEncoder for OnnxVisualEncoder {
         let (cw, ch) = (fx[fx.len() - 1], fy[fy.len() - 1]);
         let c = self.channels;
         let plane = cw * ch;
-        let mut sum = vec![0.0f32; c * plane];
+        let mut sum = self.zeroed(c * plane);
         let mut count = vec![0u16; plane];
+        let mut first = Some(first);
         for (k, &origin) in layout.windows.iter().enumerate() {
-            let window = if k == 0 { first.clone() } else { self.run_window(&layout, origin)? };
+            let window = match first.take() {
+                Some(f) => f,
+                None => self.run_window(&layout, origin)?,
+            };
             if (window.w, window.h) != (fw, fh) {
                 return Err(ModelError::InvalidInput(format!(
                     "visual encoder returned {}x{} features for one window and {fw}x{fh} for another",
@@ -521,6 +552,7 @@ impl VisualEncoder for OnnxVisualEncoder {
                     dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
                 }
             }
+            self.recycle(window);
         }
         for (i, &n) in count.iter().enumerate() {
             if n < 2 {

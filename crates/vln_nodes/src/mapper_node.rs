@@ -844,6 +844,13 @@ impl Encoders {
         Ok(())
     }
 
+    /// Gives fused features back to the encoder (their memory is reused for the next frame).
+    pub fn recycle(&mut self, encoded: Result<vln_models::FeatureImage>) {
+        if let (Ok(features), Some(visual)) = (encoded, self.visual.as_mut()) {
+            visual.recycle(features);
+        }
+    }
+
     /// Encodes a job's frame.
     pub fn encode(&mut self, job: &EncodeJob) -> Result<vln_models::FeatureImage> {
         let Some(visual) = self.visual.as_mut() else {
@@ -862,7 +869,8 @@ impl Encoders {
 /// Runs the encoder on a job and fuses the result (or counts the failure).
 pub fn encode_and_fuse(pipeline: &mut FramePipeline, encoders: &mut Encoders, job: &EncodeJob) {
     let encoded = encoders.encode(job);
-    fuse_encoded(pipeline, job, encoded);
+    fuse_encoded(pipeline, job, &encoded);
+    encoders.recycle(encoded);
 }
 
 /// Fuses the encoder's output for `job` (with the job's own depth and pose), or counts the
@@ -870,7 +878,7 @@ pub fn encode_and_fuse(pipeline: &mut FramePipeline, encoders: &mut Encoders, jo
 pub fn fuse_encoded(
     pipeline: &mut FramePipeline,
     job: &EncodeJob,
-    encoded: Result<vln_models::FeatureImage>,
+    encoded: &Result<vln_models::FeatureImage>,
 ) -> bool {
     match encoded {
         Ok(f) => {

@@ -155,19 +155,23 @@ impl SharedMapper {
             let encode_start = Instant::now();
             let encoded = encoders.encode(&job);
             let encode_time = encode_start.elapsed();
-            let Some(mut guard) = self.lock() else { return };
-            let state = &mut *guard;
-            let fuse_start = Instant::now();
-            let fused = fuse_encoded(&mut state.core.pipeline, &job, encoded);
-            state.timing.record(FrameWork::Fusion, u64::from(fused), fuse_start.elapsed());
-            state.timing.record(FrameWork::Encoder, 1, encode_time);
-            trace!(
-                stamp_ns = job.stamp.nanos,
-                encode_ms = encode_time.as_secs_f64() * 1e3,
-                fused,
-                "frame encoded"
-            );
-            state.timing.log_if_due(Instant::now());
+            {
+                let Some(mut guard) = self.lock() else { return };
+                let state = &mut *guard;
+                let fuse_start = Instant::now();
+                let fused = fuse_encoded(&mut state.core.pipeline, &job, &encoded);
+                state.timing.record(FrameWork::Fusion, u64::from(fused), fuse_start.elapsed());
+                state.timing.record(FrameWork::Encoder, 1, encode_time);
+                trace!(
+                    stamp_ns = job.stamp.nanos,
+                    encode_ms = encode_time.as_secs_f64() * 1e3,
+                    fused,
+                    "frame encoded"
+                );
+                state.timing.log_if_due(Instant::now());
+            }
+            // Outside the lock: the buffer goes back to the encoder for the next frame.
+            encoders.recycle(encoded);
         }
     }
 
