@@ -18,7 +18,16 @@ README links the same file. Then, from the lang-seg folder:
         --out /path/to/vln-ros/models/lseg_vit_l16_480.onnx
 
 The input size is fixed at export (default 480 x 480, LSeg's crop size; --height/--width must be
-multiples of 32). The Rust encoder resizes each camera frame to it.
+multiples of 32). The Rust encoder letterboxes each camera frame into it, or runs VLMaps' sliding
+windows (`visual_encoder.preprocess` in config/vln_mapper.yaml).
+
+    python models/export_lseg.py --random-weights --out /tmp/lseg_random.onnx   # no lang-seg, no download
+
+--random-weights builds LSeg's image path in lang-seg's layout from registry packages only (timm's
+ViT-L/16 with hooks after blocks 5, 11, 17, 23, the "project" readout, DPT's reassemble convolutions,
+four RefineNet fusion blocks with batch norm, the 1x1 head to 512 channels at H/2) with random
+weights, and runs the same wrapper, export and check: it proves this script and the Rust loader on a
+graph of the real size and cost (requirements: pip install torch timm onnx onnxruntime numpy).
 """
 
 import argparse
@@ -60,13 +69,108 @@ def load_lseg(checkpoint):
     return net.float().eval()
 
 
-def make_wrapper(net):
-    import torch
-
+def lang_seg_forward_vit():
     try:
         from modules.models.lseg_blocks import forward_vit
     except ImportError:
         from modules.models.lseg_vit import forward_vit
+    return forward_vit
+
+
+# lang-seg's clip_vitl16_384 layout: hooks, reassemble widths, fusion width, output channels.
+VIT_HOOKS = (5, 11, 17, 23)
+REASSEMBLE = (256, 512, 1024, 1024)
+FUSION = 256
+OUT_C = 512
+
+
+def build_random_lseg(height, width):
+    """LSegNet's image path with random weights, under lang-seg's module names."""
+    import timm
+    import torch
+    from torch import nn
+
+    class Residual(nn.Module):
+        # ResidualConvUnit_custom with bn=True (LSegNet sets use_bn).
+        def __init__(self, c):
+            super().__init__()
+            self.conv1 = nn.Conv2d(c, c, 3, padding=1, bias=False)
+            self.bn1 = nn.BatchNorm2d(c)
+            self.conv2 = nn.Conv2d(c, c, 3, padding=1, bias=False)
+            self.bn2 = nn.BatchNorm2d(c)
+            self.activation = nn.ReLU(False)
+
+        def forward(self, x):
+            out = self.bn1(self.conv1(self.activation(x)))
+            out = self.bn2(self.conv2(self.activation(out)))
+            return out + x
+
+    class Fusion(nn.Module):
+        # FeatureFusionBlock_custom: add the skip, refine, upsample 2x (align_corners), 1x1 out.
+        def __init__(self, c):
+            super().__init__()
+            self.resConfUnit1 = Residual(c)
+            self.resConfUnit2 = Residual(c)
+            self.out_conv = nn.Conv2d(c, c, 1)
+
+        def forward(self, *xs):
+            out = xs[0]
+            if len(xs) == 2:
+                out = out + self.resConfUnit1(xs[1])
+            out = self.resConfUnit2(out)
+            out = nn.functional.interpolate(out, scale_factor=2, mode="bilinear", align_corners=True)
+            return self.out_conv(out)
+
+    class Readout(nn.Module):
+        # ProjectReadout: each patch token concatenated with the class token, Linear + GELU.
+        def __init__(self, dim):
+            super().__init__()
+            self.project = nn.Sequential(nn.Linear(2 * dim, dim), nn.GELU())
+
+        def forward(self, tokens, cls):
+            return self.project(torch.cat([tokens, cls.expand_as(tokens)], dim=-1))
+
+    dim = 1024
+    pretrained = nn.Module()
+    pretrained.model = timm.create_model(
+        "vit_large_patch16_384", pretrained=False, img_size=(height, width), num_classes=0)
+    pretrained.readout = nn.ModuleList(Readout(dim) for _ in VIT_HOOKS)
+    c1, c2, c3, c4 = REASSEMBLE
+    pretrained.act_postprocess1 = nn.Sequential(nn.Conv2d(dim, c1, 1), nn.ConvTranspose2d(c1, c1, 4, stride=4))
+    pretrained.act_postprocess2 = nn.Sequential(nn.Conv2d(dim, c2, 1), nn.ConvTranspose2d(c2, c2, 2, stride=2))
+    pretrained.act_postprocess3 = nn.Sequential(nn.Conv2d(dim, c3, 1))
+    pretrained.act_postprocess4 = nn.Sequential(nn.Conv2d(dim, c4, 1), nn.Conv2d(c4, c4, 3, stride=2, padding=1))
+
+    scratch = nn.Module()
+    for i, c in enumerate(REASSEMBLE, start=1):
+        setattr(scratch, f"layer{i}_rn", nn.Conv2d(c, FUSION, 3, padding=1, bias=False))
+        setattr(scratch, f"refinenet{i}", Fusion(FUSION))
+    scratch.head1 = nn.Conv2d(FUSION, OUT_C, 1)
+
+    net = nn.Module()
+    net.pretrained, net.scratch = pretrained, scratch
+    return net.float().eval()
+
+
+def timm_forward_vit(pretrained, image):
+    """forward_vit for build_random_lseg: the four hooked token maps, reassembled to 1/4..1/32."""
+    _, _, h, w = image.shape
+    hooked = pretrained.model.forward_intermediates(
+        image, indices=list(VIT_HOOKS), return_prefix_tokens=True, norm=False, output_fmt="NLC",
+        intermediates_only=True)
+    layers = []
+    for (tokens, prefix), readout, post in zip(
+            hooked, pretrained.readout,
+            (pretrained.act_postprocess1, pretrained.act_postprocess2, pretrained.act_postprocess3,
+             pretrained.act_postprocess4)):
+        x = readout(tokens, prefix[:, :1])
+        x = x.transpose(1, 2).reshape(x.shape[0], x.shape[2], h // 16, w // 16)
+        layers.append(post(x))
+    return layers
+
+
+def make_wrapper(net, forward_vit):
+    import torch
 
     class ImageEncoder(torch.nn.Module):
         """LSegNet.forward's image path, returning the normalised per-pixel features."""
@@ -95,7 +199,9 @@ def make_wrapper(net):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", required=True, help="demo_e200.ckpt")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="demo_e200.ckpt")
+    source.add_argument("--random-weights", action="store_true", help="lang-seg's layout from timm, random weights")
     parser.add_argument("--out", default="lseg_vit_l16_480.onnx")
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--width", type=int, default=480)
@@ -108,7 +214,13 @@ def main():
     import onnxruntime as ort
     import torch
 
-    wrapper = make_wrapper(load_lseg(args.checkpoint))
+    torch.manual_seed(0)
+    if args.random_weights:
+        wrapper = make_wrapper(build_random_lseg(args.height, args.width), timm_forward_vit)
+    else:
+        wrapper = make_wrapper(load_lseg(args.checkpoint), lang_seg_forward_vit())
+    params = sum(p.numel() for p in wrapper.parameters())
+    print(f"LSeg image path: {params / 1e6:.1f} M parameters")
     rng = np.random.default_rng(0)
     image = torch.from_numpy(rng.uniform(-1.0, 1.0, size=(1, 3, args.height, args.width)).astype(np.float32))
     with torch.no_grad():

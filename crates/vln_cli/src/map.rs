@@ -72,6 +72,45 @@ pub struct MapArgs {
     /// "latency" in the summary.
     #[arg(long, value_name = "LABEL")]
     pub latency: Option<String>,
+    /// Encode at most one frame per this many seconds of bag time; the frames between keep their
+    /// geometry but get no features, as on a robot whose encoder is slower than its camera (a
+    /// CPU-only LSeg: docs/vln_mapper.md). 0 encodes every frame.
+    #[arg(long = "features-period-s", value_name = "S", default_value_t = 0.0, value_parser = non_negative_s)]
+    pub features_period_s: f64,
+}
+
+fn non_negative_s(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s >= 0.0 => Ok(s),
+        _ => Err(format!("{text:?} is not a number of seconds >= 0")),
+    }
+}
+
+/// Which encoder jobs `build` runs: one per `period_s` of bag time at most (the others are
+/// counted and dropped), every job when the period is 0.
+#[derive(Debug, Default)]
+pub struct FeaturePace {
+    period_s: f64,
+    last_encoded_s: Option<f64>,
+    skipped: u64,
+}
+
+impl FeaturePace {
+    /// A pace of one encoded frame per `period_s` seconds of stamp time.
+    pub fn new(period_s: f64) -> Self {
+        Self { period_s, ..Self::default() }
+    }
+
+    /// Whether the frame stamped `stamp_s` gets encoded; counts it when it does not.
+    fn admits(&mut self, stamp_s: f64) -> bool {
+        let due = self.last_encoded_s.is_none_or(|last| stamp_s - last >= self.period_s);
+        if due {
+            self.last_encoded_s = Some(stamp_s);
+        } else {
+            self.skipped += 1;
+        }
+        due
+    }
 }
 
 /// What `build` measures the map against after building.
@@ -112,7 +151,8 @@ pub fn run(args: &MapArgs) -> Result<ExitCode> {
         truth: truth.as_ref().map(|t| (t, args.truth_margin_m)),
         latency: args.latency.as_deref(),
     };
-    let (summary, report) = build(&config, &args.bag, &args.out, &queries)?;
+    let pace = FeaturePace::new(args.features_period_s);
+    let (summary, report) = build(&config, &args.bag, &args.out, &queries, pace)?;
     if let Some(report) = report {
         // stdout is the JSON; the table is for the person at the terminal.
         use std::io::Write as _;
@@ -179,6 +219,7 @@ pub fn build(
     bag_path: &Path,
     out: &Path,
     queries: &Queries<'_>,
+    mut pace: FeaturePace,
 ) -> Result<(serde_json::Value, Option<TruthReport>)> {
     let mut encoders = Encoders::load(config)?;
     let queue = if encoders.wants_frames() { usize::MAX } else { 0 };
@@ -229,7 +270,7 @@ pub fn build(
                     let outcomes =
                         if image || latency.is_some() { core.pipeline.process() } else { Vec::new() };
                     geometry += integrated(latency.as_mut(), began, &outcomes);
-                    features += fuse_jobs(&mut core, &mut encoders, latency.as_mut());
+                    features += fuse_jobs(&mut core, &mut encoders, latency.as_mut(), &mut pace);
                 }
             }
         }
@@ -237,7 +278,7 @@ pub fn build(
     let began = Instant::now();
     let outcomes = core.pipeline.flush();
     geometry += integrated(latency.as_mut(), began, &outcomes);
-    features += fuse_jobs(&mut core, &mut encoders, latency.as_mut());
+    features += fuse_jobs(&mut core, &mut encoders, latency.as_mut(), &mut pace);
     // The bag is over, the clock is not: the publications and groundings still owed to the
     // frames fused last, at their ticks.
     if let Some((clock, label)) = latency.as_mut() {
@@ -297,6 +338,7 @@ pub fn build(
         "frames_used": stats.frames_used,
         "frames_fused": stats.frames_fused,
         "frames_skipped": stats.skipped_total(),
+        "frames_not_encoded_by_pace": pace.skipped,
         "skipped": skipped,
         "messages": counts,
         "ms_per_frame": wall.as_secs_f64() * 1e3 / used,
@@ -356,9 +398,13 @@ fn fuse_jobs(
     core: &mut MapperCore,
     encoders: &mut Encoders,
     mut latency: Option<&mut (LatencyClock, &str)>,
+    pace: &mut FeaturePace,
 ) -> Duration {
     let mut total = Duration::ZERO;
     while let Some(job) = core.pipeline.take_job() {
+        if !pace.admits(job.stamp.as_secs_f64()) {
+            continue;
+        }
         let before = core.pipeline.stats().frames_fused;
         let began = Instant::now();
         encode_and_fuse(&mut core.pipeline, encoders, &job);

@@ -19,7 +19,12 @@ const VLN: &str = env!("CARGO_BIN_EXE_vln");
 const GREEN_CHAIR: [f64; 2] = [5.3, 3.7];
 const RED_CHAIR: [f64; 2] = [6.5, 4.1];
 
-fn vln_map(out_dir: &Path, model: &str, preprocess: &str) -> (Option<i32>, serde_json::Value, String) {
+fn vln_map(
+    out_dir: &Path,
+    model: &str,
+    preprocess: &str,
+    extra: &[&str],
+) -> (Option<i32>, serde_json::Value, String) {
     let models = repo_root().join("models/generated");
     std::fs::create_dir_all(out_dir).unwrap();
     let config = out_dir.join("mapper.yaml");
@@ -43,6 +48,7 @@ fn vln_map(out_dir: &Path, model: &str, preprocess: &str) -> (Option<i32>, serde
         .arg(&config)
         .args(["--encoder", "onnx", "--pose-topic", "/vln/sim/ground_truth"])
         .args(["--where-is", "green", "--where-is", "red"])
+        .args(extra)
         .output()
         .unwrap();
     let summary = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
@@ -66,8 +72,9 @@ fn nearest_m(summary: &serde_json::Value, label: &str, truth: [f64; 2]) -> f64 {
 fn fixed_480_encoder_fuses_every_frame_and_finds_the_chairs() {
     let preprocess = "letterbox";
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("map_onnx_{preprocess}"));
-    let (code, summary, stderr) = vln_map(&dir, "visual_encoder_palette480.onnx", preprocess);
+    let (code, summary, stderr) = vln_map(&dir, "visual_encoder_palette480.onnx", preprocess, &[]);
     assert_eq!(code, Some(0), "{preprocess}: {stderr}");
+    assert_eq!(summary["frames_not_encoded_by_pace"], 0, "{summary}");
     let used = summary["frames_used"].as_u64().unwrap();
     assert!(used > 15, "{summary}");
     assert_eq!(summary["frames_fused"].as_u64(), Some(used), "{preprocess}: {summary}");
@@ -79,6 +86,31 @@ fn fixed_480_encoder_fuses_every_frame_and_finds_the_chairs() {
     // The camera sees the chairs' near faces: a centre within the chair's half-diagonal and a cell.
     assert!(green < 0.45, "{preprocess}: green chair {green:.2} m off: {}", summary["landmarks"]);
     assert!(red < 0.45, "{preprocess}: red chair {red:.2} m off: {}", summary["landmarks"]);
+}
+
+#[test]
+fn an_encoder_slower_than_the_camera_encodes_one_frame_per_period_and_still_finds_the_chairs() {
+    // The bag's 31 frames come at 3 Hz over 10.3 s: one per 3 s of bag time is 4 frames
+    // (t = 100, 103, 106, 109 s); every frame keeps its geometry.
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("map_onnx_paced");
+    let (code, summary, stderr) =
+        vln_map(&dir, "visual_encoder_palette480.onnx", "letterbox", &["--features-period-s", "3"]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let used = summary["frames_used"].as_u64().unwrap();
+    assert_eq!(summary["frames_fused"], 4, "{summary}");
+    assert_eq!(summary["frames_not_encoded_by_pace"].as_u64(), Some(used - 4), "{summary}");
+    assert!(nearest_m(&summary, "green", GREEN_CHAIR) < 0.45, "{}", summary["landmarks"]);
+    assert!(nearest_m(&summary, "red", RED_CHAIR) < 0.45, "{}", summary["landmarks"]);
+}
+
+#[test]
+fn a_negative_features_period_is_refused() {
+    let out = Command::new(VLN)
+        .args(["map", "--bag", "x.bag", "--out", "/tmp/never", "--features-period-s=-1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is not a number of seconds >= 0"));
 }
 
 #[test]
