@@ -8,6 +8,7 @@
 //! node and the `vln map` command feed it plain images and poses.
 
 mod config;
+mod correct;
 mod frame;
 mod fuse_kernel;
 mod io;
@@ -20,6 +21,7 @@ mod register;
 mod simd;
 
 pub use config::{MapperConfig, PoseBufferConfig};
+pub use correct::{CorrectionStats, PoseCorrectionConfig, PoseCorrector};
 pub use frame::{check_color_matches_depth, DepthFrame, DepthImage, FeatureImage};
 pub use io::{write_atomically, FORMAT_MAGIC, FORMAT_VERSION};
 pub use map::{CellRecord, MemoryReport, VlMap, MAX_MAP_CELLS};

@@ -24,10 +24,24 @@ pub struct ScanMatchConfig {
     pub sigma_m: f64,
     /// Scans with fewer points are refused.
     pub min_points: usize,
-    /// Mean likelihood (0..1) of the scan's points at the match below which it is refused.
+    /// Mean likelihood (0..1) of the scan's points on mapped cells at the match below which it is
+    /// refused.
     pub min_score: f64,
+    /// Fraction of the scan's points that must fall on cells the map has observed (the rest is
+    /// new ground, no evidence either way).
+    pub min_known_fraction: f64,
+    /// A match must score this much above the prior (else the prior is kept): a correction that
+    /// explains the scan no better than odometry is noise.
+    pub min_score_gain: f64,
     /// Gauss-Newton iterations after the correlative search.
     pub refine_iterations: usize,
+    /// Weight of the refinement's pull towards the correlative search's translation (the points'
+    /// misfit has weight 1 over all points; Cartographer uses 10 with a finer interpolation: here
+    /// 10 holds the pose on the search's 5 cm lattice).
+    pub translation_weight: f64,
+    /// Weight of its pull towards the odometry's heading (Cartographer's default; the profiles'
+    /// Kobuki heading comes from its gyro): 0 when the heading is wheel odometry's alone.
+    pub rotation_weight: f64,
     /// Smallest ratio of the weakest to the strongest translation information (eigenvalues of the
     /// Gauss-Newton normal matrix); below it the view constrains one direction only (0.02: the
     /// weak direction's uncertainty is 7x the strong one's).
@@ -47,12 +61,16 @@ impl Default for ScanMatchConfig {
             max_range_m: 3.5,
             pixel_stride: 4,
             voxel_m: 0.05,
-            linear_window_m: 0.10,
+            linear_window_m: 0.20,
             angular_window_deg: 20.0,
             sigma_m: 0.05,
             min_points: 40,
-            min_score: 0.45,
+            min_score: 0.30,
+            min_known_fraction: 0.5,
+            min_score_gain: 0.05,
             refine_iterations: 10,
+            translation_weight: 1.0,
+            rotation_weight: 40.0,
             min_information_ratio: 0.02,
             gate_translation_m: 0.10,
             gate_rotation_deg: 5.0,
@@ -72,6 +90,10 @@ impl ScanMatchConfig {
             ("gate_translation_m", self.gate_translation_m),
             ("gate_rotation_deg", self.gate_rotation_deg),
         ];
+        let weight_ok = |w: f64| w.is_finite() && w >= 0.0;
+        if !(weight_ok(self.translation_weight) && weight_ok(self.rotation_weight)) {
+            return Err(ScanMatchError::Config("translation_weight and rotation_weight must be >= 0".into()));
+        }
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
                 return Err(ScanMatchError::Config(format!("{name} must be > 0, not {value}")));
@@ -89,8 +111,15 @@ impl ScanMatchConfig {
         if self.pixel_stride == 0 {
             return Err(ScanMatchError::Config("pixel_stride must be at least 1".into()));
         }
-        if !(0.0..=1.0).contains(&self.min_score) || !(0.0..=1.0).contains(&self.min_information_ratio) {
-            return Err(ScanMatchError::Config("min_score and min_information_ratio are in 0..1".into()));
+        for (name, value) in [
+            ("min_score", self.min_score),
+            ("min_known_fraction", self.min_known_fraction),
+            ("min_score_gain", self.min_score_gain),
+            ("min_information_ratio", self.min_information_ratio),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(ScanMatchError::Config(format!("{name} must be in 0..1, not {value}")));
+            }
         }
         Ok(())
     }

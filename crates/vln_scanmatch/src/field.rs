@@ -3,7 +3,8 @@ use vln_core::{Cell, GridWindow, MapFrame, Occupancy, OccupancyGrid};
 /// How likely a scan point is at each cell of an occupancy window: exp(-d^2 / 2 sigma^2) of the
 /// distance d from the cell to the nearest obstacle cell (0 beyond 3 sigma), as Olson's lookup
 /// table and AMCL's likelihood field; read with bilinear interpolation, so Gauss-Newton has a
-/// gradient between cell centres.
+/// gradient between cell centres. Cells the map has not observed are unknown (NaN inside): a
+/// point there is no evidence either way, so the matcher leaves it out of the score.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LikelihoodField {
     frame: MapFrame,
@@ -30,13 +31,16 @@ impl LikelihoodField {
                 }
             }
         }
-        let mut values = vec![0.0f32; width * height];
+        let mut values: Vec<f32> =
+            grid.data.iter().map(|o| if *o == Occupancy::Unknown { f32::NAN } else { 0.0 }).collect();
         for (i, _) in grid.data.iter().enumerate().filter(|(_, o)| **o == Occupancy::Obstacle) {
             let (c, r) = ((i % width) as i64, (i / width) as i64);
             for &(dc, dr, value) in &kernel {
                 let (cc, rr) = (c + dc, r + dr);
                 if cc >= 0 && rr >= 0 && (cc as usize) < width && (rr as usize) < height {
                     let slot = &mut values[rr as usize * width + cc as usize];
+                    // f32::max keeps the number over an unknown neighbour's NaN: near an obstacle
+                    // is evidence even where no ray has passed.
                     *slot = slot.max(value);
                 }
             }
@@ -44,19 +48,20 @@ impl LikelihoodField {
         Self { frame: grid.frame, origin: grid.origin, width, height, values }
     }
 
-    /// The field of a window of obstacle hits (the mapper's obstacle points per cell): the counts
+    /// The field of a window of obstacle hits (the mapper's obstacle points per cell, `None` where
+    /// the map has not observed the cell): the counts
     /// blurred by a Gaussian of `sigma_m`, each value divided by the largest within 3 sigma. Depth
     /// noise spreads a wall over several cells, all of them obstacles: a field of obstacle cells
     /// is flat across that band and lets a scan slide in it, while the blurred hits peak where the
     /// points are densest, on the surface, whatever the number of points a wall got.
-    pub fn from_hits(hits: &GridWindow<u32>, sigma_m: f64) -> Self {
+    pub fn from_hits(hits: &GridWindow<Option<u32>>, sigma_m: f64) -> Self {
         let (width, height) = (hits.width as usize, hits.height as usize);
         let res = hits.frame.resolution_m;
         let reach = (3.0 * sigma_m / res).ceil() as i64;
         let kernel: Vec<f64> = (-reach..=reach)
             .map(|d| (-((d as f64 * res).powi(2)) / (2.0 * sigma_m * sigma_m)).exp())
             .collect();
-        let counts: Vec<f64> = hits.data.iter().map(|&n| f64::from(n)).collect();
+        let counts: Vec<f64> = hits.data.iter().map(|n| f64::from(n.unwrap_or(0))).collect();
         let along_rows = convolve(&counts, width, height, &kernel, reach, true);
         let blurred = convolve(&along_rows, width, height, &kernel, reach, false);
         let peak = local_max(&blurred, width, height, reach);
@@ -83,34 +88,41 @@ impl LikelihoodField {
         (u.round() as i64, v.round() as i64)
     }
 
+    /// The cell's value; NaN when unknown (never observed, or outside the window).
     pub(crate) fn at(&self, col: i64, row: i64) -> f64 {
         if col < 0 || row < 0 || col as usize >= self.width || row as usize >= self.height {
-            return 0.0;
+            return f64::NAN;
         }
         f64::from(self.values[row as usize * self.width + col as usize])
     }
 
-    /// The value of the cell holding the point (no interpolation: the correlative search).
-    pub fn nearest(&self, point_in_map: [f64; 2]) -> f64 {
+    /// The value of the cell holding the point (no interpolation: the correlative search); `None`
+    /// where unknown.
+    pub fn nearest(&self, point_in_map: [f64; 2]) -> Option<f64> {
         let (c, r) = self.cell_index(point_in_map);
-        self.at(c, r)
+        let v = self.at(c, r);
+        (!v.is_nan()).then_some(v)
     }
 
-    /// The interpolated value at a point and its gradient along the frame's x and y, per metre.
-    pub fn value_and_gradient(&self, point_in_map: [f64; 2]) -> (f64, [f64; 2]) {
+    /// The interpolated value at a point and its gradient along the frame's x and y, per metre;
+    /// `None` when any of the four cells around it is unknown.
+    pub fn value_and_gradient(&self, point_in_map: [f64; 2]) -> Option<(f64, [f64; 2])> {
         let [u, v] = self.cell_coords(point_in_map);
         let (c0, r0) = (u.floor(), v.floor());
         let (fu, fv) = (u - c0, v - r0);
         let (c, r) = (c0 as i64, r0 as i64);
         let (v00, v10, v01, v11) =
             (self.at(c, r), self.at(c + 1, r), self.at(c, r + 1), self.at(c + 1, r + 1));
+        if [v00, v10, v01, v11].iter().any(|v| v.is_nan()) {
+            return None;
+        }
         let value =
             v00 * (1.0 - fu) * (1.0 - fv) + v10 * fu * (1.0 - fv) + v01 * (1.0 - fu) * fv + v11 * fu * fv;
         let d_du = (v10 - v00) * (1.0 - fv) + (v11 - v01) * fv;
         let d_dv = (v01 - v00) * (1.0 - fu) + (v11 - v10) * fu;
         let res = self.frame.resolution_m;
         // Columns grow with x, rows against y (map_from_odom).
-        (value, [d_du / res, -d_dv / res])
+        Some((value, [d_du / res, -d_dv / res]))
     }
 }
 

@@ -1,6 +1,7 @@
 use std::collections::HashSet;
 
-use vln_core::{CameraMount, Intrinsics};
+use nalgebra::Isometry3;
+use vln_core::Intrinsics;
 
 use crate::{ScanMatchConfig, ScanMatchError};
 
@@ -18,27 +19,28 @@ impl Scan {
     }
 }
 
-/// The scan of a depth image (metres along the optical axis, row-major, 0 or NaN = no return)
-/// seen by a camera of `intrinsics` on `mount`: every `pixel_stride`-th pixel back-projected into
-/// the base frame, kept inside the height band and the range, one point per voxel.
+/// The scan of a depth image of `len` pixels, row-major, whose pixel `i` is `depth_m(i)` metres
+/// along the optical axis (0 or NaN = no return), seen by a camera of `intrinsics` whose optical
+/// frame is `base_from_camera`: every `pixel_stride`-th pixel back-projected into the base frame,
+/// kept inside the height band and the range, one point per voxel.
 pub fn scan_from_depth(
-    depth_m: &[f32],
+    len: usize,
+    depth_m: impl Fn(usize) -> f64,
     intrinsics: &Intrinsics,
-    mount: &CameraMount,
+    base_from_camera: &Isometry3<f64>,
     config: &ScanMatchConfig,
 ) -> Result<Scan, ScanMatchError> {
     let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
-    if depth_m.len() != w * h {
-        return Err(ScanMatchError::Depth(format!("{} depth values for a {w}x{h} image", depth_m.len())));
+    if len != w * h {
+        return Err(ScanMatchError::Depth(format!("{len} depth values for a {w}x{h} image")));
     }
     intrinsics.validate().map_err(|e| ScanMatchError::Depth(e.to_string()))?;
-    let base_from_camera = mount.base_from_camera();
     let stride = config.pixel_stride as usize;
     let mut seen = HashSet::new();
     let mut points_in_base = Vec::new();
     for v in (stride / 2..h).step_by(stride) {
         for u in (stride / 2..w).step_by(stride) {
-            let z = f64::from(depth_m[v * w + u]);
+            let z = depth_m(v * w + u);
             if !(z.is_finite() && z > 0.0) {
                 continue;
             }

@@ -79,8 +79,9 @@ fn cast(segments: &[Segment], pose: Pose2) -> Scan {
     Scan { points_in_base }
 }
 
+/// Priors here are off in heading by up to 15 deg, as wheel-only odometry: no pull towards it.
 fn matcher() -> ScanMatcher {
-    ScanMatcher::new(ScanMatchConfig::default()).unwrap()
+    ScanMatcher::new(ScanMatchConfig { rotation_weight: 0.0, ..ScanMatchConfig::default() }).unwrap()
 }
 
 fn angle_deg(a: f64, b: f64) -> f64 {
@@ -104,8 +105,15 @@ proptest! {
         let truth = Pose2::new(x, y, yaw);
         let scan = cast(&segments, truth);
         let prior = Pose2::new(x + dx, y + dy, truth.yaw_rad + dyaw_deg.to_radians());
-        let m = matcher().match_scan(&field, &scan, prior);
-        let m = m.unwrap_or_else(|r| panic!("refused: {r}"));
+        let m = match matcher().match_scan(&field, &scan, prior) {
+            Ok(m) => m,
+            // Kept because no pose explains the scan better: then the prior must already be good.
+            Err(Rejection::NoGain { .. }) => {
+                prop_assert!(prior.distance_to(truth) < 0.03 && angle_deg(prior.yaw_rad, truth.yaw_rad) < 1.5);
+                return Ok(());
+            }
+            Err(r) => panic!("refused: {r}"),
+        };
         let error_m = m.map_from_base.distance_to(truth);
         prop_assert!(error_m < 0.015, "{error_m:.3} m off (prior {:.3} m)", prior.distance_to(truth));
         prop_assert!(angle_deg(m.map_from_base.yaw_rad, truth.yaw_rad) < 0.5);
@@ -178,4 +186,29 @@ fn bad_settings_are_refused_by_name() {
     assert!(e.to_string().contains("sigma_m"), "{e}");
     let config = ScanMatchConfig { min_height_m: 0.7, ..ScanMatchConfig::default() };
     assert!(ScanMatcher::new(config).unwrap_err().to_string().contains("max_height_m"));
+}
+
+#[test]
+fn unknown_cells_are_no_evidence() {
+    // A window observed only on its left half: a wall at x = 0 there, nothing known to the right.
+    let frame = MapFrame::new(0.05, 4.0, 4.0).unwrap();
+    let origin = frame.cell_of([-1.0, 1.0]);
+    let mut hits = vln_core::GridWindow::filled(frame, origin, 40, 40, None);
+    for i in 0..hits.data.len() {
+        let c = frame.cell_centre_in_odom(hits.cell_at(i));
+        if c[0] < 0.5 {
+            hits.data[i] = Some(if c[0].abs() < 0.03 { 20 } else { 0 });
+        }
+    }
+    let field = LikelihoodField::from_hits(&hits, 0.05);
+    let (on_wall, _) = field.value_and_gradient([0.0, 0.0]).unwrap();
+    assert!(on_wall > 0.9, "{on_wall}");
+    let (beside, gradient) = field.value_and_gradient([0.05, 0.0]).unwrap();
+    assert!(beside < on_wall && gradient[0] < 0.0, "{beside} {gradient:?}");
+    assert!(field.value_and_gradient([1.0, 0.0]).is_none());
+    assert_eq!(field.nearest([1.0, 0.0]), None);
+    assert_eq!(field.nearest([0.3, 0.0]), Some(0.0));
+    // A scan entirely on the unknown side is refused as unmapped, not scored as a bad fit.
+    let scan = Scan { points_in_base: (0..60).map(|i| [1.2, -0.3 + 0.01 * f64::from(i)]).collect() };
+    assert!(matches!(matcher().match_scan(&field, &scan, Pose2::default()), Err(Rejection::Unmapped { .. })));
 }

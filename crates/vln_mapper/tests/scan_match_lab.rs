@@ -19,7 +19,7 @@ fn depth_m(frame: &vln_sim::Frame) -> Vec<f32> {
 }
 
 /// The mapper's obstacle points per cell over the cells it has.
-fn hits(map: &VlMap) -> GridWindow<u32> {
+fn hits(map: &VlMap) -> GridWindow<Option<u32>> {
     let records = map.records();
     let (c0, c1) =
         records.iter().fold((i32::MAX, i32::MIN), |(a, b), r| (a.min(r.cell.col), b.max(r.cell.col)));
@@ -27,9 +27,9 @@ fn hits(map: &VlMap) -> GridWindow<u32> {
         records.iter().fold((i32::MAX, i32::MIN), |(a, b), r| (a.min(r.cell.row), b.max(r.cell.row)));
     let origin = Cell { col: c0, row: r0 };
     let mut window =
-        GridWindow::filled(map.frame(), origin, (c1 - c0 + 1) as u32, (r1 - r0 + 1) as u32, 0u32);
+        GridWindow::filled(map.frame(), origin, (c1 - c0 + 1) as u32, (r1 - r0 + 1) as u32, None);
     for r in records {
-        *window.get_mut(r.cell).unwrap() = r.obstacle_points;
+        *window.get_mut(r.cell).unwrap() = Some(r.obstacle_points);
     }
     window
 }
@@ -52,7 +52,8 @@ fn drifted_priors_in_the_lab_are_brought_back_within_3_cm_and_1_deg() {
         map.integrate_depth(&depth_frame).unwrap();
     }
     let field = LikelihoodField::from_hits(&hits(&map), 0.05);
-    let config = ScanMatchConfig::default();
+    // Headings 4-15 deg off: wheel-only odometry, no gyro to trust.
+    let config = ScanMatchConfig { rotation_weight: 0.0, ..ScanMatchConfig::default() };
     let matcher = ScanMatcher::new(config.clone()).unwrap();
 
     let mut worst = (0.0f64, 0.0f64);
@@ -67,7 +68,16 @@ fn drifted_priors_in_the_lab_are_brought_back_within_3_cm_and_1_deg() {
     ];
     for (truth, (dx, dy, dyaw_deg)) in places {
         let frame = sim.render(&world_from_camera(truth, &mount));
-        let scan = scan_from_depth(&depth_m(&frame), &frame.intrinsics, &mount, &config).unwrap();
+        let depth = depth_m(&frame);
+        let base_from_camera = mount.base_from_camera();
+        let scan = scan_from_depth(
+            depth.len(),
+            |i| f64::from(depth[i]),
+            &frame.intrinsics,
+            &base_from_camera,
+            &config,
+        )
+        .unwrap();
         let prior = Pose2::new(truth.x_m + dx, truth.y_m + dy, truth.yaw_rad + f64::to_radians(dyaw_deg));
         match matcher.match_scan(&field, &scan, prior) {
             Ok(m) => {
