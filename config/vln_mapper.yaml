@@ -109,6 +109,12 @@ sync:
 # Each frame's pose: odometry (nav_msgs/Odometry on topics.odom) or tf (odom_frame -> base_frame on
 # topics.tf; the base's height, pitch and roll over the floor go into the extrinsics, so a hand-held
 # camera's motion-capture pose works too; odom_frame must have z = 0 on the floor and z up).
+# Depth scan matching against the map, the `map -> odom` correction of wheel slip: off. The node
+# refuses `enabled: true` until it publishes map -> odom; `vln map --pose-correction` measures it
+# on a bag. Its fields and defaults: docs/vln_mapper.md, "Pose correction".
+pose_correction:
+  enabled: false
+
 pose_source: odometry
 # tf_static: the chain base_frame -> ... -> camera_frame from /tf_static (map.camera_mount until
 # it arrives); config: always map.camera_mount.

@@ -15,11 +15,12 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use rosbag::{ChunkRecord, MessageRecord, RosBag};
 use serde_json::json;
+use vln_core::Stamp;
 use vln_core::{Occupancy, OccupancyGrid, Pose2};
 use vln_eval::draw::{occupancy_legend, semantic_legend, with_panel, LegendEntry};
 use vln_eval::InProcessQuery;
 use vln_localizer::{Cluster, Localizer, LocalizerConfig};
-use vln_mapper::{FrameOutcome, SimdLevel, SkipReason, VlMap};
+use vln_mapper::{FrameOutcome, PoseBuffer, PoseBufferConfig, SimdLevel, SkipReason, VlMap};
 use vln_nodes::localizer::LocalizerNodeConfig;
 use vln_nodes::mapper_node::{
     encode_and_fuse, EncoderKind, Encoders, MapperCore, MapperNodeConfig, MapperTopics,
@@ -77,6 +78,15 @@ pub struct MapArgs {
     /// CPU-only LSeg: docs/vln_mapper.md). 0 encodes every frame.
     #[arg(long = "features-period-s", value_name = "S", default_value_t = 0.0, value_parser = non_negative_s)]
     pub features_period_s: f64,
+    /// Correct each frame's odometry pose by matching its depth against the map (the config's
+    /// `pose_correction`, switched on); the summary's `trajectory` then says what it did.
+    #[arg(long = "pose-correction")]
+    pub pose_correction: bool,
+    /// True poses (nav_msgs/Odometry in the world frame) to measure the trajectory against: the
+    /// summary's `trajectory` has the ATE, the worst and final errors and the drift per metre of
+    /// the poses the frames were mapped at, when the bag has this topic.
+    #[arg(long = "truth-pose-topic", value_name = "TOPIC", default_value = "/vln/sim/ground_truth")]
+    pub truth_pose_topic: String,
 }
 
 fn non_negative_s(text: &str) -> Result<f64, String> {
@@ -122,6 +132,8 @@ pub struct Queries<'a> {
     pub truth: Option<(&'a Truth, f64)>,
     /// `--latency`'s landmark.
     pub latency: Option<&'a str>,
+    /// `--truth-pose-topic`.
+    pub truth_pose_topic: Option<&'a str>,
 }
 
 /// Runs `vln map`.
@@ -143,6 +155,9 @@ pub fn run(args: &MapArgs) -> Result<ExitCode> {
         config.topics.odom = topic.clone();
     }
     config.topics = remap_topics(&config.topics, &args.topics)?;
+    if args.pose_correction {
+        config.pose_correction.enabled = true;
+    }
     config.map.validate().context("config map")?;
     // Read before the bag, so a mistake in the file costs no replay.
     let truth = args.truth.as_deref().map(Truth::load).transpose()?;
@@ -150,6 +165,7 @@ pub fn run(args: &MapArgs) -> Result<ExitCode> {
         where_is: &args.where_is,
         truth: truth.as_ref().map(|t| (t, args.truth_margin_m)),
         latency: args.latency.as_deref(),
+        truth_pose_topic: Some(&args.truth_pose_topic),
     };
     let pace = FeaturePace::new(args.features_period_s);
     let (summary, report) = build(&config, &args.bag, &args.out, &queries, pace)?;
@@ -245,6 +261,11 @@ pub fn build(
         }
         None => None,
     };
+    // The poses frames were mapped at, and the true poses when the bag has them.
+    let mut mapped_at: Vec<(Stamp, Pose2)> = Vec::new();
+    let mut truth_poses =
+        PoseBuffer::new(PoseBufferConfig { history_s: f64::MAX, ..PoseBufferConfig::default() });
+    let mut truth_seen = false;
     let start = Instant::now();
     for record in bag.chunk_records() {
         let ChunkRecord::Chunk(chunk) = record.context("reading a bag chunk")? else { continue };
@@ -256,6 +277,10 @@ pub fn build(
                 MessageRecord::MessageData(m) => {
                     let Some(topic) = topics.get(&m.conn_id) else { continue };
                     *counts.entry(topic.clone()).or_insert(0) += 1;
+                    if Some(topic.as_str()) == queries.truth_pose_topic {
+                        truth_seen = true;
+                        record_truth(&mut truth_poses, m.data);
+                    }
                     if let Some((clock, label)) = latency.as_mut() {
                         let time_s = m.time as f64 * 1e-9;
                         let due = |c: &LatencyClock| c.due_before(time_s);
@@ -270,6 +295,7 @@ pub fn build(
                     let outcomes =
                         if image || latency.is_some() { core.pipeline.process() } else { Vec::new() };
                     geometry += integrated(latency.as_mut(), began, &outcomes);
+                    mapped_at.extend(poses_of(&outcomes));
                     features += fuse_jobs(&mut core, &mut encoders, latency.as_mut(), &mut pace);
                 }
             }
@@ -278,6 +304,7 @@ pub fn build(
     let began = Instant::now();
     let outcomes = core.pipeline.flush();
     geometry += integrated(latency.as_mut(), began, &outcomes);
+    mapped_at.extend(poses_of(&outcomes));
     features += fuse_jobs(&mut core, &mut encoders, latency.as_mut(), &mut pace);
     // The bag is over, the clock is not: the publications and groundings still owed to the
     // frames fused last, at their ticks.
@@ -355,6 +382,9 @@ pub fn build(
         // Only when asked, so the summary of a plain run keeps its fields.
         summary["truth"] = serde_json::to_value(report)?;
     }
+    if truth_seen || core.pipeline.pose_corrector().is_some() {
+        summary["trajectory"] = trajectory_json(&mapped_at, truth_seen.then_some(&truth_poses), &core)?;
+    }
     if let Some((clock, _)) = &latency {
         summary["latency"] = serde_json::to_value(clock.report(SimdLevel::active().name()))?;
     }
@@ -390,6 +420,48 @@ fn ground_labels(
             Ok((label.clone(), clusters))
         })
         .collect()
+}
+
+/// The stamps and poses of the frames `outcomes` integrated.
+fn poses_of(outcomes: &[FrameOutcome]) -> impl Iterator<Item = (Stamp, Pose2)> + '_ {
+    outcomes.iter().filter_map(|o| match o {
+        FrameOutcome::Integrated { stamp, map_from_base, .. } => Some((*stamp, *map_from_base)),
+        FrameOutcome::Skipped { .. } => None,
+    })
+}
+
+/// A true pose message into `truth`; a broken one is logged and skipped.
+fn record_truth(truth: &mut PoseBuffer, data: &[u8]) {
+    use rosrust::RosMsg as _;
+    let pose = vln_msgs::nav_msgs::Odometry::decode(data)
+        .map_err(|e| e.to_string())
+        .and_then(|m| vln_ros::convert::pose_from_odometry(&m).map_err(|e| e.to_string()));
+    match pose.and_then(|(stamp, pose)| truth.insert(stamp, pose).map_err(|e| e.to_string())) {
+        Ok(()) => {}
+        Err(e) => tracing::warn!(error = %e, "skipping a true-pose message"),
+    }
+}
+
+/// The summary's `trajectory`: the error of the mapped poses against the true ones (when the bag
+/// has them) and what the pose corrector did (when it ran).
+fn trajectory_json(
+    mapped_at: &[(Stamp, Pose2)],
+    truth: Option<&PoseBuffer>,
+    core: &MapperCore,
+) -> Result<serde_json::Value> {
+    let mut out = json!({ "pose_correction": core.pipeline.pose_corrector().is_some() });
+    if let Some(truth) = truth {
+        let (estimated, true_poses): (Vec<Pose2>, Vec<Pose2>) =
+            mapped_at.iter().filter_map(|(stamp, pose)| Some((*pose, truth.pose_at(*stamp).ok()?))).unzip();
+        out["against_truth"] =
+            serde_json::to_value(vln_eval::trajectory::trajectory_error(&estimated, &true_poses))?;
+    }
+    if let Some(corrector) = core.pipeline.pose_corrector() {
+        out["corrections"] = serde_json::to_value(corrector.stats())?;
+        let m = corrector.map_from_odom();
+        out["map_from_odom"] = json!([m.x_m, m.y_m, m.yaw_rad]);
+    }
+    Ok(out)
 }
 
 /// Encodes and fuses every waiting job; returns the time it took, and moves the latency clock on

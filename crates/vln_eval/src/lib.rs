@@ -13,6 +13,7 @@ pub mod report;
 pub mod runner;
 pub mod score;
 pub mod task;
+pub mod trajectory;
 
 pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, Summary};
 pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};

@@ -175,7 +175,14 @@ impl PoseCorrector {
                 self.map_from_odom = m.map_from_base.compose(odom_from_base.inverse());
                 self.stats.accepted += 1;
                 self.stats.largest_correction_m = self.stats.largest_correction_m.max(moved_m);
-                trace!(moved_m, score = m.score, prior_score = m.prior_score, "pose corrected");
+                debug!(
+                    moved_m,
+                    score = m.score,
+                    prior_score = m.prior_score,
+                    ratio = m.information_ratio,
+                    window_m,
+                    "pose corrected"
+                );
                 self.stats.last = Some(m);
                 m.map_from_base
             }
@@ -185,6 +192,13 @@ impl PoseCorrector {
                 prior
             }
         }
+    }
+}
+
+impl PoseCorrector {
+    /// The likelihood field of `map`'s obstacle hits in the square of `radius_m` around `pose`.
+    pub fn field_around(map: &VlMap, pose: Pose2, radius_m: f64, sigma_m: f64) -> LikelihoodField {
+        LikelihoodField::from_hits(&hits_around(map, pose, radius_m), sigma_m)
     }
 }
 

@@ -17,7 +17,8 @@ use vln_core::{Intrinsics, Pose2, Stamp};
 
 use crate::frame::{DepthFrame, DepthImage, FeatureImage};
 use crate::{
-    check_color_matches_depth, FeatureStats, GeometryStats, MapError, MapperConfig, PoseBuffer, VlMap,
+    check_color_matches_depth, FeatureStats, GeometryStats, MapError, MapperConfig, PoseBuffer,
+    PoseCorrector, VlMap,
 };
 
 /// How frames are assembled from the separate streams.
@@ -269,6 +270,9 @@ pub enum FrameOutcome {
         stamp: Stamp,
         /// What the geometry update did.
         stats: GeometryStats,
+        /// The pose the frame was integrated at, in the map's frame (odometry's, or corrected
+        /// odometry with a pose corrector).
+        map_from_base: Pose2,
     },
     /// Skipped.
     Skipped {
@@ -304,6 +308,7 @@ pub struct FramePipeline {
     jobs: VecDeque<EncodeJob>,
     stats: PipelineStats,
     logged: BTreeSet<SkipReason>,
+    corrector: Option<PoseCorrector>,
 }
 
 impl FramePipeline {
@@ -344,6 +349,7 @@ impl FramePipeline {
             jobs: VecDeque::new(),
             stats: PipelineStats::default(),
             logged: BTreeSet::new(),
+            corrector: None,
         })
     }
 
@@ -530,7 +536,7 @@ impl FramePipeline {
             }
             let Some(frame) = self.ready.remove(&stamp) else { break };
             out.push(match self.integrate(frame) {
-                Ok(stats) => FrameOutcome::Integrated { stamp, stats },
+                Ok((stats, map_from_base)) => FrameOutcome::Integrated { stamp, stats, map_from_base },
                 Err((reason, detail)) => {
                     self.skip(reason, Some(stamp), &detail);
                     FrameOutcome::Skipped { stamp, reason }
@@ -540,7 +546,7 @@ impl FramePipeline {
         out
     }
 
-    fn integrate(&mut self, frame: Assembled) -> Result<GeometryStats, (SkipReason, String)> {
+    fn integrate(&mut self, frame: Assembled) -> Result<(GeometryStats, Pose2), (SkipReason, String)> {
         let Assembled { color, depth, labels } = frame;
         let stamp = depth.stamp;
         let intrinsics = self
@@ -571,8 +577,14 @@ impl FramePipeline {
         let odom_from_base = self.poses.pose_at(stamp).map_err(|e| (SkipReason::NoPose, e.to_string()))?;
         let base_from_camera =
             self.base_from_camera.unwrap_or_else(|| self.map.config().camera_mount.base_from_camera());
-        let view =
+        let mut view =
             DepthFrame { stamp, depth: depth.depth.view(), intrinsics, base_from_camera, odom_from_base };
+        // With correction the map's frame is `map`: the frame goes in at the corrected pose.
+        let odom_from_base = match self.corrector.as_mut() {
+            Some(corrector) => corrector.map_from_base(&self.map, &view),
+            None => odom_from_base,
+        };
+        view.odom_from_base = odom_from_base;
         let stats = self.map.integrate_depth(&view).map_err(|e| match e {
             MapError::InvalidDepth { .. } => (SkipReason::InvalidDepth, e.to_string()),
             MapError::DepthSizeMismatch(_) => (SkipReason::BadDepthImage, e.to_string()),
@@ -597,7 +609,17 @@ impl FramePipeline {
                 odom_from_base,
             });
         }
-        Ok(stats)
+        Ok((stats, odom_from_base))
+    }
+
+    /// Corrects each frame's odometry pose on the map from now on (`map -> odom`).
+    pub fn set_pose_corrector(&mut self, corrector: PoseCorrector) {
+        self.corrector = Some(corrector);
+    }
+
+    /// The pose corrector, when there is one.
+    pub fn pose_corrector(&self) -> Option<&PoseCorrector> {
+        self.corrector.as_ref()
     }
 
     /// The colour camera's intrinsics, once a valid CameraInfo has arrived.

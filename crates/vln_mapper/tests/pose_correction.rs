@@ -14,8 +14,8 @@ fn repo(path: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(path)
 }
 
-fn slippery(seed: u64) -> SimConfig {
-    let text = std::fs::read_to_string(repo("config/profiles/slippery.yaml")).unwrap();
+fn profile(name: &str, seed: u64) -> SimConfig {
+    let text = std::fs::read_to_string(repo(&format!("config/profiles/{name}.yaml"))).unwrap();
     let profile: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
     let mut config = SimConfig::from_yaml_str(&serde_yaml::to_string(&profile["sim"]).unwrap()).unwrap();
     config.seed = seed;
@@ -42,9 +42,9 @@ impl Run {
 }
 
 /// The route, mapped twice from the same frames: at odometry, and corrected.
-fn drive(actions: &[DiscreteAction], seed: u64) -> (Run, Run, PoseCorrector) {
+fn drive(profile_name: &str, actions: &[DiscreteAction], seed: u64) -> (Run, Run, PoseCorrector) {
     let world = World::from_path(&repo("config/worlds/lab.yaml")).unwrap();
-    let config = slippery(seed);
+    let config = profile(profile_name, seed);
     let mount = config.camera.mount;
     let mut sim =
         Simulator::new(world, config, Pose2::new(3.0, 2.6, 0.0), Stamp::from_secs_f64(100.0)).unwrap();
@@ -111,7 +111,7 @@ fn under_wheel_slip_the_corrected_trajectory_stays_on_the_true_one() {
     // Seeds the constants were not chosen on (11-14 were looked at while building it).
     let mut ratios = Vec::new();
     for seed in [21, 22, 23, 24] {
-        let (odometry, corrected, corrector) = drive(&route, seed);
+        let (odometry, corrected, corrector) = drive("slippery", &route, seed);
         let stats = corrector.stats();
         println!(
             "seed {seed}: odometry ATE {:.3} m, worst {:.3} m, final {:.3} m; corrected ATE {:.3} m, worst {:.3} m, \
@@ -142,4 +142,28 @@ fn under_wheel_slip_the_corrected_trajectory_stays_on_the_true_one() {
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     println!("corrected ATE / odometry ATE: {ratios:.2?}, mean {mean:.2}");
     assert!(mean < 0.4, "mean ATE ratio {mean:.2}");
+}
+
+#[test]
+fn without_slip_the_correction_keeps_the_trajectory_error() {
+    use DiscreteAction::{MoveForward, TurnLeft};
+    let mut route = vec![TurnLeft; 24];
+    route.extend([MoveForward; 4]);
+    route.extend([TurnLeft; 36]);
+    route.extend([MoveForward; 4]);
+    for seed in [21, 22] {
+        let (odometry, corrected, corrector) = drive("paper_locobot", &route, seed);
+        println!(
+            "paper_locobot seed {seed}: odometry ATE {:.3} m, worst {:.3} m; corrected ATE {:.3} m, worst {:.3} m; {:?}",
+            odometry.rmse_m(),
+            odometry.max_m(),
+            corrected.rmse_m(),
+            corrected.max_m(),
+            corrector.stats()
+        );
+        // Measured (seeds 21, 22): ATE 0.044 -> 0.045 m and 0.022 -> 0.022 m; the worst error can
+        // grow (0.067 -> 0.111 m on seed 21: a correction taken on a map whose first turn was
+        // mapped at odometry's small heading errors), which is why correction is off by default.
+        assert!(corrected.rmse_m() < odometry.rmse_m() + 0.01, "seed {seed}");
+    }
 }

@@ -65,6 +65,11 @@ fn drifted_priors_in_the_lab_are_brought_back_within_3_cm_and_1_deg() {
         (Pose2::new(3.7, 2.8, 3.0), (0.05, 0.05, 12.0)),
         (Pose2::new(4.2, 2.7, -1.4), (-0.08, -0.03, -4.0)),
         (Pose2::new(4.5, 3.2, 0.8), (0.0, 0.09, 15.0)),
+        (Pose2::new(4.3, 3.0, 0.2), (0.0, 0.0, 0.0)),
+        (Pose2::new(4.0, 3.3, 1.7), (0.0, 0.0, 0.0)),
+        (Pose2::new(3.7, 2.8, 3.0), (0.0, 0.0, 0.0)),
+        (Pose2::new(4.2, 2.7, -1.4), (0.0, 0.0, 0.0)),
+        (Pose2::new(4.5, 3.2, 0.8), (0.0, 0.0, 0.0)),
     ];
     for (truth, (dx, dy, dyaw_deg)) in places {
         let frame = sim.render(&world_from_camera(truth, &mount));
@@ -96,10 +101,16 @@ fn drifted_priors_in_the_lab_are_brought_back_within_3_cm_and_1_deg() {
                 worst = (worst.0.max(error_m), worst.1.max(error_deg));
                 matched += 1;
             }
-            Err(r) => println!("truth {truth:?}: refused: {r} ({} points)", scan.points_in_base.len()),
+            Err(r) => {
+                println!("truth {truth:?}: refused: {r} ({} points)", scan.points_in_base.len());
+                if dx == 0.0 && dy == 0.0 && dyaw_deg == 0.0 {
+                    assert!(matches!(r, vln_scanmatch::Rejection::NoGain { .. }), "exact prior refused: {r}");
+                }
+            }
         }
     }
     println!("matched {matched} of {}, worst {:.3} m / {:.2} deg", places.len(), worst.0, worst.1);
+    // The five drifted priors are corrected; the five exact ones are kept (no gain to be had).
     assert!(matched >= 4, "only {matched} of {} places matched", places.len());
     assert!(worst.0 < 0.03 && worst.1 < 1.0, "worst {worst:?}");
 }

@@ -15,7 +15,7 @@ use tracing::{debug, info, warn};
 use vln_core::{Cell, Occupancy, OccupancyGrid, Stamp};
 use vln_mapper::{
     ColorInput, DepthBuffer, DepthInput, EncodeJob, FeatureImage, FramePipeline, LabelInput, MapperConfig,
-    SemanticImage, SkipReason, SyncConfig, VlMap,
+    PoseCorrectionConfig, PoseCorrector, SemanticImage, SkipReason, SyncConfig, VlMap,
 };
 use vln_models::{
     CameraFrame, LsegEncoderConfig, OnnxTextEncoder, OnnxVisualEncoder, SemanticsConfig, TextEncoder,
@@ -148,6 +148,9 @@ pub struct MapperNodeConfig {
     pub extrinsics: ExtrinsicsSource,
     /// Where each frame's pose comes from.
     pub pose_source: PoseSource,
+    /// Depth scan matching against the map (`map -> odom`); off by default. `vln map` runs it;
+    /// the node refuses it until it publishes `map -> odom` (docs/vln_mapper.md).
+    pub pose_correction: PoseCorrectionConfig,
     /// The base frame of the extrinsics chain.
     pub base_frame: String,
     /// The camera optical frame of the extrinsics chain.
@@ -211,6 +214,7 @@ impl Default for MapperNodeConfig {
             .to_vec(),
             extrinsics: ExtrinsicsSource::TfStatic,
             pose_source: PoseSource::Odometry,
+            pose_correction: PoseCorrectionConfig::default(),
             base_frame: "base_footprint".into(),
             camera_frame: "camera_color_optical_frame".into(),
             odom_frame: "odom".into(),
@@ -337,6 +341,11 @@ impl MapperCore {
             }
             FramePipeline::resume(map, sync, want_labels)?
         };
+        let mut pipeline = pipeline;
+        if config.pose_correction.enabled {
+            pipeline
+                .set_pose_corrector(PoseCorrector::new(&config.pose_correction).context("pose_correction")?);
+        }
         Ok(Self {
             pipeline,
             tf: TfTree::default(),

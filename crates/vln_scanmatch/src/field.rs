@@ -65,8 +65,16 @@ impl LikelihoodField {
         let along_rows = convolve(&counts, width, height, &kernel, reach, true);
         let blurred = convolve(&along_rows, width, height, &kernel, reach, false);
         let peak = local_max(&blurred, width, height, reach);
-        let values =
-            blurred.iter().zip(&peak).map(|(&b, &m)| if m > 0.0 { (b / m) as f32 } else { 0.0 }).collect();
+        let values = blurred
+            .iter()
+            .zip(&peak)
+            .zip(&hits.data)
+            .map(|((&b, &m), observed)| match (observed, m > 0.0) {
+                (_, true) => (b / m).min(1.0) as f32,
+                (Some(_), false) => 0.0,
+                (None, false) => f32::NAN,
+            })
+            .collect();
         Self { frame: hits.frame, origin: hits.origin, width, height, values }
     }
 

@@ -205,10 +205,10 @@ fn unknown_cells_are_no_evidence() {
     assert!(on_wall > 0.9, "{on_wall}");
     let (beside, gradient) = field.value_and_gradient([0.05, 0.0]).unwrap();
     assert!(beside < on_wall && gradient[0] < 0.0, "{beside} {gradient:?}");
-    assert!(field.value_and_gradient([1.0, 0.0]).is_none());
-    assert_eq!(field.nearest([1.0, 0.0]), None);
+    assert!(field.value_and_gradient([0.8, 0.0]).is_none());
+    assert_eq!(field.nearest([0.8, 0.0]), None);
     assert_eq!(field.nearest([0.3, 0.0]), Some(0.0));
     // A scan entirely on the unknown side is refused as unmapped, not scored as a bad fit.
-    let scan = Scan { points_in_base: (0..60).map(|i| [1.2, -0.3 + 0.01 * f64::from(i)]).collect() };
+    let scan = Scan { points_in_base: (0..60).map(|i| [0.8, -0.3 + 0.01 * f64::from(i)]).collect() };
     assert!(matches!(matcher().match_scan(&field, &scan, Pose2::default()), Err(Rejection::Unmapped { .. })));
 }

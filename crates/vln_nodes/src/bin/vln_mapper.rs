@@ -33,6 +33,14 @@ fn main() -> Result<()> {
         "config autosave_period_s must be >= 0, got {}",
         config.autosave_period_s
     );
+    // Correction would put the map in `map`, which nothing downstream knows of until the node
+    // publishes map -> odom: refuse rather than hand out a map in the wrong frame.
+    anyhow::ensure!(
+        !config.pose_correction.enabled,
+        "config pose_correction.enabled: the node does not publish map -> odom yet, so the localizer and \
+         the controller would read a corrected map in the odometry frame; use `vln map --pose-correction` \
+         to measure it offline (docs/vln_mapper.md, Pose correction)"
+    );
     let encoders = Encoders::load(&config)?;
     let store = save_path(&config).map(|p| MapStore::new(p, vln_ros::launch_run_id(&ros)));
     let (core, resumed_cells) =
