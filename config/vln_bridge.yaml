@@ -48,6 +48,8 @@ topics:
   action: /vln/action
   action_done: /vln/action_done
   odom: /odom
+  # The mapper's map -> odom (pose correction).
+  tf: /tf
   velocity: /mobile_base/commands/velocity
   # kobuki_msgs/BumperEvent and CliffEvent: a press or a cliff stops the base at once.
   bumper: /mobile_base/events/bumper

@@ -1,8 +1,11 @@
 # Local controller (vln_controller node): point goal -> one discrete action per completed step.
 # Every field is optional; these are the defaults. Unknown fields are errors.
 
-# Goals in this frame are used as given; others are placed from rho / phi and the current pose.
+# Goals in odom_frame or map_frame are used as given; others are placed from rho / phi and the
+# current pose. Once the mapper publishes map -> odom on topics.tf (its pose_correction on), the
+# pose is map_from_odom * odometry and plans are made in map_frame.
 odom_frame: odom
+map_frame: map
 # How often the node checks whether it can decide, Hz.
 poll_rate_hz: 50.0
 # After each action, wait for a frame stamped after its completion (the occupancy grid for the
@@ -77,6 +80,8 @@ topics:
   depth: /camera/aligned_depth_to_color/image_raw
   occupancy: /vln/vlmap/occupancy
   odom: /odom
+  # The mapper's map -> odom (pose correction).
+  tf: /tf
   action_done: /vln/action_done
   # kobuki_msgs/BumperEvent: a press during a forward step is marked on the contact layer.
   bumper: /mobile_base/events/bumper

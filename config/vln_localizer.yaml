@@ -3,6 +3,9 @@
 
 # Goals, markers and where-is answers are given in this frame.
 odom_frame: odom
+# Once the mapper publishes map -> odom on topics.tf (its pose_correction on), poses, goals and
+# markers are in this frame.
+map_frame: map
 # Executor updates per second (each /vln/action_done also updates).
 update_rate_hz: 2.0
 # A map query that has not answered within this fails, seconds.
@@ -63,6 +66,8 @@ localizer:
 topics:
   plan: /vln/plan
   odom: /odom
+  # The mapper's map -> odom (pose correction).
+  tf: /tf
   occupancy: /vln/vlmap/occupancy
   action_done: /vln/action_done
   goal: /vln/goal

@@ -109,11 +109,16 @@ sync:
 # Each frame's pose: odometry (nav_msgs/Odometry on topics.odom) or tf (odom_frame -> base_frame on
 # topics.tf; the base's height, pitch and roll over the floor go into the extrinsics, so a hand-held
 # camera's motion-capture pose works too; odom_frame must have z = 0 on the floor and z up).
-# Depth scan matching against the map, the `map -> odom` correction of wheel slip: off. The node
-# refuses `enabled: true` until it publishes map -> odom; `vln map --pose-correction` measures it
-# on a bag. Its fields and defaults: docs/vln_mapper.md, "Pose correction".
+# Depth scan matching against the map, the `map -> odom` correction of wheel slip (REP-105): off.
+# On (sim.launch pose_correction:=true), frames are mapped at the corrected pose, the layers are
+# published in map_frame, and map -> odom goes out on topics.tf at tf_publish_rate_hz, stamped
+# transform_tolerance_s ahead (as AMCL does); localizer, controller and bridge then work in map.
+# Its fields and defaults: docs/vln_mapper.md, "Pose correction".
 pose_correction:
   enabled: false
+map_frame: map
+tf_publish_rate_hz: 30.0
+transform_tolerance_s: 0.1
 
 pose_source: odometry
 # tf_static: the chain base_frame -> ... -> camera_frame from /tf_static (map.camera_mount until
@@ -121,7 +126,7 @@ pose_source: odometry
 extrinsics: tf_static
 base_frame: base_footprint
 camera_frame: camera_color_optical_frame
-# Frame of the published OccupancyGrid and semantic image.
+# Frame of the published OccupancyGrid and semantic image without pose correction.
 odom_frame: odom
 # Occupancy and semantic layers are published this often (and right after the first frame that
 # follows a /vln/action_done).
@@ -147,7 +152,7 @@ topics:
   camera_info: /camera/color/camera_info
   odom: /odom
   tf_static: /tf_static
-  # Read with pose_source: tf.
+  # Read with pose_source: tf; map -> odom is published on it with pose_correction.
   tf: /tf
   # Empty: not subscribed.
   action_done: /vln/action_done

@@ -15,6 +15,8 @@
   <arg name="visual_encoder" default="$(dirname)/../models/lseg_vit_l16_480.onnx"/>
   <arg name="text_encoder" default="$(dirname)/../models/clip_text_vit_b32.onnx"/>
   <arg name="policy" default=""/>
+  <!-- Depth pose correction: the mapper publishes map -> odom (vln_nodes.launch). -->
+  <arg name="pose_correction" default="false"/>
 
   <group if="$(arg drivers)">
     <!-- RealSense D435: colour and depth at 640x480, 30 Hz, depth aligned to colour. -->
@@ -36,6 +38,7 @@
   <include file="$(find vln)/launch/vln_nodes.launch">
     <arg name="mapper_host" value="$(arg mapper_host)"/>
     <arg name="simd" value="$(arg simd)"/>
+    <arg name="pose_correction" value="$(arg pose_correction)"/>
     <arg name="mapper_config" value="$(arg mapper_config)"/>
     <arg name="visual_encoder" value="$(arg visual_encoder)"/>
     <arg name="text_encoder" value="$(arg text_encoder)"/>

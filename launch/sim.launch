@@ -20,6 +20,8 @@
   <arg name="profile_file" default="$(find vln)/config/profiles/$(arg profile).yaml"/>
   <arg name="rviz" default="false"/>
   <arg name="mapper_host" default=""/>
+  <!-- Depth pose correction: the mapper publishes map -> odom (vln_nodes.launch). -->
+  <arg name="pose_correction" default="false"/>
   <!-- The mapper kernels' SIMD path (portable, avx2, avx512; empty: the best). -->
   <arg name="simd" default="$(optenv VLN_SIMD)"/>
   <!-- The simulator's semantics (the profile's stand-in: exact ground truth or LSeg-like) with the
@@ -53,6 +55,7 @@
   <include file="$(find vln)/launch/vln_nodes.launch">
     <arg name="mapper_host" value="$(arg mapper_host)"/>
     <arg name="simd" value="$(arg simd)"/>
+    <arg name="pose_correction" value="$(arg pose_correction)"/>
     <arg name="encoder" value="$(arg encoder)"/>
     <arg name="profile_file" value="$(arg profile_file)"/>
     <arg name="visual_encoder" value="$(arg visual_encoder)"/>

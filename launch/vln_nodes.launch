@@ -27,6 +27,9 @@
   <!-- The mapper kernels' SIMD path: portable, avx2 or avx512; empty = the best this CPU runs
        (VLN_SIMD in the environment, when set, is the default). -->
   <arg name="simd" default="$(optenv VLN_SIMD)"/>
+  <!-- Depth pose correction (the mapper's pose_correction.enabled): true maps at the corrected
+       pose and publishes map -> odom on /tf; localizer, controller and bridge then work in map. -->
+  <arg name="pose_correction" default="false"/>
   <!-- Where the mapper runs: empty = this machine. -->
   <arg name="mapper_host" default=""/>
   <arg name="mapper_env_loader" default="$(dirname)/../scripts/env_loader.sh"/>
@@ -51,6 +54,7 @@
     <param name="profile" value="$(arg profile_file)"/>
     <param name="visual_encoder/model_path" value="$(arg visual_encoder)"/>
     <param name="text_encoder/model_path" value="$(arg text_encoder)"/>
+    <param name="pose_correction/enabled" value="$(arg pose_correction)" type="bool"/>
     <env name="VLN_SIMD" value="$(arg simd)"/>
   </node>
 

@@ -53,6 +53,10 @@ pub struct EvalArgs {
     /// of the in-process cores; the nodes read config/*.yaml, so `--config` does not apply.
     #[arg(long)]
     ros: bool,
+    /// Correct the odometry pose on the map with depth scan matching (the mapper's
+    /// `pose_correction`; with `--ros`, `sim.launch pose_correction:=true`).
+    #[arg(long)]
+    pose_correction: bool,
     /// With `--ros`: seconds for each task's graph to come up.
     #[arg(long, default_value_t = 60.0, value_parser = crate::seconds, allow_negative_numbers = true)]
     wait_s: f64,
@@ -90,6 +94,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
         config.policy =
             Some(PolicyConfig { model_path: policy.clone(), ..config.policy.unwrap_or_default() });
     }
+    if args.pose_correction {
+        config.pose_correction.enabled = true;
+    }
     // The profile chooses the semantic stand-in and its text encoder; --text-model overrides it.
     config.semantics = profile.file.semantics.clone();
     if let Some(model) = args.text_model.clone().or_else(|| profile.text_encoder_path()) {
@@ -103,6 +110,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             sim: sim.clone(),
             policy: args.policy.as_deref().map(std::path::absolute).transpose()?,
             text_model: args.text_model.as_deref().map(std::path::absolute).transpose()?,
+            pose_correction: args.pose_correction,
             wait_s: args.wait_s,
         }))
     } else {

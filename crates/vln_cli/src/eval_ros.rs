@@ -32,6 +32,8 @@ pub struct RosEval {
     pub policy: Option<PathBuf>,
     /// `text_encoder:=` for mapper and localizer; the launch file's default when unset.
     pub text_model: Option<PathBuf>,
+    /// `pose_correction:=true`: the mapper corrects odometry and publishes `map -> odom`.
+    pub pose_correction: bool,
     /// Seconds for the graph to come up before an instruction is given up on.
     pub wait_s: f64,
 }
@@ -168,6 +170,9 @@ fn launch_args(eval: &RosEval, task: &Task, seed: u64, profile: &Path) -> Vec<St
     }
     if let Some(model) = &eval.text_model {
         args.push(format!("text_encoder:={}", model.display()));
+    }
+    if eval.pose_correction {
+        args.push("pose_correction:=true".to_owned());
     }
     args
 }

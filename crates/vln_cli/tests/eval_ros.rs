@@ -206,3 +206,54 @@ fn the_chair_next_to_the_table_over_ros() {
     let plain = ros.iter().find(|l| l["task"] == "study-chair-1").expect("the task ran");
     assert_eq!(plain["success"], true, "{plain}");
 }
+
+/// Wheel slip on the real nodes (issue 14): under `slippery` odometry over-reports distance by
+/// 25%; with `--pose-correction` the mapper corrects the pose on its map and publishes
+/// `map -> odom`, the localizer and the controller work in `map` and the bridge closes each step
+/// on the corrected pose, so "Move forward 2 meters" really travels 2 m within 0.05 m (true
+/// pose; without correction the robot stops about 0.4 m short: crates/vln_eval/tests/pose_correction.rs).
+#[test]
+fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = repo().join("config/worlds/lab.yaml");
+    let tasks = dir.path().join("slip.yaml");
+    std::fs::write(
+        &tasks,
+        format!(
+            "world: {}\nseed: 41\ntasks:\n  - {{id: slip-2m, instruction: Move forward 2 meters, start: [1.5, 3.0, 0], \
+             goal: [3.5, 3.0], distance_m: 2.0, success_radius_m: 0.25, max_steps: 60}}\n",
+            world.display()
+        ),
+    )
+    .unwrap();
+    let master = RosMaster::start().unwrap();
+    let model = text_model();
+    let out = dir.path().join("out");
+    let args = [
+        "eval",
+        "--profile",
+        "slippery",
+        "--text-model",
+        &model,
+        "--tasks",
+        tasks.to_str().unwrap(),
+        "--ros",
+        "--pose-correction",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let over_ros = master.run_tool(VLN, &args, Duration::from_secs(600)).unwrap();
+    let log = std::fs::read_to_string(out.join("slip-2m/roslaunch.log")).unwrap_or_default();
+    assert_eq!(
+        over_ros.status.code(),
+        Some(0),
+        "{}\nroslaunch log:\n{log}",
+        String::from_utf8_lossy(&over_ros.stderr)
+    );
+    assert!(log.contains("publishing map -> odom"), "the mapper corrected nothing:\n{log}");
+    let ros = result_lines(&over_ros.stdout);
+    let run = ros.iter().find(|l| l["task"] == "slip-2m").expect("the task ran");
+    println!("{run}");
+    let travelled = run["travelled_m"].as_f64().unwrap();
+    assert!(run["success"] == true && (travelled - 2.0).abs() <= 0.05, "{run}\nroslaunch log:\n{log}");
+}

@@ -14,7 +14,9 @@ use vln_core::{LabelGrid, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{
     ControllerReport, ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor,
 };
-use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
+use vln_mapper::{
+    DepthFrame, DepthImage, FeatureImage, MapperConfig, PoseCorrectionConfig, PoseCorrector, VlMap,
+};
 use vln_models::{
     CameraFrame, OnnxTextEncoder, PolicyConfig, SemanticsConfig, TextEncoder, TextEncoderConfig,
     VisualEncoder,
@@ -32,6 +34,9 @@ use crate::EvalError;
 pub struct EvalConfig {
     /// The mapper core (its `feature_dim` is set to the text encoder's).
     pub mapper: MapperConfig,
+    /// Depth pose correction (the mapper node's `pose_correction`): on, each frame is mapped, and
+    /// the robot located, at its corrected pose in `map`; off, at odometry.
+    pub pose_correction: PoseCorrectionConfig,
     /// The localizer core.
     pub localizer: LocalizerConfig,
     /// The controller core.
@@ -52,6 +57,7 @@ impl Default for EvalConfig {
     fn default() -> Self {
         Self {
             mapper: MapperConfig::default(),
+            pose_correction: PoseCorrectionConfig::default(),
             localizer: LocalizerConfig::default(),
             controller: ControllerConfig::default(),
             semantics: SemanticsConfig::default(),
@@ -204,6 +210,9 @@ impl Runner {
                     .into(),
             ));
         }
+        if config.pose_correction.enabled {
+            PoseCorrector::new(&config.pose_correction)?;
+        }
         if config.iterations_per_step == 0 {
             return Err(EvalError::Config("iterations_per_step must be at least 1".into()));
         }
@@ -256,6 +265,12 @@ impl Runner {
         mapper_config.feature_dim = self.text.dim();
         mapper_config.camera_mount = sim.config().camera.mount;
         let mut map = VlMap::new(mapper_config)?;
+        let mut corrector = self
+            .config
+            .pose_correction
+            .enabled
+            .then(|| PoseCorrector::new(&self.config.pose_correction))
+            .transpose()?;
         let mut semantics = semantic_encoder(world, &self.config.semantics, seed, &mut self.text)?;
         let mut follower = GoalFollower::new(&self.config.controller, core)?;
         let mut trajectory = vec![sim.true_pose()];
@@ -299,6 +314,7 @@ impl Runner {
                 let mut episode = Episode {
                     sim: &mut sim,
                     map: &mut map,
+                    corrector: corrector.as_mut(),
                     semantics: semantics.as_mut(),
                     follower: &mut follower,
                     executor: &mut executor,
@@ -416,6 +432,7 @@ pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: Strin
 struct Episode<'a> {
     sim: &'a mut Simulator,
     map: &'a mut VlMap,
+    corrector: Option<&'a mut PoseCorrector>,
     semantics: &'a mut (dyn VisualEncoder + Send),
     follower: &'a mut GoalFollower,
     executor: &'a mut PlanExecutor,
@@ -448,15 +465,22 @@ impl Episode<'_> {
             let frame = self.sim.render_robot_view();
             let odom = self.sim.odometry();
             let intrinsics = frame.intrinsics;
-            let depth_frame = DepthFrame::with_mount(
+            let mut depth_frame = DepthFrame::with_mount(
                 frame.stamp,
                 DepthImage::U16(frame.depth_mm.as_raw()),
                 intrinsics,
                 &self.sim.config().camera.mount,
                 odom.odom_from_base,
             );
-            // A frame the mapper refuses (all depth lost against a wall) is skipped, as the node does.
             let began = Instant::now();
+            // With correction the map's frame is `map`: the frame goes in, and the robot is
+            // located, at the corrected pose (as the mapper node's pipeline does).
+            let pose = match self.corrector.as_deref_mut() {
+                Some(corrector) => corrector.map_from_base(self.map, &depth_frame),
+                None => odom.odom_from_base,
+            };
+            depth_frame.odom_from_base = pose;
+            // A frame the mapper refuses (all depth lost against a wall) is skipped, as the node does.
             match self.map.integrate_depth(&depth_frame) {
                 Ok(_) => {
                     let ids: Vec<u32> = frame.labels.as_raw().iter().map(|&v| u32::from(v)).collect();
@@ -482,7 +506,6 @@ impl Episode<'_> {
             }
             self.timings.mapper_s.push(began.elapsed().as_secs_f64());
             let occupancy = self.map.occupancy_grid();
-            let pose = odom.odom_from_base;
             let report = stop.take();
             let input = ExecutorInput {
                 now: self.sim.now(),
@@ -558,7 +581,9 @@ impl Episode<'_> {
                 self.result.collisions += 1;
                 // The simulator only says "contact" (as vln_sim's node does: the centre bumper);
                 // the core marks it where odometry puts the robot, as the node does.
-                self.follower.on_contact(outcome.odom_pose, BumperSide::Centre)?;
+                let map_from_odom =
+                    self.corrector.as_deref().map_or(Pose2::default(), PoseCorrector::map_from_odom);
+                self.follower.on_contact(map_from_odom.compose(outcome.odom_pose), BumperSide::Centre)?;
             }
             self.result.steps += 1;
             self.trajectory.push(self.sim.true_pose());

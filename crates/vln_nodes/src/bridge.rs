@@ -11,6 +11,8 @@ use vln_bridge::{
 use vln_core::{DiscreteAction, Stamp};
 use vln_msgs::{geometry_msgs, kobuki_msgs, vln_msgs as vm};
 
+use crate::map_frame::MapPose;
+
 /// Topic names of the bridge (remap them here or in the launch file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -21,6 +23,9 @@ pub struct BridgeTopics {
     pub action_done: String,
     /// Odometry in (nav_msgs/Odometry).
     pub odom: String,
+    /// Transforms in (tf2_msgs/TFMessage): the mapper's `map -> odom` when it corrects the pose;
+    /// motions are then closed on the corrected pose.
+    pub tf: String,
     /// Velocity commands out (geometry_msgs/Twist).
     pub velocity: String,
     /// Bumper events in (kobuki_msgs/BumperEvent).
@@ -35,6 +40,7 @@ impl Default for BridgeTopics {
             action: "/vln/action".into(),
             action_done: "/vln/action_done".into(),
             odom: "/odom".into(),
+            tf: "/tf".into(),
             velocity: "/mobile_base/commands/velocity".into(),
             bumper: "/mobile_base/events/bumper".into(),
             cliff: "/mobile_base/events/cliff".into(),
@@ -60,6 +66,11 @@ pub struct BridgeNodeConfig {
     pub max_requested_forward_m: f64,
     /// Largest requested turn accepted, degrees.
     pub max_requested_turn_deg: f64,
+    /// The odometry frame (`/odom`'s).
+    pub odom_frame: String,
+    /// The map frame: once `map -> odom` arrives on `/tf`, each forward step and turn is closed on
+    /// `map_from_odom * odom_from_base` (odometry between corrections).
+    pub map_frame: String,
 }
 
 impl Default for BridgeNodeConfig {
@@ -71,6 +82,8 @@ impl Default for BridgeNodeConfig {
             use_requested_motion: true,
             max_requested_forward_m: 1.0,
             max_requested_turn_deg: 180.0,
+            odom_frame: "odom".into(),
+            map_frame: "map".into(),
         }
     }
 }
@@ -114,6 +127,7 @@ pub struct BridgeNode {
     config: BridgeNodeConfig,
     executor: ActionExecutor,
     pending: Option<Pending>,
+    pose: MapPose,
 }
 
 /// The end of the reason of an action refused because another motion runs (a controller that
@@ -138,7 +152,8 @@ impl BridgeNode {
     pub fn new(config: BridgeNodeConfig) -> Result<Self, String> {
         config.validate()?;
         let executor = ActionExecutor::new(config.executor.clone()).map_err(|e| e.to_string())?;
-        Ok(Self { config, executor, pending: None })
+        let pose = MapPose::new(&config.map_frame, &config.odom_frame);
+        Ok(Self { config, executor, pending: None, pose })
     }
 
     /// The config in force.
@@ -146,11 +161,18 @@ impl BridgeNode {
         &self.config
     }
 
-    /// One odometry reading.
+    /// One odometry reading (carried into `map` once `map -> odom` is known).
     pub fn on_odometry(&mut self, msg: &vln_msgs::nav_msgs::Odometry) -> Result<(), vln_ros::RosError> {
-        let (stamp, pose) = vln_ros::convert::pose_from_odometry(msg)?;
+        let (stamp, odom_from_base) = vln_ros::convert::pose_from_odometry(msg)?;
+        let pose = self.pose.on_odometry(odom_from_base);
         self.executor.on_odometry(OdomSample { pose, stamp });
         Ok(())
+    }
+
+    /// A `/tf` message: the mapper's `map -> odom`, when it holds one. The next odometry reading
+    /// carries it to the executor (odometry comes at 20-50 Hz, corrections at most per frame).
+    pub fn on_tf(&mut self, msg: &vln_msgs::tf2_msgs::TFMessage) -> Result<(), String> {
+        self.pose.on_tf(msg).map(|_| ())
     }
 
     fn motion_of(&self, msg: &vm::DiscreteAction, action: DiscreteAction) -> Result<Motion, String> {

@@ -16,6 +16,8 @@ use vln_core::{OccupancyGrid, Pose2, Stamp};
 use vln_models::PolicyConfig;
 use vln_msgs::{kobuki_msgs, vln_msgs as vm};
 
+use crate::map_frame::MapPose;
+
 /// Topic names of the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -28,6 +30,8 @@ pub struct ControllerTopics {
     pub occupancy: String,
     /// Odometry in (nav_msgs/Odometry).
     pub odom: String,
+    /// Transforms in (tf2_msgs/TFMessage): the mapper's `map -> odom` when it corrects the pose.
+    pub tf: String,
     /// The bridge's completions in (vln_msgs/DiscreteAction).
     pub action_done: String,
     /// Bumper events in (kobuki_msgs/BumperEvent): a press during a forward step is marked on the
@@ -46,6 +50,7 @@ impl Default for ControllerTopics {
             depth: "/camera/aligned_depth_to_color/image_raw".into(),
             occupancy: "/vln/vlmap/occupancy".into(),
             odom: "/odom".into(),
+            tf: "/tf".into(),
             action_done: "/vln/action_done".into(),
             bumper: "/mobile_base/events/bumper".into(),
             action: "/vln/action".into(),
@@ -67,9 +72,12 @@ pub struct ControllerNodeConfig {
     pub policy: Option<PolicyConfig>,
     /// Topic names.
     pub topics: ControllerTopics,
-    /// The frame of `/vln/goal` targets that are used as given; goals in another frame are placed
-    /// from their rho / phi and the current pose.
+    /// The odometry frame. `/vln/goal` targets in it or in `map_frame` are used as given (carried
+    /// into `map` once the mapper publishes `map -> odom`); goals in another frame are placed from
+    /// their rho / phi and the current pose.
     pub odom_frame: String,
+    /// The map frame: once `map -> odom` arrives on `/tf`, the pose and the plans are in it.
+    pub map_frame: String,
     /// How often the node checks whether it can decide, Hz.
     pub poll_rate_hz: f64,
     /// After an action is done, wait for a frame (occupancy grid for the planner, depth image for
@@ -94,6 +102,7 @@ impl Default for ControllerNodeConfig {
             policy: None,
             topics: ControllerTopics::default(),
             odom_frame: "odom".into(),
+            map_frame: "map".into(),
             poll_rate_hz: 50.0,
             wait_for_newer_frame: true,
             frame_wait_timeout_s: 3.0,
@@ -160,7 +169,7 @@ pub struct ControllerNode {
     config: ControllerNodeConfig,
     follower: GoalFollower,
     uses_policy: bool,
-    pose: Option<Pose2>,
+    pose: MapPose,
     occupancy: Option<(Stamp, OccupancyGrid)>,
     depth: Option<DepthFrame>,
     phase: Phase,
@@ -191,10 +200,10 @@ impl ControllerNode {
         let uses_policy = config.policy.is_some();
         let follower = GoalFollower::new(&config.controller, core).map_err(|e| e.to_string())?;
         Ok(Self {
+            pose: MapPose::new(&config.map_frame, &config.odom_frame),
             config,
             follower,
             uses_policy,
-            pose: None,
             occupancy: None,
             depth: None,
             phase: Phase::Stopped,
@@ -222,10 +231,15 @@ impl ControllerNode {
         self.uses_policy
     }
 
-    /// The newest odometry pose.
-    pub fn on_odometry(&mut self, pose: Pose2) {
-        self.pose = Some(pose);
+    /// The newest odometry pose (carried into `map` once `map -> odom` is known).
+    pub fn on_odometry(&mut self, odom_from_base: Pose2) {
+        self.pose.on_odometry(odom_from_base);
         self.awaiting_odometry_since = None;
+    }
+
+    /// A `/tf` message: the mapper's `map -> odom`, when it holds one.
+    pub fn on_tf(&mut self, msg: &vln_msgs::tf2_msgs::TFMessage) -> Result<(), String> {
+        self.pose.on_tf(msg).map(|_| ())
     }
 
     /// Numbers this node's actions from `first` on: a node that restarts numbers them apart from
@@ -246,10 +260,12 @@ impl ControllerNode {
 
     /// A goal from the localizer (re-sent every update; only a real change starts a new goal).
     pub fn on_goal(&mut self, msg: &vm::PointGoal) -> Result<(), String> {
-        let target_in_odom = if msg.header.frame_id == self.config.odom_frame {
-            [msg.target.x, msg.target.y]
+        let target_in_odom = if let Some(target) =
+            self.pose.point_in_frame(&msg.header.frame_id, [msg.target.x, msg.target.y])
+        {
+            target
         } else {
-            let pose = self.pose.ok_or("a goal outside the odometry frame needs odometry first")?;
+            let pose = self.pose.pose().ok_or("a goal outside the odometry frame needs odometry first")?;
             let polar = vln_core::PolarGoal { rho_m: msg.rho_m, phi_rad: msg.phi_rad };
             pose.point_from_base(polar.point_in_base())
         };
@@ -295,7 +311,7 @@ impl ControllerNode {
         else {
             return Ok(());
         };
-        let pose = self.pose.ok_or("a bumper press before any odometry")?;
+        let pose = self.pose.pose().ok_or("a bumper press before any odometry")?;
         if self.follower.on_contact(pose, side).map_err(|e| e.to_string())? {
             tracing::info!(
                 step,
@@ -328,7 +344,7 @@ impl ControllerNode {
                 && action == DiscreteAction::MoveForward
                 && !self.bumper_held
                 && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper)
-                && self.pose.is_some_and(|pose| {
+                && self.pose.pose().is_some_and(|pose| {
                     self.follower.on_contact(pose, BumperSide::Centre).unwrap_or_else(|e| {
                         tracing::warn!(error = %e, "bumper contact not marked");
                         false
@@ -432,7 +448,7 @@ impl ControllerNode {
 
     fn decide(&mut self, now: Stamp) -> Option<vm::DiscreteAction> {
         let goal = *self.follower.goal()?;
-        let pose = self.pose?;
+        let pose = self.pose.pose()?;
         let steps = self.config.controller.steps;
         let depth = match &self.depth {
             Some(d) => Some(DepthView::new(d.width, d.height, &d.depth_m).ok()?),

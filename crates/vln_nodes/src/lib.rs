@@ -5,6 +5,7 @@
 pub mod bridge;
 pub mod controller;
 pub mod localizer;
+pub mod map_frame;
 pub mod mapper_node;
 pub mod mapper_worker;
 pub mod plan;
@@ -76,6 +77,25 @@ pub fn subscribe_odometry<N: Send + 'static>(
         |m: &vln_msgs::nav_msgs::Odometry| vln_ros::convert::pose_from_odometry(m).map(|(_, pose)| pose),
         move |n, pose, _| apply(n, pose),
     )
+}
+
+/// Subscribes `/tf` for the mapper's `map -> odom` ([`map_frame::MapPose`]): each message goes
+/// to `apply` under the lock; a transform it refuses is reported once per reason and skipped.
+pub fn subscribe_tf<N: Send + 'static>(
+    ros: &rosrust::api::Ros,
+    topic: &str,
+    node: &std::sync::Arc<std::sync::Mutex<N>>,
+    warn: &std::sync::Arc<WarnOnce>,
+    apply: impl Fn(&mut N, &vln_msgs::tf2_msgs::TFMessage) -> Result<(), String> + Send + Sync + 'static,
+) -> Result<rosrust::Subscriber, rosrust::error::Error> {
+    let (node, warn) = (std::sync::Arc::clone(node), std::sync::Arc::clone(warn));
+    ros.subscribe(topic, 100, move |msg: vln_msgs::tf2_msgs::TFMessage| {
+        if let Ok(mut node) = node.lock() {
+            if let Err(e) = apply(&mut node, &msg) {
+                warn.warn("tf", &e);
+            }
+        }
+    })
 }
 
 /// [`subscribe_decoded`] for the mapper's occupancy grid, with its stamp.

@@ -15,6 +15,8 @@ use vln_models::{TextEncoder, TextEncoderConfig};
 use vln_msgs::{geometry_msgs, std_msgs, visualization_msgs as viz, vln_msgs as vm};
 use vln_ros::convert::{quaternion_from_yaw, stamp_from_time, time_from_stamp};
 
+use crate::map_frame::MapPose;
+
 /// Topic and service names of the localizer.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -23,6 +25,8 @@ pub struct LocalizerTopics {
     pub plan: String,
     /// Odometry in (nav_msgs/Odometry).
     pub odom: String,
+    /// Transforms in (tf2_msgs/TFMessage): the mapper's `map -> odom` when it corrects the pose.
+    pub tf: String,
     /// The mapper's occupancy grid in (nav_msgs/OccupancyGrid).
     pub occupancy: String,
     /// The bridge's completions in (vln_msgs/DiscreteAction).
@@ -44,6 +48,7 @@ impl Default for LocalizerTopics {
         Self {
             plan: "/vln/plan".into(),
             odom: "/odom".into(),
+            tf: "/tf".into(),
             occupancy: "/vln/vlmap/occupancy".into(),
             action_done: "/vln/action_done".into(),
             goal: "/vln/goal".into(),
@@ -65,8 +70,11 @@ pub struct LocalizerNodeConfig {
     pub text_encoder: TextEncoderConfig,
     /// Topic and service names.
     pub topics: LocalizerTopics,
-    /// The odometry frame: goals and markers are given in it.
+    /// The odometry frame: goals and markers are given in it while no `map -> odom` is known.
     pub odom_frame: String,
+    /// The map frame: once the mapper publishes `map -> odom` (pose correction on), poses,
+    /// goals and markers are in it.
+    pub map_frame: String,
     /// Updates per second on the timer (each `/vln/action_done` also updates).
     pub update_rate_hz: f64,
     /// A map query that has not answered within this fails, seconds.
@@ -88,6 +96,7 @@ impl Default for LocalizerNodeConfig {
             text_encoder: TextEncoderConfig::default(),
             topics: LocalizerTopics::default(),
             odom_frame: "odom".into(),
+            map_frame: "map".into(),
             update_rate_hz: 2.0,
             query_timeout_s: 5.0,
             max_query_failures: 5,
@@ -245,7 +254,7 @@ pub struct LocalizerNode<Q> {
     config: LocalizerNodeConfig,
     executor: PlanExecutor,
     query: Q,
-    pose: Option<Pose2>,
+    pose: MapPose,
     occupancy: Option<OccupancyGrid>,
     /// The controller's stop for the current step since the last update: reached, or the reason
     /// it gave up (the executor decides what it means).
@@ -275,10 +284,10 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         config.validate()?;
         let executor = PlanExecutor::new(config.localizer.clone()).map_err(|e| e.to_string())?;
         Ok(Self {
+            pose: MapPose::new(&config.map_frame, &config.odom_frame),
             config,
             executor,
             query,
-            pose: None,
             occupancy: None,
             controller_stop: None,
             goal_phase: None,
@@ -311,9 +320,19 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         &self.config
     }
 
-    /// The newest odometry pose.
-    pub fn on_odometry(&mut self, pose: Pose2) {
-        self.pose = Some(pose);
+    /// The newest odometry pose (carried into `map` once `map -> odom` is known).
+    pub fn on_odometry(&mut self, odom_from_base: Pose2) {
+        self.pose.on_odometry(odom_from_base);
+    }
+
+    /// A `/tf` message: the mapper's `map -> odom`, when it holds one.
+    pub fn on_tf(&mut self, msg: &vln_msgs::tf2_msgs::TFMessage) -> Result<(), String> {
+        self.pose.on_tf(msg).map(|_| ())
+    }
+
+    /// The frame goals, markers and answers are given in.
+    pub fn frame(&self) -> &str {
+        self.pose.frame()
     }
 
     /// The newest occupancy grid.
@@ -411,7 +430,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
             let goal = self.stop_goal(now);
             return LocalizerOut { status: self.changed(status), goal, ..LocalizerOut::default() };
         }
-        let Some(pose) = self.pose else {
+        let Some(pose) = self.pose.pose() else {
             let mut status = self.status_msg(&self.executor.status(), now);
             if status.state == vm::EpisodeStatus::RUNNING {
                 status.reason = format!("{}: waiting for odometry", status.reason);
@@ -471,11 +490,11 @@ impl<Q: MapQuery> LocalizerNode<Q> {
                     step: u.status.updates as u32,
                     ..Default::default()
                 };
-                msg.header.frame_id = self.config.odom_frame.clone();
+                msg.header.frame_id = self.pose.frame().to_owned();
                 msg.header.stamp = time_from_stamp(now);
                 msg.target.x = goal.target_in_odom[0];
                 msg.target.y = goal.target_in_odom[1];
-                out.markers = Some(markers(&self.config.odom_frame, now, &u.landmarks, goal.target_in_odom));
+                out.markers = Some(markers(self.pose.frame(), now, &u.landmarks, goal.target_in_odom));
                 out.goal = Some(msg);
             }
         }
@@ -486,10 +505,10 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     /// When a stop is pending and the pose is known: a goal where the base stands (the controller
     /// is done at once and stops).
     fn stop_goal(&mut self, now: Stamp) -> Option<vm::PointGoal> {
-        let pose = self.pose.filter(|_| self.stop_pending)?;
+        let pose = self.pose.pose().filter(|_| self.stop_pending)?;
         self.stop_pending = false;
         let mut msg = vm::PointGoal { target_yaw_rad: f64::NAN, ..Default::default() };
-        msg.header.frame_id = self.config.odom_frame.clone();
+        msg.header.frame_id = self.pose.frame().to_owned();
         msg.header.stamp = time_from_stamp(now);
         msg.target.x = pose.x_m;
         msg.target.y = pose.y_m;
@@ -498,8 +517,8 @@ impl<Q: MapQuery> LocalizerNode<Q> {
 
     /// "Where is X?": every cluster of `label`, nearest first.
     pub fn where_is(&mut self, label: &str) -> vm::WhereIsRes {
-        let mut res = vm::WhereIsRes { frame_id: self.config.odom_frame.clone(), ..Default::default() };
-        let pose = self.pose.unwrap_or_default();
+        let mut res = vm::WhereIsRes { frame_id: self.pose.frame().to_owned(), ..Default::default() };
+        let pose = self.pose.pose().unwrap_or_default();
         match self.executor.localizer().where_is(label, pose, &mut self.query) {
             Ok(clusters) => {
                 res.success = true;

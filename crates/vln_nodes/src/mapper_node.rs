@@ -85,7 +85,7 @@ pub struct MapperTopics {
     /// Static transforms (camera extrinsics).
     pub tf_static: String,
     /// Transforms (tf2_msgs/TFMessage), read with `pose_source: tf` (poses, and the extrinsics
-    /// chain when it is published there).
+    /// chain when it is published there); `map -> odom` is published on it with pose correction.
     pub tf: String,
     /// The bridge's "motion finished" (vln_msgs/DiscreteAction); empty: not subscribed.
     pub action_done: String,
@@ -148,15 +148,25 @@ pub struct MapperNodeConfig {
     pub extrinsics: ExtrinsicsSource,
     /// Where each frame's pose comes from.
     pub pose_source: PoseSource,
-    /// Depth scan matching against the map (`map -> odom`); off by default. `vln map` runs it;
-    /// the node refuses it until it publishes `map -> odom` (docs/vln_mapper.md).
+    /// Depth scan matching against the map (`map -> odom`); off by default. On, the node maps
+    /// each frame at its corrected pose, publishes the layers in `map_frame` and `map -> odom` on
+    /// `topics.tf` (docs/vln_mapper.md, "Pose correction").
     pub pose_correction: PoseCorrectionConfig,
     /// The base frame of the extrinsics chain.
     pub base_frame: String,
     /// The camera optical frame of the extrinsics chain.
     pub camera_frame: String,
-    /// Frame of the published OccupancyGrid and semantic image.
+    /// Frame of the published OccupancyGrid and semantic image without pose correction, and the
+    /// child of `map -> odom` with it.
     pub odom_frame: String,
+    /// Frame of the layers and parent of `map -> odom` with pose correction (REP-105's `map`).
+    pub map_frame: String,
+    /// `map -> odom` is published this often with pose correction, Hz (REP-105 consumers look
+    /// it up at their own stamps; AMCL and gmapping publish at 20-50 Hz).
+    pub tf_publish_rate_hz: f64,
+    /// `map -> odom` is stamped this far ahead of now, seconds (AMCL's `transform_tolerance`):
+    /// a lookup at the newest odometry stamp finds it without extrapolating.
+    pub transform_tolerance_s: f64,
     /// Occupancy and semantic layers published this often, Hz.
     pub publish_rate_hz: f64,
     /// The per-frame processing time (geometry, fusion, encoder; mean ms per frame) is logged at
@@ -177,6 +187,62 @@ pub struct MapperNodeConfig {
     pub load_path: String,
     /// Topic and service names.
     pub topics: MapperTopics,
+}
+
+impl MapperNodeConfig {
+    /// Checks the node's own fields and the map's (the pipeline checks the rest when it is built).
+    pub fn validate(&self) -> Result<()> {
+        self.map.validate().context("config map")?;
+        anyhow::ensure!(
+            self.autosave_period_s.is_finite() && self.autosave_period_s >= 0.0,
+            "config autosave_period_s must be >= 0, got {}",
+            self.autosave_period_s
+        );
+        anyhow::ensure!(
+            self.tf_publish_rate_hz.is_finite()
+                && self.tf_publish_rate_hz > 0.0
+                && self.tf_publish_rate_hz <= 1000.0,
+            "config tf_publish_rate_hz must be in (0, 1000], got {}",
+            self.tf_publish_rate_hz
+        );
+        anyhow::ensure!(
+            self.transform_tolerance_s.is_finite() && self.transform_tolerance_s >= 0.0,
+            "config transform_tolerance_s must be >= 0, got {}",
+            self.transform_tolerance_s
+        );
+        anyhow::ensure!(
+            !self.pose_correction.enabled || self.map_frame != self.odom_frame,
+            "config map_frame and odom_frame must differ with pose_correction.enabled (both {:?})",
+            self.map_frame
+        );
+        Ok(())
+    }
+
+    /// The frame the map's layers are in: `map_frame` with pose correction, `odom_frame` without.
+    pub fn layers_frame(&self) -> &str {
+        if self.pose_correction.enabled {
+            &self.map_frame
+        } else {
+            &self.odom_frame
+        }
+    }
+}
+
+/// `map -> odom` as a `/tf` message stamped `stamp`.
+pub fn map_to_odom_msg(
+    map_frame: &str,
+    odom_frame: &str,
+    stamp: Stamp,
+    map_from_odom: vln_core::Pose2,
+) -> tf2_msgs::TFMessage {
+    let mut t = vln_msgs::geometry_msgs::TransformStamped::default();
+    t.header.frame_id = map_frame.into();
+    t.header.stamp = vln_ros::convert::time_from_stamp(stamp);
+    t.child_frame_id = odom_frame.into();
+    t.transform.translation.x = map_from_odom.x_m;
+    t.transform.translation.y = map_from_odom.y_m;
+    t.transform.rotation = vln_ros::convert::quaternion_from_yaw(map_from_odom.yaw_rad);
+    tf2_msgs::TFMessage { transforms: vec![t] }
 }
 
 impl Default for MapperNodeConfig {
@@ -218,6 +284,9 @@ impl Default for MapperNodeConfig {
             base_frame: "base_footprint".into(),
             camera_frame: "camera_color_optical_frame".into(),
             odom_frame: "odom".into(),
+            map_frame: "map".into(),
+            tf_publish_rate_hz: 30.0,
+            transform_tolerance_s: 0.1,
             publish_rate_hz: 1.0,
             timing_log_period_s: 10.0,
             save_path: "vln_map.vlmap".into(),

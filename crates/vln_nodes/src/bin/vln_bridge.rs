@@ -59,6 +59,7 @@ fn main() -> Result<()> {
             }
         })
         .map_err(ros_err)?;
+    let _tf = vln_nodes::subscribe_tf(&ros, &topics.tf, &node, &warn, |n, m| n.on_tf(m)).map_err(ros_err)?;
     let (n, o, c) = (Arc::clone(&node), Arc::clone(&io), clock.clone());
     let _action = ros
         .subscribe(&topics.action, 10, move |msg: vm::DiscreteAction| {

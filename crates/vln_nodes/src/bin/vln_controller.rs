@@ -12,7 +12,7 @@ use tracing::{info, warn};
 use vln_core::Clock;
 use vln_msgs::{kobuki_msgs, sensor_msgs, std_msgs, vln_msgs as vm};
 use vln_nodes::controller::{build_core, ControllerNode, ControllerNodeConfig, DepthFrame};
-use vln_nodes::{subscribe_decoded, subscribe_occupancy, subscribe_odometry, WarnOnce};
+use vln_nodes::{subscribe_decoded, subscribe_occupancy, subscribe_odometry, subscribe_tf, WarnOnce};
 use vln_ros::RosClock;
 
 fn main() -> Result<()> {
@@ -35,6 +35,7 @@ fn main() -> Result<()> {
 
     let _odom = subscribe_odometry(&ros, &topics.odom, &node, &warn, |n, pose| n.on_odometry(pose))
         .map_err(ros_err)?;
+    let _tf = subscribe_tf(&ros, &topics.tf, &node, &warn, |n, m| n.on_tf(m)).map_err(ros_err)?;
     let _occupancy = subscribe_occupancy(&ros, &topics.occupancy, &node, &warn, |n, stamp, grid| {
         n.on_occupancy(stamp, grid)
     })

@@ -14,7 +14,7 @@ use vln_nodes::localizer::{
     load_text_encoder, LocalizerNode, LocalizerNodeConfig, LocalizerOut, PlanRecord, RosQueryTransport,
     ServiceMapQuery,
 };
-use vln_nodes::{subscribe_occupancy, subscribe_odometry, WarnOnce};
+use vln_nodes::{subscribe_occupancy, subscribe_odometry, subscribe_tf, WarnOnce};
 use vln_ros::RosClock;
 
 struct Io {
@@ -68,6 +68,7 @@ fn main() -> Result<()> {
 
     let _odom = subscribe_odometry(&ros, &topics.odom, &node, &warn, |n, pose| n.on_odometry(pose))
         .map_err(ros_err)?;
+    let _tf = subscribe_tf(&ros, &topics.tf, &node, &warn, |n, m| n.on_tf(m)).map_err(ros_err)?;
     let _occupancy =
         subscribe_occupancy(&ros, &topics.occupancy, &node, &warn, |n, _, grid| n.on_occupancy(grid))
             .map_err(ros_err)?;

@@ -27,20 +27,7 @@ fn main() -> Result<()> {
     // `~profile` (sim.launch profile:=NAME): its `semantics` (the simulator's stand-in) over the file.
     let sections = [vln_ros::ProfileSection { from: "semantics", to: &["semantics"] }];
     let config: MapperNodeConfig = vln_ros::load_config_with_profile(&ros, &sections)?;
-    config.map.validate().context("config map")?;
-    anyhow::ensure!(
-        config.autosave_period_s.is_finite() && config.autosave_period_s >= 0.0,
-        "config autosave_period_s must be >= 0, got {}",
-        config.autosave_period_s
-    );
-    // Correction would put the map in `map`, which nothing downstream knows of until the node
-    // publishes map -> odom: refuse rather than hand out a map in the wrong frame.
-    anyhow::ensure!(
-        !config.pose_correction.enabled,
-        "config pose_correction.enabled: the node does not publish map -> odom yet, so the localizer and \
-         the controller would read a corrected map in the odometry frame; use `vln map --pose-correction` \
-         to measure it offline (docs/vln_mapper.md, Pose correction)"
-    );
+    config.validate()?;
     let encoders = Encoders::load(&config)?;
     let store = save_path(&config).map(|p| MapStore::new(p, vln_ros::launch_run_id(&ros)));
     let (core, resumed_cells) =
@@ -145,7 +132,7 @@ fn main() -> Result<()> {
     let publisher = {
         let (c, r) = (Arc::clone(&core), Arc::clone(&ros));
         let period = Duration::from_secs_f64(1.0 / config.publish_rate_hz.max(1e-3));
-        let frame_id = config.odom_frame.clone();
+        let frame_id = config.layers_frame().to_owned();
         std::thread::spawn(move || {
             // Under the lock only what needs the map: the occupancy window and the semantic layer
             // (label scores cached between builds); the messages are made and sent outside it.
@@ -174,6 +161,36 @@ fn main() -> Result<()> {
             };
             c.run_publisher(period, build, send);
         })
+    };
+
+    // With pose correction, `map -> odom` at tf_publish_rate_hz (REP-105), stamped ahead as AMCL
+    // does; the corrector's newest transform is read under the lock and sent outside it.
+    let map_to_odom = if config.pose_correction.enabled {
+        let tf_pub = ros.publish::<tf2_msgs::TFMessage>(&t.tf, 10).map_err(ros_err)?;
+        let (c, r) = (Arc::clone(&core), Arc::clone(&ros));
+        let period = Duration::from_secs_f64(1.0 / config.tf_publish_rate_hz);
+        let ahead_s = config.transform_tolerance_s;
+        let (map_frame, odom_frame) = (config.map_frame.clone(), config.odom_frame.clone());
+        info!(map_frame = %map_frame, odom_frame = %odom_frame, rate_hz = config.tf_publish_rate_hz,
+            topic = %t.tf, "pose correction on: publishing map -> odom");
+        Some(std::thread::spawn(move || {
+            while c.sleep_unless_stopped(period) {
+                let Some(map_from_odom) = c
+                    .lock()
+                    .map(|k| k.core.pipeline.pose_corrector().map(|p| p.map_from_odom()).unwrap_or_default())
+                else {
+                    break;
+                };
+                let stamp = stamp_from_time(r.now()).plus_secs(ahead_s);
+                let msg =
+                    vln_nodes::mapper_node::map_to_odom_msg(&map_frame, &odom_frame, stamp, map_from_odom);
+                if let Err(e) = tf_pub.send(msg) {
+                    warn!(error = %e, "could not publish map -> odom");
+                }
+            }
+        }))
+    } else {
+        None
     };
 
     let c = Arc::clone(&core);
@@ -238,6 +255,9 @@ fn main() -> Result<()> {
     core.stop();
     let _ = worker.join();
     let _ = publisher.join();
+    if let Some(m) = map_to_odom {
+        let _ = m.join();
+    }
     if let Some(a) = autosave {
         let _ = a.join();
     }
