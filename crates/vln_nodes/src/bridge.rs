@@ -386,6 +386,41 @@ mod tests {
         assert!(!b.on_action(&bad, t).done[0].success);
     }
 
+    fn map_to_odom(x: f64) -> vln_msgs::tf2_msgs::TFMessage {
+        let mut t = vln_msgs::geometry_msgs::TransformStamped::default();
+        t.header.frame_id = "map".into();
+        t.child_frame_id = "odom".into();
+        t.transform.translation.x = x;
+        t.transform.rotation.w = 1.0;
+        vln_msgs::tf2_msgs::TFMessage { transforms: vec![t] }
+    }
+
+    /// A forward step closed on the corrected pose: odometry says 0.25 m, but the mapper has
+    /// moved `map -> odom` back by 0.05 m (the wheels slipped), so the step is not done until
+    /// odometry reports 0.30 m.
+    #[test]
+    fn a_forward_step_is_closed_on_the_corrected_pose() {
+        let mut b = BridgeNode::new(BridgeNodeConfig::default()).unwrap();
+        b.on_tf(&map_to_odom(0.0)).unwrap();
+        b.on_odometry(&odom(0.0, 0.0, 1.0)).unwrap();
+        let ask = vm::DiscreteAction { action: 1, step: 1, forward_m: 0.25, ..Default::default() };
+        assert!(b.on_action(&ask, Stamp::from_secs_f64(1.0)).done.is_empty());
+        b.on_tf(&map_to_odom(-0.05)).unwrap();
+        let mut t = 1.0;
+        let mut done = Vec::new();
+        for x in [0.1, 0.2, 0.25, 0.25, 0.25, 0.3, 0.3, 0.3] {
+            t += 0.06;
+            b.on_odometry(&odom(x, 0.0, t)).unwrap();
+            done.extend(b.tick(Stamp::from_secs_f64(t)).done.into_iter().map(|d| (x, d)));
+        }
+        let (x, d) = done.first().expect("the step finished");
+        assert!(*x >= 0.3 - 1e-9 && d.success && (d.forward_m - 0.25).abs() < 0.01, "at odometry {x}: {d:?}");
+        // A transform that is not finite is refused; the correction in force stays.
+        let mut bad = map_to_odom(0.0);
+        bad.transforms[0].transform.translation.y = f64::NAN;
+        assert!(b.on_tf(&bad).is_err());
+    }
+
     #[test]
     fn a_stop_carries_the_controller_verdict_and_a_bumper_stops_a_motion() {
         let mut b = BridgeNode::new(BridgeNodeConfig::default()).unwrap();
