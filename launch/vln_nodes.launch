@@ -27,8 +27,9 @@
   <!-- The mapper kernels' SIMD path: portable, avx2 or avx512; empty = the best this CPU runs
        (VLN_SIMD in the environment, when set, is the default). -->
   <arg name="simd" default="$(optenv VLN_SIMD)"/>
-  <!-- Depth pose correction (the mapper's pose_correction.enabled): true maps at the corrected
-       pose and publishes map -> odom on /tf; localizer, controller and bridge then work in map. -->
+  <!-- Depth pose correction: true switches on the mapper's pose_correction.enabled (false leaves
+       mapper_config's setting): it maps at the corrected pose and publishes map -> odom on /tf;
+       localizer, controller and bridge then work in map. -->
   <arg name="pose_correction" default="false"/>
   <!-- Where the mapper runs: empty = this machine. -->
   <arg name="mapper_host" default=""/>
@@ -54,7 +55,8 @@
     <param name="profile" value="$(arg profile_file)"/>
     <param name="visual_encoder/model_path" value="$(arg visual_encoder)"/>
     <param name="text_encoder/model_path" value="$(arg text_encoder)"/>
-    <param name="pose_correction/enabled" value="$(arg pose_correction)" type="bool"/>
+    <!-- Only switched on here: with the argument false, mapper_config's pose_correction rules. -->
+    <param if="$(arg pose_correction)" name="pose_correction/enabled" value="true" type="bool"/>
     <env name="VLN_SIMD" value="$(arg simd)"/>
   </node>
 
