@@ -68,6 +68,8 @@ fn answer(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
 fn load_params(master: &RosMaster, yaml: &str) {
     let mut file = tempfile::NamedTempFile::new().unwrap();
     file.write_all(yaml.as_bytes()).unwrap();
+    // No plan record: the node runs in the crate's folder here, not in a ROS_HOME.
+    file.write_all(b"\nstate_path: ''\n").unwrap();
     let path = file.path().to_str().unwrap().to_owned();
     let out = master.run_tool("/usr/bin/rosparam", &["load", &path, "/vln_localizer"], LONG).unwrap();
     assert!(out.status.success(), "rosparam load: {}", String::from_utf8_lossy(&out.stderr));
