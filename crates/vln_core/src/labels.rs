@@ -1,6 +1,31 @@
 //! Label vocabularies shared by the localizer (its default label list) and the simulator's
 //! semantic stand-in (the classes it confuses): data, written once.
 
+/// The mapper's default semantic colour layer (label i gets colour i): the lab's and homes' common
+/// kinds, walls and floor first.
+pub const MAP_LAYER_LABELS: [&str; 20] = [
+    "wall",
+    "floor",
+    "chair",
+    "table",
+    "sofa",
+    "bed",
+    "cabinet",
+    "counter",
+    "sink",
+    "toilet",
+    "plant",
+    "tv monitor",
+    "door",
+    "window",
+    "shelf",
+    "box",
+    "trash can",
+    "refrigerator",
+    "oven",
+    "other",
+];
+
 /// The 40 Matterport3D categories (mpcat40, indices 1..=40) that VLMaps uses as its default label
 /// list, written as plain phrases for the text encoder.
 pub const MATTERPORT_40: [&str; 40] = [

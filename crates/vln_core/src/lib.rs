@@ -17,7 +17,7 @@ pub use action::{ActionSteps, DiscreteAction};
 pub use camera::{CameraMount, FeatureGrid, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
-pub use labels::MATTERPORT_40;
+pub use labels::{MAP_LAYER_LABELS, MATTERPORT_40};
 pub use pose::{PolarGoal, Pose2};
 pub use window::{GridWindow, LabelGrid, LabelScore, Occupancy, OccupancyGrid};
 

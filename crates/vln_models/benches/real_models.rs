@@ -58,28 +58,8 @@ fn clip_text(c: &mut Criterion) {
     let Some(model_path) = real_model("clip_text_random.onnx") else { return };
     let config = TextEncoderConfig { model_path, ..Default::default() };
     let mut encoder = OnnxTextEncoder::load(&config).unwrap();
-    let labels = [
-        "wall",
-        "floor",
-        "chair",
-        "table",
-        "sofa",
-        "bed",
-        "cabinet",
-        "counter",
-        "sink",
-        "toilet",
-        "plant",
-        "tv monitor",
-        "door",
-        "window",
-        "shelf",
-        "box",
-        "trash can",
-        "refrigerator",
-        "oven",
-        "other",
-    ];
+    // The mapper's default layer: what a query of the semantic layer embeds.
+    let labels = vln_core::MAP_LAYER_LABELS;
     let mut group = c.benchmark_group("real_clip_text_vit_b32");
     group.sample_size(20);
     // The cache would answer every run after the first: each iteration starts without it.
