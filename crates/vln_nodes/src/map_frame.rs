@@ -16,7 +16,8 @@ pub struct MapPose {
     odom_from_base: Option<Pose2>,
 }
 
-fn frame_name(name: &str) -> &str {
+/// A tf frame id without its leading slash (tf2 ignores it; ROS 1 tools still write it).
+pub(crate) fn frame_name(name: &str) -> &str {
     name.trim_start_matches('/')
 }
 

@@ -283,7 +283,7 @@ pub struct TfTree {
 }
 
 fn frame_name(name: &str) -> String {
-    name.trim_start_matches('/').to_string()
+    crate::map_frame::frame_name(name).to_owned()
 }
 
 impl TfTree {
