@@ -93,6 +93,9 @@ map:
   # each): a repeated query re-scores only the cells changed since, a new label costs only its
   # own column. Queries with more labels skip the cache; 0 turns it off.
   query_cache_labels: 64
+  # A cell's mean feature weighs its newest frame at least 1 / (N + 1): past N frames' worth of
+  # samples the running mean becomes exponential, so f16 features keep learning.
+  feature_memory_frames: 500
 
 sync:
   # Colour, depth and label images with stamps this close form one frame, seconds.

@@ -1,6 +1,10 @@
 //! Label vocabularies shared by the localizer (its default label list) and the simulator's
 //! semantic stand-in (the classes it confuses): data, written once.
 
+/// The most labels one map query may hold: `vln_msgs/QueryMap` carries each cell's best label
+/// as an `int16` (-1 for unobserved), so indices run 0..=32767.
+pub const MAX_QUERY_LABELS: usize = 1 << 15;
+
 /// The mapper's default semantic colour layer (label i gets colour i): the lab's and homes' common
 /// kinds, walls and floor first.
 pub const MAP_LAYER_LABELS: [&str; 20] = [

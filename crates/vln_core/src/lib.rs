@@ -17,9 +17,9 @@ pub use action::{ActionSteps, DiscreteAction};
 pub use camera::{CameraMount, FeatureGrid, Intrinsics};
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
-pub use labels::{MAP_LAYER_LABELS, MATTERPORT_40};
+pub use labels::{MAP_LAYER_LABELS, MATTERPORT_40, MAX_QUERY_LABELS};
 pub use pose::{PolarGoal, Pose2};
-pub use window::{GridWindow, LabelGrid, LabelScore, Occupancy, OccupancyGrid};
+pub use window::{GridWindow, LabelGrid, LabelScore, Occupancy, OccupancyGrid, QueryAnswer};
 
 /// Errors from the geometry core.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -47,6 +47,45 @@ pub type OccupancyGrid = GridWindow<Occupancy>;
 /// Per-cell best labels of a query; `None` for unobserved cells.
 pub type LabelGrid = GridWindow<Option<LabelScore>>;
 
+/// A map query's whole answer: each cell's best label, and for the query's first `scored` labels
+/// (the landmarks and the labels they must be told apart from) every cell's score, so that a
+/// decision about an object can weigh all of its cells rather than each cell's winner alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QueryAnswer {
+    /// The best label of each cell.
+    pub best: LabelGrid,
+    /// How many of the query's first labels have their scores below.
+    pub scored: usize,
+    /// `scored` grids over `best`'s window, one per label, row-major, label after label; NaN
+    /// for unobserved cells.
+    pub scores: Vec<f32>,
+}
+
+impl QueryAnswer {
+    /// An answer without per-label scores.
+    pub fn best_only(best: LabelGrid) -> Self {
+        Self { best, scored: 0, scores: Vec::new() }
+    }
+
+    /// Whether the sizes agree: `scored` grids of the window's size.
+    pub fn is_consistent(&self) -> bool {
+        let cells = self.best.width as usize * self.best.height as usize;
+        self.best.data.len() == cells && self.scores.len() == self.scored * cells
+    }
+
+    /// The score of `label` (one of the first `scored`) at `cell`; `None` outside the window, for
+    /// a label without scores, or for an unobserved cell.
+    pub fn score(&self, label: u16, cell: Cell) -> Option<f32> {
+        let label = usize::from(label);
+        if label >= self.scored {
+            return None;
+        }
+        let i = self.best.index_of(cell)?;
+        let cells = self.best.width as usize * self.best.height as usize;
+        self.scores.get(label * cells + i).copied().filter(|s| !s.is_nan())
+    }
+}
+
 impl<T: Clone> GridWindow<T> {
     /// A window filled with `value`.
     pub fn filled(frame: MapFrame, origin: Cell, width: u32, height: u32, value: T) -> Self {
@@ -103,5 +142,23 @@ mod tests {
         assert_eq!(grid.get(Cell { col: 1, row: 6 }), None);
         assert_eq!(grid.get(Cell { col: -1, row: 4 }), None);
         assert_eq!(grid.iter().filter(|(_, v)| **v == Occupancy::Obstacle).count(), 1);
+    }
+
+    #[test]
+    fn an_answers_scores_are_looked_up_per_label_and_cell() {
+        let frame = MapFrame::new(0.05, 10.0, 10.0).unwrap();
+        let mut best = LabelGrid::filled(frame, Cell { col: 2, row: 3 }, 2, 2, None);
+        best.data[1] = Some(LabelScore { label: 1, score: 0.9 });
+        let nan = f32::NAN;
+        let answer =
+            QueryAnswer { best, scored: 2, scores: vec![nan, 0.4, nan, nan, nan, 0.9, nan, nan] };
+        assert!(answer.is_consistent());
+        let cell = Cell { col: 3, row: 3 };
+        assert_eq!(answer.score(0, cell), Some(0.4));
+        assert_eq!(answer.score(1, cell), Some(0.9));
+        assert_eq!(answer.score(2, cell), None);
+        assert_eq!(answer.score(0, Cell { col: 2, row: 3 }), None);
+        assert_eq!(answer.score(0, Cell { col: 9, row: 9 }), None);
+        assert!(!QueryAnswer { scored: 3, ..answer }.is_consistent());
     }
 }

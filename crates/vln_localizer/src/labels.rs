@@ -46,7 +46,7 @@ impl LabelList {
                 labels.push(default);
             }
         }
-        if labels.len() > usize::from(u16::MAX) {
+        if labels.len() > vln_core::MAX_QUERY_LABELS {
             return Err(LocalizerError::TooManyLabels(labels.len()));
         }
         Ok(Self { labels, landmarks: n_landmarks })
@@ -100,6 +100,21 @@ mod tests {
         let cfg = LabelConfig::default();
         assert_eq!(LabelList::new(&["   "], &cfg), Err(LocalizerError::EmptyLandmark));
         assert_eq!(LabelList::new(&[], &cfg), Err(LocalizerError::EmptyLandmark));
+    }
+
+    #[test]
+    fn a_list_beyond_the_query_label_index_is_refused() {
+        let many: Vec<String> = (0..vln_core::MAX_QUERY_LABELS).map(|i| format!("thing {i}")).collect();
+        let cfg = LabelConfig { default_labels: many, other_label: "other".into() };
+        // 32768 defaults + the landmark + other: two too many.
+        let e = LabelList::new(&["box"], &cfg).unwrap_err();
+        assert_eq!(e, LocalizerError::TooManyLabels(vln_core::MAX_QUERY_LABELS + 2));
+        let cfg = LabelConfig {
+            default_labels: cfg.default_labels[..vln_core::MAX_QUERY_LABELS - 2].to_vec(),
+            other_label: "other".into(),
+        };
+        let list = LabelList::new(&["box"], &cfg).unwrap();
+        assert_eq!(list.labels().len(), vln_core::MAX_QUERY_LABELS);
     }
 
     #[test]

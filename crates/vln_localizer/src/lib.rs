@@ -34,8 +34,8 @@ pub enum LocalizerError {
     /// A landmark phrase that is empty after trimming.
     #[error("landmark must not be empty")]
     EmptyLandmark,
-    /// More labels than a label index can hold.
-    #[error("{0} labels do not fit a u16 label index")]
+    /// More labels than a query's label index can hold (`vln_core::MAX_QUERY_LABELS`).
+    #[error("{0} labels: a map query holds at most 32768 (its label index is an int16)")]
     TooManyLabels(usize),
     /// A macro-action that cannot be grounded as given.
     #[error("invalid macro-action: {0}")]

@@ -31,6 +31,10 @@ pub struct MapperConfig {
     /// Neighbours whose depth differs from the pixel's by more than this fraction of it are on
     /// another surface and are left out of the smoothing (keeps depth edges sharp).
     pub depth_filter_jump_fraction: f64,
+    /// Drop every depth pixel at a depth edge (a 4-neighbour nearer or farther by more than
+    /// `depth_filter_jump_fraction` of its depth) before projection: stereo "flying pixels" there
+    /// take depths between the two surfaces and draw lines of false obstacles behind objects.
+    pub drop_depth_edges: bool,
     /// Points at most this high above the floor are floor (and make their cell free).
     pub floor_margin_m: f64,
     /// Points above the floor margin and at most this high are obstacles for the robot.
@@ -50,6 +54,13 @@ pub struct MapperConfig {
     /// query with the same label, and a new label only costs its own column. A query with more
     /// labels than this is answered without the cache. 0 turns the cache off.
     pub query_cache_labels: usize,
+    /// A cell's mean feature weighs its newest frame at least `1 / (N + 1)`: past N frames' worth
+    /// of samples the plain running mean becomes an exponential one. The features are stored in
+    /// f16, so a plain mean's update after a few thousand frames falls below half an ulp and the
+    /// cell stops changing; with N = 500 a change of 0.008 in a component (a fifth of a C = 512
+    /// unit vector's typical component) still registers, and 500 frames are 50 s of staring at
+    /// 10 Hz, far more than the per-frame noise needs to average out.
+    pub feature_memory_frames: u32,
 }
 
 impl Default for MapperConfig {
@@ -63,6 +74,7 @@ impl Default for MapperConfig {
             depth_u16_scale_m: 0.001,
             depth_filter_radius_px: 0,
             depth_filter_jump_fraction: 0.05,
+            drop_depth_edges: false,
             floor_margin_m: 0.05,
             robot_height_m: 0.65,
             ceiling_m: 2.0,
@@ -71,6 +83,7 @@ impl Default for MapperConfig {
             camera_mount: CameraMount::default(),
             pose_buffer: PoseBufferConfig::default(),
             query_cache_labels: 64,
+            feature_memory_frames: 500,
         }
     }
 }
@@ -141,6 +154,9 @@ impl MapperConfig {
         }
         if self.query_cache_labels > usize::from(u16::MAX) {
             return bad("query_cache_labels must be at most 65535");
+        }
+        if self.feature_memory_frames == 0 {
+            return bad("feature_memory_frames must be at least 1");
         }
         if !(pos(self.pose_buffer.tolerance_s) && pos(self.pose_buffer.history_s)) {
             return bad("pose_buffer tolerance_s and history_s must be positive");

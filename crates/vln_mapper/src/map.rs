@@ -307,17 +307,21 @@ impl VlMap {
 
     /// Averages `k` samples whose f32 sum is `sum` into record `i`'s feature: exactly the rule
     /// "first sample stored, then the mean over n + 1" applied sample by sample, because
-    /// mean_{n+k} = mean_n + (sum - k mean_n) / (n + k). `scratch` is a C-long buffer.
+    /// mean_{n+k} = mean_n + (sum - k mean_n) / (n + k), with n bounded by
+    /// `feature_memory_frames` times k. `scratch` is a C-long buffer.
     pub(crate) fn add_feature_sum(&mut self, i: u32, sum: &[f32], k: u32, scratch: &mut [f32]) {
         if k == 0 {
             return;
         }
         let slot = self.feature_slot_or_insert(i);
         self.mark_changed(slot);
+        let memory = self.config.feature_memory_frames;
         let rec = &mut self.records[i as usize];
         let n = rec.feature_count;
-        let total = n.saturating_add(k);
-        rec.feature_count = total;
+        rec.feature_count = n.saturating_add(k);
+        // The mean weighs this frame at least k / (memory k + k) (see `feature_memory_frames`);
+        // the count itself stays the true number of samples.
+        let total = n.min(k.saturating_mul(memory)).saturating_add(k);
         let row = self.arena.row_mut(slot);
         if n == 0 {
             let inv = 1.0 / k as f32;
@@ -442,5 +446,68 @@ mod tests {
         let e = map.set_feature(Cell { col: 4200, row: 4200 }, &feat, 1).unwrap_err();
         assert!(matches!(e, MapError::MapTooLarge { .. }), "{e}");
         assert_eq!(map.observed_cells(), 2);
+    }
+
+    /// The unit vector along channel `a` tilted towards channel `b` by `t`, at C = 512.
+    fn tilted(a: usize, b: usize, t: f32) -> Vec<f32> {
+        let mut v = vec![0.0f32; 512];
+        v[a] = (1.0 - t * t).sqrt();
+        v[b] = t;
+        v
+    }
+
+    fn cosine(x: &[f32], y: &[f32]) -> f32 {
+        let dot: f32 = x.iter().zip(y).map(|(a, b)| a * b).sum();
+        let n = |v: &[f32]| v.iter().map(|a| a * a).sum::<f32>().sqrt();
+        dot / (n(x) * n(y))
+    }
+
+    #[test]
+    fn a_cell_seen_for_thousands_of_frames_keeps_learning() {
+        let config = MapperConfig::default();
+        let memory = config.feature_memory_frames;
+        let mut map = VlMap::new(config).unwrap();
+        let cell = Cell { col: 3, row: 4 };
+        let i = map.record_index_or_insert(cell);
+        let mut scratch = vec![0.0f32; 512];
+        // 20000 frames of 40 samples each of one feature (40 of them summed), then another that
+        // differs from it in channel 1 only (0.1 -> -0.1).
+        let (a, b) = (tilted(0, 1, 0.1), tilted(0, 1, -0.1));
+        let sum = |v: &[f32]| v.iter().map(|x| x * 40.0).collect::<Vec<f32>>();
+        for _ in 0..20_000 {
+            map.add_feature_sum(i, &sum(&a), 40, &mut scratch);
+        }
+        let before = map.feature(cell).unwrap();
+        assert!(cosine(&before, &a) > 0.999);
+        // One frame of the other still moves the cell (a plain mean over 20001 frames would move
+        // channel 1 by 1e-5: under half an f16 ulp at 0.1, 3e-5, so lost).
+        map.add_feature_sum(i, &sum(&b), 40, &mut scratch);
+        let after = map.feature(cell).unwrap();
+        assert!(after[1] < before[1], "the cell stopped changing: {} -> {}", before[1], after[1]);
+        // As many frames of the other as its memory: the cell now holds mostly the new feature.
+        for _ in 0..memory {
+            map.add_feature_sum(i, &sum(&b), 40, &mut scratch);
+        }
+        let late = map.feature(cell).unwrap();
+        assert!(cosine(&late, &b) > cosine(&late, &a), "the cell did not follow: {}", cosine(&late, &b));
+        // The count is still the true number of samples.
+        assert_eq!(map.records[i as usize].feature_count, 40 * (20_001 + memory));
+    }
+
+    #[test]
+    fn within_its_memory_the_mean_is_the_plain_mean() {
+        let mut map = VlMap::new(MapperConfig::default()).unwrap();
+        let cell = Cell { col: 0, row: 0 };
+        let i = map.record_index_or_insert(cell);
+        let mut scratch = vec![0.0f32; 512];
+        let (a, b) = (tilted(0, 1, 0.5), tilted(0, 1, -0.5));
+        for (v, k) in [(&a, 30u32), (&b, 10), (&a, 20), (&b, 40)] {
+            let sum: Vec<f32> = v.iter().map(|x| x * k as f32).collect();
+            map.add_feature_sum(i, &sum, k, &mut scratch);
+        }
+        // (50 a + 50 b) / 100: channel 1 cancels, channel 0 keeps sqrt(0.75).
+        let mean = map.feature(cell).unwrap();
+        assert!(mean[1].abs() < 2e-3, "{}", mean[1]);
+        assert!((mean[0] - 0.75f32.sqrt()).abs() < 2e-3, "{}", mean[0]);
     }
 }

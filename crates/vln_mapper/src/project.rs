@@ -585,13 +585,19 @@ impl VlMap {
         let scale = cfg.depth_u16_scale_m;
 
         let radius = cfg.depth_filter_radius_px as usize;
-        let filtered = radius > 0;
+        let filtered = radius > 0 || cfg.drop_depth_edges;
         if filtered {
             let s = &mut self.scratch;
             depth_in_metres(&frame.depth, scale, &mut s.depth_m);
             let jump = cfg.depth_filter_jump_fraction as f32;
-            smooth_depth(&s.depth_m, w, h, radius, jump, true, &mut s.depth_tmp);
-            smooth_depth(&s.depth_tmp, w, h, radius, jump, false, &mut s.depth_m);
+            if cfg.drop_depth_edges {
+                drop_depth_edges(&s.depth_m, w, h, jump, &mut s.depth_tmp);
+                std::mem::swap(&mut s.depth_m, &mut s.depth_tmp);
+            }
+            if radius > 0 {
+                smooth_depth(&s.depth_m, w, h, radius, jump, true, &mut s.depth_tmp);
+                smooth_depth(&s.depth_tmp, w, h, radius, jump, false, &mut s.depth_m);
+            }
         }
         let smoothed = &self.scratch.depth_m;
         let points = &mut self.scratch.points;
@@ -834,6 +840,34 @@ fn depth_in_metres(depth: &DepthImage<'_>, scale: f64, out: &mut Vec<f32>) {
     }
 }
 
+/// `src` with every pixel at a depth edge made invalid: a pixel whose 4-neighbour is valid and
+/// nearer or farther by more than `jump` times its depth. A stereo camera's pixels there are often
+/// neither surface ("flying pixels": a depth between the two, from a matching window that
+/// straddles the edge); projected, they stand on the ray between an object and what is behind it,
+/// and over a few views they draw lines of false obstacles across free floor. Losing the one-pixel
+/// rim of each silhouette costs nothing a map needs.
+fn drop_depth_edges(src: &[f32], w: usize, h: usize, jump: f32, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(src);
+    let at_edge = |z: f32, zn: f32| zn.is_finite() && zn > 0.0 && (zn - z).abs() > jump * z;
+    for row in 0..h {
+        for col in 0..w {
+            let i = row * w + col;
+            let z = src[i];
+            if !(z.is_finite() && z > 0.0) {
+                continue;
+            }
+            let edge = (col > 0 && at_edge(z, src[i - 1]))
+                || (col + 1 < w && at_edge(z, src[i + 1]))
+                || (row > 0 && at_edge(z, src[i - w]))
+                || (row + 1 < h && at_edge(z, src[i + w]));
+            if edge {
+                out[i] = f32::NAN;
+            }
+        }
+    }
+}
+
 /// One pass (along rows or columns) of the edge-preserving mean: each valid pixel becomes the
 /// mean of the valid pixels within `radius` whose depth is within `jump` (a fraction) of its own.
 /// The window is shrunk symmetrically at the image border so a sloped surface (the floor) keeps
@@ -922,6 +956,30 @@ fn trace_line(c0: i32, r0: i32, c1: i32, r1: i32, mut visit: impl FnMut(i32, i32
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A row of a box at 2 m against a wall at 5 m with a flying pixel at 3.4 m between them:
+    /// the flying pixel and both rims of the edge go, the surfaces and invalid pixels stay.
+    #[test]
+    fn pixels_at_depth_edges_are_dropped_and_surfaces_kept() {
+        let nan = f32::NAN;
+        let (w, h) = (8, 3);
+        let line = [5.0, 5.0, 5.0, 3.4, 2.0, 2.0, 2.0, nan];
+        let src: Vec<f32> = (0..h).flat_map(|_| line).collect();
+        let mut out = Vec::new();
+        drop_depth_edges(&src, w, h, 0.05, &mut out);
+        for row in 0..h {
+            let got = &out[row * w..(row + 1) * w];
+            assert_eq!(got[..2], [5.0, 5.0]);
+            assert!(got[2..5].iter().all(|z| z.is_nan()), "{got:?}");
+            // The box pixel next to no return (6) is not at an edge: nothing says what is there.
+            assert_eq!(got[5..7], [2.0, 2.0]);
+            assert!(got[7].is_nan());
+        }
+        // A sloped floor (2% per pixel) is not an edge.
+        let floor: Vec<f32> = (0..w * h).map(|i| 1.0 + 0.02 * (i / w) as f32).collect();
+        drop_depth_edges(&floor, w, h, 0.05, &mut out);
+        assert_eq!(out, floor);
+    }
 
     /// The AVX-512 pixel loop (when this CPU has it) gives the scalar loop's classes, cells,
     /// heights, counts and bounds, on depth with every kind of invalid value, both encodings, the

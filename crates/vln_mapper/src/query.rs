@@ -8,7 +8,7 @@ use half::slice::HalfFloatSliceExt;
 use ndarray::{linalg::general_mat_mul, ArrayView2, ArrayViewMut2};
 use pulp::Simd;
 use serde::Serialize;
-use vln_core::{Cell, GridWindow, LabelGrid, LabelScore};
+use vln_core::{Cell, GridWindow, LabelGrid, LabelScore, QueryAnswer};
 
 use std::sync::{Mutex, MutexGuard};
 
@@ -73,20 +73,35 @@ impl VlMap {
     /// feature, by dot product with the cell's mean feature, over the observed bounds
     /// (`None` for cells without a feature). Ties go to the lower label index.
     pub fn query(&self, embeddings: &[f32], labels: usize) -> Result<LabelGrid, MapError> {
-        let per_slot = self.query_slots(embeddings, labels)?;
+        Ok(self.query_scored(embeddings, labels, 0)?.best)
+    }
+
+    /// [`VlMap::query`], and every cell's score for the first `scored` labels (the same scores the
+    /// best label was chosen from).
+    pub fn query_scored(&self, embeddings: &[f32], labels: usize, scored: usize) -> Result<QueryAnswer, MapError> {
+        if scored > labels {
+            return Err(MapError::QueryMismatch(format!("{scored} labels to score of {labels}")));
+        }
+        let (per_slot, slot_scores) = self.query_slots(embeddings, labels, scored)?;
         let Some((lo, hi)) = self.bounds else {
-            return Ok(LabelGrid::filled(self.frame, Cell { col: 0, row: 0 }, 0, 0, None));
+            let best = LabelGrid::filled(self.frame, Cell { col: 0, row: 0 }, 0, 0, None);
+            return Ok(QueryAnswer { best, scored, scores: Vec::new() });
         };
         let width = (hi.col - lo.col + 1) as u32;
         let height = (hi.row - lo.row + 1) as u32;
         let mut grid = LabelGrid::filled(self.frame, lo, width, height, None);
+        let cells = grid.data.len();
+        let mut scores = vec![f32::NAN; scored * cells];
         for (slot, best) in per_slot.into_iter().enumerate() {
             let rec = self.arena.owner[slot] as usize;
-            if let Some(v) = grid.get_mut(self.records[rec].cell) {
-                *v = Some(best);
+            if let Some(i) = grid.index_of(self.records[rec].cell) {
+                grid.data[i] = Some(best);
+                for l in 0..scored {
+                    scores[l * cells + i] = slot_scores[slot * scored + l];
+                }
             }
         }
-        Ok(grid)
+        Ok(QueryAnswer { best: grid, scored, scores })
     }
 
     /// What the query cache holds and has done.
@@ -99,10 +114,16 @@ impl VlMap {
         Ok(semantic_image(&self.query(embeddings, labels)?))
     }
 
-    /// The best label of each feature slot, in slot order: from the cache of earlier queries'
-    /// scores when every label fits in it (only changed cells and new labels are scored), else
-    /// from scratch. Both give the same scores, from the same kernel.
-    pub(crate) fn query_slots(&self, embeddings: &[f32], labels: usize) -> Result<Vec<LabelScore>, MapError> {
+    /// The best label of each feature slot, in slot order, and the scores of the first `scored`
+    /// labels (slot after slot): from the cache of earlier queries' scores when every label fits
+    /// in it (only changed cells and new labels are scored), else from scratch. Both give the same
+    /// scores, from the same kernel.
+    pub(crate) fn query_slots(
+        &self,
+        embeddings: &[f32],
+        labels: usize,
+        scored: usize,
+    ) -> Result<(Vec<LabelScore>, Vec<f32>), MapError> {
         let dim = self.arena.dim;
         if labels == 0 || labels > usize::from(u16::MAX) {
             return Err(MapError::QueryMismatch(format!("{labels} labels (need 1..=65535)")));
@@ -117,20 +138,22 @@ impl VlMap {
             return Err(MapError::QueryMismatch("embeddings hold NaN or infinite values".into()));
         }
         if labels <= self.config.query_cache_labels {
-            if let Some(out) = self.query_cached(embeddings, labels) {
+            if let Some(out) = self.query_cached(embeddings, labels, scored) {
                 return Ok(out);
             }
         }
         let mut out = Vec::with_capacity(self.arena.len);
+        let mut kept = Vec::with_capacity(self.arena.len * scored);
         self.score_slots(Slots::All(self.arena.len), embeddings, labels, &mut |_, row| {
-            push_best(row, &mut out)
+            push_best(row, &mut out);
+            kept.extend_from_slice(&row[..scored]);
         })?;
-        Ok(out)
+        Ok((out, kept))
     }
 
     /// [`VlMap::query_slots`] through the cache; `None` when the cache cannot answer (its
     /// revision counter is exhausted, after 4 billion queries).
-    fn query_cached(&self, text: &[f32], labels: usize) -> Option<Vec<LabelScore>> {
+    fn query_cached(&self, text: &[f32], labels: usize, scored: usize) -> Option<(Vec<LabelScore>, Vec<f32>)> {
         // Shapes were checked by the caller, so scoring cannot fail here; if it ever did, the
         // uncached path reports it.
         let dim = self.arena.dim;
@@ -266,7 +289,13 @@ impl VlMap {
             .zip(best_label)
             .map(|(score, label)| LabelScore { label, score })
             .collect();
-        Some(best)
+        let mut kept = vec![0.0f32; n * scored];
+        for (l, &c) in cols.iter().enumerate().take(scored) {
+            for (slot, &score) in cache.columns[c].scores[..n].iter().enumerate() {
+                kept[slot * scored + l] = score;
+            }
+        }
+        Some((best, kept))
     }
 
     /// Scores the features of `slots` against `labels` embeddings (`labels x C`, row-major) and

@@ -251,12 +251,17 @@ fn query_at_c512_matches_brute_force() {
     }
     for labels in [1usize, 3, 5, 7, 20] {
         let text: Vec<f32> = (0..labels * dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let grid = map.query(&text, labels).unwrap();
+        let answer = map.query_scored(&text, labels, labels).unwrap();
+        let grid = &answer.best;
         for rec in map.records() {
             let f = map.feature(rec.cell).unwrap();
             let scores: Vec<f64> = (0..labels)
                 .map(|l| (0..dim).map(|c| f64::from(f[c]) * f64::from(text[l * dim + c])).sum())
                 .collect();
+            for (l, want) in scores.iter().enumerate() {
+                let s = answer.score(l as u16, rec.cell).unwrap();
+                assert!((f64::from(s) - want).abs() < 1e-3, "label {l} at {:?}: {s} vs {want}", rec.cell);
+            }
             let got: LabelScore = grid.get(rec.cell).unwrap().unwrap();
             let best = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             assert!(
@@ -299,9 +304,14 @@ fn cached_queries_equal_uncached_ones_and_score_only_changes() {
         let check = |cached: &VlMap, uncached: &VlMap, ids: &[usize]| -> u64 {
             let text: Vec<f32> = ids.iter().flat_map(|&i| embeddings[i].clone()).collect();
             let before = cached.query_cache_stats().scored;
-            let got = cached.query(&text, ids.len()).unwrap();
-            let want = uncached.query(&text, ids.len()).unwrap();
-            assert_eq!(got, want, "C={dim}, labels {ids:?}");
+            // The first labels' scores too (the landmarks' in the localizer's queries).
+            let scored = ids.len().min(3);
+            let got = cached.query_scored(&text, ids.len(), scored).unwrap();
+            let want = uncached.query_scored(&text, ids.len(), scored).unwrap();
+            assert_eq!(got.best, want.best, "C={dim}, labels {ids:?}");
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got.scores), bits(&want.scores), "C={dim}, labels {ids:?}");
+            assert!(got.is_consistent() && got.scored == scored);
             assert_eq!(uncached.query_cache_stats().scored, 0);
             cached.query_cache_stats().scored - before
         };

@@ -1006,6 +1006,15 @@ pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
         frame_height_cells: frame.height_cells,
         ..Default::default()
     };
+    if req.num_labels as usize > vln_core::MAX_QUERY_LABELS {
+        res.message = format!(
+            "{} labels: a query holds at most {} (best_label is an int16)",
+            req.num_labels,
+            vln_core::MAX_QUERY_LABELS
+        );
+        warn!(labels = req.num_labels, "map query refused: too many labels");
+        return res;
+    }
     let started = std::time::Instant::now();
     let scored_before = map.query_cache_stats().scored;
     match map.query(&req.text_embeddings, req.num_labels as usize) {
@@ -1022,7 +1031,9 @@ pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
             res.origin_row = grid.origin.row;
             res.width = grid.width;
             res.height = grid.height;
-            res.best_label = grid.data.iter().map(|l| l.map_or(-1, |l| l.label as i16)).collect();
+            // Every index fits: num_labels <= MAX_QUERY_LABELS was checked above.
+            res.best_label =
+                grid.data.iter().map(|l| l.map_or(-1, |l| i16::try_from(l.label).unwrap_or(i16::MAX))).collect();
             res.score = grid.data.iter().map(|l| l.map_or(0.0, |l| l.score)).collect();
         }
         Err(e) => {
@@ -1141,6 +1152,24 @@ mod tests {
             map.set_feature(Cell { col: i, row: 2 * i }, &[1.0, 0.0, 0.0, 0.0], 1).unwrap();
         }
         map
+    }
+
+    #[test]
+    fn a_query_whose_label_index_overflows_int16_is_refused_and_one_that_fits_is_answered() {
+        let map = map_with_cells(3);
+        // Every label scores 0 but the last, which scores 1.
+        let req = |k: usize| {
+            let mut text_embeddings = vec![0.0f32; 4 * k];
+            text_embeddings[4 * (k - 1)] = 1.0;
+            vm::QueryMapReq { num_labels: k as u32, text_embeddings }
+        };
+        let res = answer_query(&map, &req(vln_core::MAX_QUERY_LABELS + 1));
+        assert!(!res.success);
+        assert!(res.message.contains("at most 32768"), "{}", res.message);
+        // The largest query that fits: its last label, 32767, wins every cell and arrives as such.
+        let res = answer_query(&map, &req(vln_core::MAX_QUERY_LABELS));
+        assert!(res.success, "{}", res.message);
+        assert_eq!(res.best_label.iter().filter(|&&l| l == i16::MAX).count(), 3);
     }
 
     #[test]
