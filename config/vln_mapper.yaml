@@ -66,10 +66,12 @@ map:
   # Edge-preserving depth smoothing before projection (separable mean over neighbours within
   # depth_filter_jump_fraction of the pixel's depth), half-width in pixels; 0 turns it off.
   # Unsmoothed D435 noise puts false obstacles up to 2 cells in front of walls (obstacle IoU 0.58;
-  # 0.85 with radius 4), but smoothing thins objects' faces below the localizer's minimum cluster
-  # size (landmark success 100% -> 60-80% in vln eval): off by default.
-  depth_filter_radius_px: 0
+  # 0.85 with radius 4).
+  depth_filter_radius_px: 4
   depth_filter_jump_fraction: 0.05
+  # Drop the pixels at depth edges (a 4-neighbour farther or nearer by more than the jump
+  # fraction): stereo "flying pixels" there draw lines of false obstacles behind objects.
+  drop_depth_edges: true
   # Points up to this height are floor (free); between it and robot_height_m obstacles.
   floor_margin_m: 0.05
   robot_height_m: 0.65

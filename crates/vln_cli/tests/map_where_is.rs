@@ -142,5 +142,5 @@ fn on_the_corner_bag_landmarks_are_within_0_3_m_and_the_chair_in_front_is_chosen
     // An absent label is a NotFound naming it, never a waypoint.
     let piano = MacroAction::MoveTo { landmark: "piano".into(), near: None };
     let grounding = localizer.ground(&piano, cases[0].1, Some(&occupancy), &[], &mut query).unwrap();
-    assert_eq!(grounding, Grounding::NotFound { missing: vec!["piano".into()] });
+    assert_eq!(grounding, Grounding::NotFound { missing: vec!["piano".into()], why: vec![] });
 }

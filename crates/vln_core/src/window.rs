@@ -150,8 +150,7 @@ mod tests {
         let mut best = LabelGrid::filled(frame, Cell { col: 2, row: 3 }, 2, 2, None);
         best.data[1] = Some(LabelScore { label: 1, score: 0.9 });
         let nan = f32::NAN;
-        let answer =
-            QueryAnswer { best, scored: 2, scores: vec![nan, 0.4, nan, nan, nan, 0.9, nan, nan] };
+        let answer = QueryAnswer { best, scored: 2, scores: vec![nan, 0.4, nan, nan, nan, 0.9, nan, nan] };
         assert!(answer.is_consistent());
         let cell = Cell { col: 3, row: 3 };
         assert_eq!(answer.score(0, cell), Some(0.4));

@@ -10,7 +10,7 @@ use vln_controller::{
     BumperSide, ControllerConfig, DepthView, FollowGoal, GoalFollower, LocalController, MapController,
     Observation, Outcome,
 };
-use vln_core::{LabelGrid, OccupancyGrid, Pose2, Stamp};
+use vln_core::{LabelGrid, OccupancyGrid, Pose2, QueryAnswer, Stamp};
 use vln_localizer::{
     ControllerReport, ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor,
 };
@@ -177,10 +177,12 @@ pub struct InProcessQuery<'a> {
 }
 
 impl MapQuery for InProcessQuery<'_> {
-    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+    fn query(&mut self, labels: &[String], scored: usize) -> Result<QueryAnswer, LocalizerError> {
         let names: Vec<&str> = labels.iter().map(String::as_str).collect();
         let embeddings = self.text.encode(&names).map_err(|e| LocalizerError::Query(e.to_string()))?;
-        self.map.query(&embeddings.data, labels.len()).map_err(|e| LocalizerError::Query(e.to_string()))
+        self.map
+            .query_scored(&embeddings.data, labels.len(), scored)
+            .map_err(|e| LocalizerError::Query(e.to_string()))
     }
 }
 
@@ -355,7 +357,7 @@ impl Runner {
             let refs: Vec<&str> = landmarks.iter().map(String::as_str).collect();
             let list = vln_localizer::LabelList::new(&refs, &self.config.localizer.labels)?;
             let mut query = InProcessQuery { map: &map, text: &mut self.text };
-            (Some(query.query(list.labels())?), list.labels().to_vec())
+            (Some(query.query(list.labels(), 0)?.best), list.labels().to_vec())
         };
         let record = EpisodeRecord {
             trajectory_in_world: trajectory,

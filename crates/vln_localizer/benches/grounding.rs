@@ -24,7 +24,7 @@
 use std::collections::HashMap;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use vln_core::{Cell, LabelGrid, Occupancy, OccupancyGrid, Pose2};
+use vln_core::{Cell, Occupancy, OccupancyGrid, Pose2, QueryAnswer};
 use vln_localizer::{find_clusters, Grounding, Localizer, LocalizerConfig, LocalizerError, MapQuery};
 use vln_mapper::{MapperConfig, VlMap};
 use vln_parser::MacroAction;
@@ -85,10 +85,12 @@ struct MapperQuery<'a> {
 }
 
 impl MapQuery for MapperQuery<'_> {
-    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+    fn query(&mut self, labels: &[String], scored: usize) -> Result<QueryAnswer, LocalizerError> {
         let names: Vec<&str> = labels.iter().map(String::as_str).collect();
         let embeddings = self.text.encode(&names);
-        self.map.query(&embeddings, labels.len()).map_err(|e| LocalizerError::Query(e.to_string()))
+        self.map
+            .query_scored(&embeddings, labels.len(), scored)
+            .map_err(|e| LocalizerError::Query(e.to_string()))
     }
 }
 
@@ -245,16 +247,17 @@ fn bench(c: &mut Criterion) {
     for (name, action, landmarks) in &actions {
         let list = localizer.label_list(landmarks).unwrap();
         let names: Vec<&str> = list.labels().iter().map(String::as_str).collect();
-        let grid = map.query(&text.encode(&names), names.len()).unwrap();
+        let answer = map.query_scored(&text.encode(&names), names.len(), list.scored_count()).unwrap();
+        let grid = &answer.best;
         group.bench_function(BenchmarkId::new("400x400", name), |b| {
-            b.iter(|| localizer.ground_on(action, pose, Some(&occ), &[], &grid, &list).unwrap())
+            b.iter(|| localizer.ground_on(action, pose, Some(&occ), &[], &answer, &list).unwrap())
         });
         if *name == "move_to_left_chair" {
             let cfg = &localizer.config().clustering;
-            let clusters = find_clusters(&grid, 0, cfg).unwrap();
+            let clusters = find_clusters(grid, 0, cfg).unwrap();
             assert_eq!(clusters.len(), 4, "the four chairs, stray cells dropped");
             group.bench_function("find_clusters_400x400_chair", |b| {
-                b.iter(|| find_clusters(&grid, 0, cfg).unwrap())
+                b.iter(|| find_clusters(grid, 0, cfg).unwrap())
             });
         }
     }

@@ -5,7 +5,7 @@ use linfa::traits::Transformer;
 use linfa_clustering::Dbscan;
 use ndarray::Array2;
 use serde::{Deserialize, Serialize};
-use vln_core::{wrap_angle, Cell, LabelGrid, Pose2};
+use vln_core::{wrap_angle, Cell, LabelGrid, Pose2, QueryAnswer};
 
 use crate::config::{ChoiceConfig, ClusterConfig};
 use crate::LocalizerError;
@@ -30,6 +30,21 @@ pub struct Cluster {
     pub cells_in_odom: Vec<[f64; 2]>,
     /// Cell edge of the map the cluster came from, metres.
     pub resolution_m: f64,
+    /// How the cluster reads against its landmark's attribute variants (`evidence` grounding of a
+    /// landmark with an attribute); `None` otherwise.
+    #[serde(default)]
+    pub attribute: Option<AttributeReading>,
+}
+
+/// A cluster's mean score over its cells for each attribute variant of its landmark's noun, in
+/// short: which variant it reads as and by how much.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttributeReading {
+    /// The variant it reads best as ("green chair").
+    pub best: String,
+    /// The landmark's mean score less the best other variant's (positive: it reads as the
+    /// landmark).
+    pub margin: f32,
 }
 
 impl Cluster {
@@ -64,6 +79,15 @@ pub fn find_clusters(
     label: u16,
     config: &ClusterConfig,
 ) -> Result<Vec<Cluster>, LocalizerError> {
+    find_clusters_of(grid, &[label], config)
+}
+
+/// The clusters of the cells whose best label is any of `labels`, largest first.
+pub fn find_clusters_of(
+    grid: &LabelGrid,
+    labels: &[u16],
+    config: &ClusterConfig,
+) -> Result<Vec<Cluster>, LocalizerError> {
     let expected = grid.width as usize * grid.height as usize;
     if grid.data.len() != expected {
         return Err(LocalizerError::MalformedGrid(format!(
@@ -76,7 +100,7 @@ pub fn find_clusters(
     let mut cells: Vec<(Cell, f32)> = Vec::new();
     for (cell, value) in grid.iter() {
         if let Some(s) = value {
-            if s.label == label && s.score >= config.min_score {
+            if labels.contains(&s.label) && s.score >= config.min_score {
                 cells.push((cell, s.score));
             }
         }
@@ -128,12 +152,51 @@ pub fn find_clusters(
                 mean_score,
                 cells_in_odom: pts,
                 resolution_m: frame.resolution_m,
+                attribute: None,
             }
         })
         .collect();
     clusters.sort_by_key(|c| std::cmp::Reverse(c.size_cells));
-    tracing::trace!(label, cells = cells.len(), clusters = clusters.len(), "clustered landmark cells");
+    tracing::trace!(?labels, cells = cells.len(), clusters = clusters.len(), "clustered landmark cells");
     Ok(clusters)
+}
+
+/// How `cluster` reads against `variants` (label indices, the landmark's first) over its cells:
+/// the mean score of each, from the answer's per-label scores. `None` when the answer holds no
+/// score of some variant for any of its cells.
+pub fn read_attribute(
+    cluster: &Cluster,
+    answer: &QueryAnswer,
+    variants: &[u16],
+    names: &[String],
+) -> Option<AttributeReading> {
+    let frame = answer.best.frame;
+    let mut means = Vec::with_capacity(variants.len());
+    for &v in variants {
+        let (mut sum, mut n) = (0.0f64, 0u32);
+        for p in &cluster.cells_in_odom {
+            if let Some(score) = answer.score(v, frame.cell_of(*p)) {
+                sum += f64::from(score);
+                n += 1;
+            }
+        }
+        if n == 0 {
+            return None;
+        }
+        means.push(sum / f64::from(n));
+    }
+    let own = *means.first()?;
+    let (best_other, other_mean) = means
+        .iter()
+        .enumerate()
+        .skip(1)
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or((0, f64::NEG_INFINITY), |(i, m)| (i, *m));
+    let best = if own >= other_mean { variants[0] } else { variants[best_other] };
+    Some(AttributeReading {
+        best: names.get(usize::from(best)).cloned().unwrap_or_default(),
+        margin: if other_mean.is_finite() { (own - other_mean) as f32 } else { f32::INFINITY },
+    })
 }
 
 /// The centre of the object's footprint from the cells seen of it (cell centres, odometry
@@ -187,6 +250,25 @@ pub enum ChoiceReason {
     /// The cluster nearest to a cluster of the landmark's `near` reference ("the chair near the
     /// table"); for the reference, its cluster nearest to the chosen landmark.
     NearReference,
+    /// Chosen again while the step ran: the map now shows a cluster that the choice rule
+    /// prefers clearly (by `choice.switch_margin_m`) to the one followed so far.
+    Regrounded,
+}
+
+/// Whether `a` is clearly a better choice than `b` from `pose` by the rule of
+/// [`choose_cluster`]: in the front cone where `b` is not, or both on the same side of the cone
+/// and `a` nearer by more than `config.switch_margin_m`.
+pub fn clearly_better(a: &Cluster, b: &Cluster, pose: Pose2, config: &ChoiceConfig) -> bool {
+    if config.switch_margin_m < 0.0 {
+        return false;
+    }
+    let half_cone = config.front_cone_half_angle_deg.to_radians();
+    let in_front = |c: &Cluster| c.bearing_from(pose).abs() <= half_cone;
+    match (in_front(a), in_front(b)) {
+        (true, false) => true,
+        (false, true) => false,
+        _ => a.distance_from(pose) + config.switch_margin_m < b.distance_from(pose),
+    }
 }
 
 /// The index of the chosen cluster: the nearest inside the front cone of `pose`, else the nearest

@@ -11,6 +11,8 @@ use crate::LocalizerError;
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocalizerConfig {
+    /// How a landmark's object is found on the map: ours (`evidence`) or the paper's (`paper`).
+    pub grounding: GroundingMode,
     /// The label list sent to the mapper.
     pub labels: LabelConfig,
     /// DBSCAN over the cells that won for a landmark.
@@ -23,6 +25,23 @@ pub struct LocalizerConfig {
     pub executor: ExecutorConfig,
 }
 
+/// How a landmark is grounded on the map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GroundingMode {
+    /// The paper's (VLMaps): the cells whose best label is the landmark phrase, DBSCAN, and the
+    /// nearest cluster in front. Kept as the baseline.
+    Paper,
+    /// Ours: as `paper` for a plain noun; a landmark with an attribute of
+    /// `labels.attribute_groups` ("the red chair") is found among the clusters of its noun's
+    /// cells (the cells won by the noun or any of its attribute variants), each read by the mean
+    /// of its cells' scores for the variants: only a cluster that reads as the landmark's own
+    /// attribute by at least `choice.min_attribute_margin` is that landmark, and when none does
+    /// the landmark is not found (with the reason), however many of the noun are on the map.
+    #[default]
+    Evidence,
+}
+
 /// The label list `[landmark(s)..., default labels..., other]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -32,6 +51,10 @@ pub struct LabelConfig {
     pub default_labels: Vec<String>,
     /// The catch-all label appended last.
     pub other_label: String,
+    /// Groups of attributes that tell objects of one kind apart (`evidence` grounding): a landmark
+    /// whose first word is in a group is read against the same noun with each other word of the
+    /// group. Synonyms must not share a group (they would tie).
+    pub attribute_groups: Vec<Vec<String>>,
 }
 
 /// DBSCAN parameters, in metres and cells.
@@ -62,6 +85,15 @@ pub struct ChoiceConfig {
     /// its reference's for the landmark to count as next to it. A chair pulled up to a table is
     /// within 0.3 m; furniture grouped together in a room, within about a metre.
     pub near_max_gap_m: f64,
+    /// `evidence` grounding: how much better, in mean cosine over its cells, a cluster must read
+    /// as the landmark's attribute than as any other of the group to be that landmark. LSeg-like
+    /// features put a colour's margin at about 0.01 on an object's own cells.
+    pub min_attribute_margin: f32,
+    /// While a step runs, the followed cluster is given up for another only when the choice rule
+    /// prefers the other clearly: in the front cone where the followed one is not, or nearer to
+    /// the step's viewpoint by more than this, metres (hysteresis: clusters grow and shift as the
+    /// map fills, and the goal must not jump between objects on noise). Negative: never switch.
+    pub switch_margin_m: f64,
 }
 
 /// Where the spatial goals go.
@@ -117,6 +149,16 @@ impl Default for LabelConfig {
         Self {
             default_labels: MATTERPORT_40.iter().map(|s| (*s).to_owned()).collect(),
             other_label: "other".to_owned(),
+            attribute_groups: [
+                &[
+                    "red", "orange", "yellow", "green", "blue", "purple", "pink", "brown", "black", "white",
+                    "grey",
+                ][..],
+                &["wooden", "metal", "glass", "plastic", "leather"][..],
+            ]
+            .iter()
+            .map(|g| g.iter().map(|a| (*a).to_owned()).collect())
+            .collect(),
         }
     }
 }
@@ -129,7 +171,13 @@ impl Default for ClusterConfig {
 
 impl Default for ChoiceConfig {
     fn default() -> Self {
-        Self { front_cone_half_angle_deg: 45.0, track_radius_m: 1.0, near_max_gap_m: 1.2 }
+        Self {
+            front_cone_half_angle_deg: 45.0,
+            track_radius_m: 1.0,
+            near_max_gap_m: 1.2,
+            min_attribute_margin: 0.0,
+            switch_margin_m: 0.5,
+        }
     }
 }
 
@@ -186,6 +234,21 @@ impl LocalizerConfig {
         }
         if self.labels.default_labels.iter().any(|l| l.trim().is_empty()) {
             return bad("labels.default_labels must not contain empty labels".into());
+        }
+        if self.labels.attribute_groups.iter().flatten().any(|a| a.trim().is_empty() || a.contains(' ')) {
+            return bad("labels.attribute_groups must hold single words".into());
+        }
+        if !self.choice.switch_margin_m.is_finite() {
+            return bad(format!(
+                "choice.switch_margin_m must be finite, got {}",
+                self.choice.switch_margin_m
+            ));
+        }
+        if !self.choice.min_attribute_margin.is_finite() {
+            return bad(format!(
+                "choice.min_attribute_margin must be finite, got {}",
+                self.choice.min_attribute_margin
+            ));
         }
         let c = &self.clustering;
         positive("clustering.eps_m", c.eps_m)?;

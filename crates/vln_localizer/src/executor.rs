@@ -418,14 +418,15 @@ impl PlanExecutor {
                 active.last = Some((goal, landmarks.clone()));
                 Ok(StepGoal::Goal(goal, landmarks))
             }
-            Grounding::NotFound { missing } => {
+            Grounding::NotFound { missing, why } => {
                 if let Some((goal, landmarks)) = &active.last {
                     // Seen before in this step: keep going to where it was.
                     return Ok(StepGoal::Goal(*goal, landmarks.clone()));
                 }
                 let not_found = |looks: u32| {
+                    let why = if why.is_empty() { String::new() } else { format!(" ({})", why.join("; ")) };
                     format!(
-                        "landmark {} not found on the map after looking around {} times by {} deg",
+                        "landmark {} not found on the map after looking around {} times by {} deg{why}",
                         missing.iter().map(|m| format!("'{m}'")).collect::<Vec<_>>().join(" and "),
                         looks,
                         cfg.search_turn_deg

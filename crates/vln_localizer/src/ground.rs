@@ -2,31 +2,33 @@
 //! choice of the landmark instance, the spatial relation and the move out of obstacles.
 
 use serde::{Deserialize, Serialize};
-use vln_core::{LabelGrid, OccupancyGrid, Pose2};
+use vln_core::{OccupancyGrid, Pose2, QueryAnswer};
 use vln_parser::MacroAction;
 
-use crate::cluster::{choose_cluster, find_clusters, track_cluster, ChoiceReason, Cluster};
-use crate::config::LocalizerConfig;
+use crate::cluster::{
+    choose_cluster, clearly_better, find_clusters_of, read_attribute, track_cluster, ChoiceReason, Cluster,
+};
+use crate::config::{GroundingMode, LocalizerConfig};
 use crate::goals::{between_target, closest_pair, pure_motion_goal, relation_target, snap_goal, SpatialGoal};
 use crate::labels::LabelList;
 use crate::LocalizerError;
 
-/// The mapper seen from the localizer: per-cell best label for a list of label strings. The node
-/// implements it with the `/vln/vlmap/query` service (text embeddings computed and cached on its
-/// side); tests implement it with hand-built grids.
+/// The mapper seen from the localizer: per-cell best label for a list of label strings, and the
+/// scores of its first `scored` labels. The node implements it with the `/vln/vlmap/query` service
+/// (text embeddings computed and cached on its side); tests implement it with hand-built grids.
 pub trait MapQuery {
-    /// The answer for `labels` (label indices in the answer refer to this slice). Failures are
-    /// reported as [`LocalizerError::Query`].
-    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError>;
+    /// The answer for `labels` (label indices in the answer refer to this slice), with every
+    /// cell's score for `labels[..scored]`. Failures are reported as [`LocalizerError::Query`].
+    fn query(&mut self, labels: &[String], scored: usize) -> Result<QueryAnswer, LocalizerError>;
 }
 
 /// A fixed answer, whatever the labels: for tests, benches and offline tools that built the
-/// grid against a known label list.
+/// answer against a known label list.
 #[derive(Debug, Clone)]
-pub struct FixedAnswer(pub LabelGrid);
+pub struct FixedAnswer(pub QueryAnswer);
 
 impl MapQuery for FixedAnswer {
-    fn query(&mut self, _labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+    fn query(&mut self, _labels: &[String], _scored: usize) -> Result<QueryAnswer, LocalizerError> {
         Ok(self.0.clone())
     }
 }
@@ -65,7 +67,50 @@ pub enum Grounding {
     NotFound {
         /// The landmarks that were not found.
         missing: Vec<String>,
+        /// Why, where there is more to say than "no cells": objects of the kind that were seen
+        /// and refused ("2 chairs, none reads as red chair: ...").
+        #[serde(default)]
+        why: Vec<String>,
     },
+}
+
+/// A landmark's clusters on the map: the ones that are the landmark, and why the others of its
+/// kind are not.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LandmarkClusters {
+    /// The clusters that are the landmark, largest first.
+    pub accepted: Vec<Cluster>,
+    /// The clusters of the landmark's kind that are not it (a chair that reads as green for "the
+    /// red chair"), with their readings.
+    pub refused: Vec<Cluster>,
+}
+
+impl LandmarkClusters {
+    /// Why no cluster was accepted, when some were refused.
+    pub fn why_refused(&self, landmark: &str) -> Option<String> {
+        if !self.accepted.is_empty() || self.refused.is_empty() {
+            return None;
+        }
+        let readings: Vec<String> = self
+            .refused
+            .iter()
+            .map(|c| match &c.attribute {
+                Some(a) => format!(
+                    "at ({:.2}, {:.2}) reads as '{}' (margin {:+.3})",
+                    c.centre_in_odom[0], c.centre_in_odom[1], a.best, a.margin
+                ),
+                None => format!(
+                    "at ({:.2}, {:.2}) has no scores to read",
+                    c.centre_in_odom[0], c.centre_in_odom[1]
+                ),
+            })
+            .collect();
+        Some(format!(
+            "{} object(s) of the kind of '{landmark}' on the map, none reads as it: {}",
+            self.refused.len(),
+            readings.join("; ")
+        ))
+    }
 }
 
 /// The language-indexing localizer: stateless apart from its configuration.
@@ -93,9 +138,50 @@ impl Localizer {
         &self.config
     }
 
-    /// The label list of a query for these landmarks.
+    /// The label list of a query for these landmarks (with the attribute contrasts of `evidence`
+    /// grounding).
     pub fn label_list(&self, landmarks: &[&str]) -> Result<LabelList, LocalizerError> {
-        LabelList::new(landmarks, &self.config.labels)
+        match self.config.grounding {
+            GroundingMode::Paper => LabelList::new(landmarks, &self.config.labels),
+            GroundingMode::Evidence => LabelList::with_contrasts(landmarks, &self.config.labels),
+        }
+    }
+
+    /// The clusters of `landmark` (one of `labels`' landmarks) in `answer`: in `paper` grounding
+    /// those of the cells it won; in `evidence` grounding, for a landmark with an attribute, the
+    /// clusters of its kind, each accepted when it reads as the landmark by
+    /// `choice.min_attribute_margin`.
+    pub fn landmark_clusters(
+        &self,
+        answer: &QueryAnswer,
+        labels: &LabelList,
+        landmark: &str,
+    ) -> Result<LandmarkClusters, LocalizerError> {
+        let family = labels.family(landmark).ok_or_else(|| {
+            LocalizerError::InvalidAction(format!("landmark '{landmark}' is not in the label list"))
+        })?;
+        let clusters = find_clusters_of(&answer.best, &family.members, &self.config.clustering)?;
+        if family.variants.len() < 2 {
+            return Ok(LandmarkClusters { accepted: clusters, refused: Vec::new() });
+        }
+        let min_margin = self.config.choice.min_attribute_margin;
+        let (mut accepted, mut refused) = (Vec::new(), Vec::new());
+        for mut c in clusters {
+            c.attribute = read_attribute(&c, answer, &family.variants, labels.labels());
+            if c.attribute.as_ref().is_some_and(|a| a.margin >= min_margin) {
+                accepted.push(c);
+            } else {
+                refused.push(c);
+            }
+        }
+        tracing::debug!(
+            landmark,
+            accepted = accepted.len(),
+            refused = refused.len(),
+            readings = ?accepted.iter().chain(&refused).map(|c| (c.centre_in_odom, c.attribute.clone())).collect::<Vec<_>>(),
+            "landmark read against its attribute variants"
+        );
+        Ok(LandmarkClusters { accepted, refused })
     }
 
     /// "Where is X?": every cluster of `label` on the map, nearest to `pose` first.
@@ -106,8 +192,8 @@ impl Localizer {
         query: &mut dyn MapQuery,
     ) -> Result<Vec<Cluster>, LocalizerError> {
         let labels = self.label_list(&[label])?;
-        let grid = query.query(labels.labels())?;
-        let mut clusters = find_clusters(&grid, 0, &self.config.clustering)?;
+        let answer = query.query(labels.labels(), labels.scored_count())?;
+        let mut clusters = self.landmark_clusters(&answer, &labels, label)?.accepted;
         clusters.sort_by(|a, b| a.distance_from(pose).total_cmp(&b.distance_from(pose)));
         Ok(clusters)
     }
@@ -128,8 +214,8 @@ impl Localizer {
         }
         let names = action.landmarks();
         let labels = self.label_list(&names)?;
-        let grid = query.query(labels.labels())?;
-        self.ground_on(action, viewpoint, occupancy, tracked, &grid, &labels)
+        let answer = query.query(labels.labels(), labels.scored_count())?;
+        self.ground_on(action, viewpoint, occupancy, tracked, &answer, &labels)
     }
 
     /// The pure part of [`Localizer::ground`] for an answer already at hand.
@@ -139,7 +225,7 @@ impl Localizer {
         viewpoint: Pose2,
         occupancy: Option<&OccupancyGrid>,
         tracked: &[Option<[f64; 2]>],
-        grid: &LabelGrid,
+        answer: &QueryAnswer,
         labels: &LabelList,
     ) -> Result<Grounding, LocalizerError> {
         if let Some(goal) = pure_motion_goal(action, viewpoint)? {
@@ -148,15 +234,14 @@ impl Localizer {
         let names = action.landmarks();
         let mut per_landmark: Vec<Vec<Cluster>> = Vec::with_capacity(names.len());
         let mut missing = Vec::new();
+        let mut why = Vec::new();
         for name in &names {
-            let index = labels.landmark_index(name).ok_or_else(|| {
-                LocalizerError::InvalidAction(format!("landmark '{name}' is not in the label list"))
-            })?;
-            let clusters = find_clusters(grid, index, &self.config.clustering)?;
-            if clusters.is_empty() {
+            let found = self.landmark_clusters(answer, labels, name)?;
+            if found.accepted.is_empty() {
                 missing.push((*name).to_owned());
+                why.extend(found.why_refused(name));
             }
-            per_landmark.push(clusters);
+            per_landmark.push(found.accepted);
         }
         let between = matches!(action, MacroAction::MoveInBetween { .. });
         let same_label =
@@ -166,10 +251,29 @@ impl Localizer {
             missing.push(names[0].to_owned());
         }
         if !missing.is_empty() {
-            tracing::debug!(?missing, "landmark not found on the map");
-            return Ok(Grounding::NotFound { missing });
+            tracing::debug!(?missing, ?why, "landmark not found on the map");
+            return Ok(Grounding::NotFound { missing, why });
         }
         let choice = &self.config.choice;
+        let regrounding = self.config.grounding == GroundingMode::Evidence;
+        // The cluster followed so far, unless the rule now clearly prefers another (`evidence`).
+        let follow = |clusters: &[Cluster], prev: [f64; 2]| -> Option<(usize, ChoiceReason)> {
+            let j = track_cluster(clusters, prev, choice)?;
+            if regrounding {
+                if let Some((k, _)) = choose_cluster(clusters, viewpoint, choice) {
+                    if k != j && clearly_better(&clusters[k], &clusters[j], viewpoint, choice) {
+                        tracing::info!(
+                            from = ?clusters[j].centre_in_odom,
+                            to = ?clusters[k].centre_in_odom,
+                            "landmark re-grounded: the map now shows a clearly better choice"
+                        );
+                        return Some((k, ChoiceReason::Regrounded));
+                    }
+                }
+            }
+            Some((j, ChoiceReason::Tracked))
+        };
+        // "Between": the pair is kept while both are still there (the pair rule is its own).
         let pick = |i: usize, clusters: &[Cluster]| -> Option<(usize, ChoiceReason)> {
             if let Some(Some(prev)) = tracked.get(i) {
                 if let Some(j) = track_cluster(clusters, *prev, choice) {
@@ -209,12 +313,13 @@ impl Localizer {
             let mut per_landmark = per_landmark.into_iter();
             let clusters = per_landmark.next().unwrap_or_default();
             let references = per_landmark.next();
-            let tracked_choice = tracked
-                .first()
-                .copied()
-                .flatten()
-                .and_then(|prev| track_cluster(&clusters, prev, choice))
-                .map(|j| (j, ChoiceReason::Tracked));
+            let tracked_choice = tracked.first().copied().flatten().and_then(|prev| {
+                if references.is_some() {
+                    track_cluster(&clusters, prev, choice).map(|j| (j, ChoiceReason::Tracked))
+                } else {
+                    follow(&clusters, prev)
+                }
+            });
             let (i, reason) = match (&references, tracked_choice) {
                 (_, Some(t)) => t,
                 // "The chair near the table": of the chairs, the one nearest to a table, if it is
@@ -226,7 +331,7 @@ impl Localizer {
                     _ => {
                         let missing = format!("{} near {}", names[0], names.get(1).copied().unwrap_or(""));
                         tracing::debug!(%missing, "no landmark next to its reference on the map");
-                        return Ok(Grounding::NotFound { missing: vec![missing] });
+                        return Ok(Grounding::NotFound { missing: vec![missing], why: Vec::new() });
                     }
                 },
                 (None, None) => choose_cluster(&clusters, viewpoint, choice)

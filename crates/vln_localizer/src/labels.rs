@@ -10,22 +10,61 @@ use crate::LocalizerError;
 /// The 40 Matterport3D categories (mpcat40), VLMaps' default label list (`vln_core::MATTERPORT_40`).
 pub use vln_core::MATTERPORT_40;
 
-/// A query's label list; the landmarks are its first entries.
+/// A query's label list; the landmarks are its first entries, then the labels each landmark must
+/// be told apart from (whose per-cell scores the query also returns), then the default labels.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LabelList {
     labels: Vec<String>,
     landmarks: usize,
+    scored: usize,
+    families: Vec<Family>,
+}
+
+/// The labels of one landmark in a query.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Family {
+    /// The labels whose cells are the landmark's kind of object: the phrase, and for an
+    /// attributed landmark ("red chair") its noun ("chair") and the noun with each other attribute
+    /// of the group ("green chair", "blue chair", ...).
+    pub members: Vec<u16>,
+    /// The attribute variants whose scores tell one object of the kind from another, the
+    /// landmark's own first; only the landmark for a landmark without an attribute. All of them
+    /// are among the query's scored labels.
+    pub variants: Vec<u16>,
 }
 
 fn normalise(label: &str) -> String {
     label.split_whitespace().collect::<Vec<_>>().join(" ").to_lowercase()
 }
 
+/// A landmark's attribute and noun, if its first word is in one of `groups` and a noun follows:
+/// `("red", "chair", the colour group)`.
+fn split_attribute<'a>(
+    landmark: &'a str,
+    groups: &'a [Vec<String>],
+) -> Option<(&'a str, &'a str, &'a [String])> {
+    let (first, noun) = landmark.split_once(' ')?;
+    let group = groups.iter().find(|g| g.iter().any(|a| normalise(a) == first))?;
+    Some((first, noun, group.as_slice()))
+}
+
 impl LabelList {
-    /// `[landmarks..., default labels without the landmarks..., other]`. Landmarks are trimmed,
-    /// lower-cased and whitespace-collapsed; a default label equal to a landmark is left out so the
-    /// landmark does not compete with itself; duplicates among the landmarks are kept once.
+    /// The paper's list (VLMaps): `[landmarks..., default labels without the landmarks..., other]`.
+    /// Landmarks are trimmed, lower-cased and whitespace-collapsed; a default label equal to a
+    /// landmark is left out so the landmark does not compete with itself; duplicates among the
+    /// landmarks are kept once.
     pub fn new(landmarks: &[&str], config: &LabelConfig) -> Result<Self, LocalizerError> {
+        Self::build(landmarks, config, false)
+    }
+
+    /// [`LabelList::new`] with each attributed landmark's contrasts after the landmarks: its noun
+    /// and the noun with every other attribute of its group (`config.attribute_groups`), so that
+    /// "the red chair" is read against "green chair", "blue chair", ... on the chairs' own cells.
+    pub fn with_contrasts(landmarks: &[&str], config: &LabelConfig) -> Result<Self, LocalizerError> {
+        Self::build(landmarks, config, true)
+    }
+
+    fn build(landmarks: &[&str], config: &LabelConfig, contrasts: bool) -> Result<Self, LocalizerError> {
         let mut labels: Vec<String> = Vec::new();
         for landmark in landmarks {
             let l = normalise(landmark);
@@ -40,6 +79,36 @@ impl LabelList {
             return Err(LocalizerError::EmptyLandmark);
         }
         let n_landmarks = labels.len();
+        // Per landmark: its variants and its other members, as label strings.
+        let mut named: Vec<(Vec<String>, Vec<String>)> = Vec::with_capacity(n_landmarks);
+        for landmark in labels.clone() {
+            let split = if contrasts { split_attribute(&landmark, &config.attribute_groups) } else { None };
+            let Some((attribute, noun, group)) = split else {
+                named.push((vec![landmark], Vec::new()));
+                continue;
+            };
+            let mut variants = vec![landmark.clone()];
+            for a in group.iter().map(|a| normalise(a)) {
+                if a != attribute && !a.is_empty() {
+                    variants.push(format!("{a} {noun}"));
+                }
+            }
+            for v in &variants {
+                if !labels.contains(v) {
+                    labels.push(v.clone());
+                }
+            }
+            named.push((variants, vec![noun.to_owned()]));
+        }
+        // The nouns are scored too when they are not defaults already (they only need a column).
+        for (_, nouns) in &named {
+            for noun in nouns {
+                if !labels.contains(noun) {
+                    labels.push(noun.clone());
+                }
+            }
+        }
+        let scored = labels.len();
         let other = normalise(&config.other_label);
         for default in config.default_labels.iter().map(|d| normalise(d)).chain(std::iter::once(other)) {
             if !default.is_empty() && !labels.contains(&default) {
@@ -49,7 +118,17 @@ impl LabelList {
         if labels.len() > vln_core::MAX_QUERY_LABELS {
             return Err(LocalizerError::TooManyLabels(labels.len()));
         }
-        Ok(Self { labels, landmarks: n_landmarks })
+        let index = |name: &str| labels.iter().position(|x| x == name).map(|i| i as u16);
+        let families = named
+            .iter()
+            .map(|(variants, nouns)| {
+                let variants: Vec<u16> = variants.iter().filter_map(|v| index(v)).collect();
+                let mut members = variants.clone();
+                members.extend(nouns.iter().filter_map(|n| index(n)));
+                Family { members, variants }
+            })
+            .collect();
+        Ok(Self { labels, landmarks: n_landmarks, scored, families })
     }
 
     /// All labels, in query order (this is what the text encoder and the mapper get).
@@ -62,10 +141,21 @@ impl LabelList {
         self.landmarks
     }
 
+    /// How many of the first labels need their per-cell scores in the answer (the landmarks and
+    /// their contrasts).
+    pub fn scored_count(&self) -> usize {
+        self.scored
+    }
+
     /// The label index of a landmark phrase, if it is one of this list's landmarks.
     pub fn landmark_index(&self, landmark: &str) -> Option<u16> {
         let l = normalise(landmark);
         self.labels[..self.landmarks].iter().position(|x| *x == l).and_then(|i| u16::try_from(i).ok())
+    }
+
+    /// The labels of a landmark phrase, if it is one of this list's landmarks.
+    pub fn family(&self, landmark: &str) -> Option<&Family> {
+        self.landmark_index(landmark).and_then(|i| self.families.get(usize::from(i)))
     }
 }
 
@@ -96,6 +186,34 @@ mod tests {
     }
 
     #[test]
+    fn an_attributed_landmark_is_read_against_its_noun_with_the_other_attributes() {
+        let cfg = LabelConfig::default();
+        let list = LabelList::with_contrasts(&["Red chair", "box"], &cfg).unwrap();
+        let l = list.labels();
+        assert_eq!(&l[..2], ["red chair", "box"]);
+        let red = list.family("red chair").unwrap();
+        let names = |ix: &[u16]| ix.iter().map(|&i| l[usize::from(i)].clone()).collect::<Vec<_>>();
+        let variants = names(&red.variants);
+        assert_eq!(variants[0], "red chair");
+        assert!(
+            variants.contains(&"green chair".to_owned()) && !variants[1..].contains(&"red chair".to_owned())
+        );
+        assert_eq!(variants.len(), cfg.attribute_groups[0].len());
+        // Members: the variants and the noun; every variant's scores come back with the answer.
+        assert!(names(&red.members).contains(&"chair".to_owned()));
+        assert!(red.variants.iter().all(|&v| usize::from(v) < list.scored_count()));
+        // No attribute, no contrast; a compound name is not an attribute ("potted plant").
+        assert_eq!(list.family("box").unwrap().variants, [1]);
+        let plant = LabelList::with_contrasts(&["potted plant"], &cfg).unwrap();
+        assert_eq!(plant.scored_count(), 1);
+        assert_eq!(plant.labels(), LabelList::new(&["potted plant"], &cfg).unwrap().labels());
+        // Two attributed landmarks of one kind share their variants ("between the red and the green chair").
+        let both = LabelList::with_contrasts(&["red chair", "green chair"], &cfg).unwrap();
+        assert_eq!(both.labels().iter().filter(|x| *x == "green chair").count(), 1);
+        assert!(both.family("green chair").unwrap().variants.contains(&0));
+    }
+
+    #[test]
     fn empty_landmark_is_rejected() {
         let cfg = LabelConfig::default();
         assert_eq!(LabelList::new(&["   "], &cfg), Err(LocalizerError::EmptyLandmark));
@@ -105,13 +223,13 @@ mod tests {
     #[test]
     fn a_list_beyond_the_query_label_index_is_refused() {
         let many: Vec<String> = (0..vln_core::MAX_QUERY_LABELS).map(|i| format!("thing {i}")).collect();
-        let cfg = LabelConfig { default_labels: many, other_label: "other".into() };
+        let cfg = LabelConfig { default_labels: many, ..LabelConfig::default() };
         // 32768 defaults + the landmark + other: two too many.
         let e = LabelList::new(&["box"], &cfg).unwrap_err();
         assert_eq!(e, LocalizerError::TooManyLabels(vln_core::MAX_QUERY_LABELS + 2));
         let cfg = LabelConfig {
             default_labels: cfg.default_labels[..vln_core::MAX_QUERY_LABELS - 2].to_vec(),
-            other_label: "other".into(),
+            ..LabelConfig::default()
         };
         let list = LabelList::new(&["box"], &cfg).unwrap();
         assert_eq!(list.labels().len(), vln_core::MAX_QUERY_LABELS);
@@ -119,8 +237,11 @@ mod tests {
 
     #[test]
     fn default_labels_are_configurable() {
-        let cfg =
-            LabelConfig { default_labels: vec!["floor".into(), "wall".into()], other_label: "other".into() };
+        let cfg = LabelConfig {
+            default_labels: vec!["floor".into(), "wall".into()],
+            other_label: "other".into(),
+            ..LabelConfig::default()
+        };
         let list = LabelList::new(&["box"], &cfg).unwrap();
         assert_eq!(list.labels(), ["box", "floor", "wall", "other"]);
     }

@@ -14,15 +14,19 @@ pub mod ground;
 pub mod labels;
 pub mod snap;
 
-pub use cluster::{choose_cluster, find_clusters, ChoiceReason, Cluster};
-pub use config::{ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, LabelConfig, LocalizerConfig};
+pub use cluster::{
+    choose_cluster, find_clusters, find_clusters_of, read_attribute, AttributeReading, ChoiceReason, Cluster,
+};
+pub use config::{
+    ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, GroundingMode, LabelConfig, LocalizerConfig,
+};
 pub use executor::{
     Completion, ControllerReport, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor,
     Update,
 };
 pub use goals::SpatialGoal;
-pub use ground::{FixedAnswer, Grounding, LandmarkFix, Localizer, MapQuery};
-pub use labels::{LabelList, MATTERPORT_40};
+pub use ground::{FixedAnswer, Grounding, LandmarkClusters, LandmarkFix, Localizer, MapQuery};
+pub use labels::{Family, LabelList, MATTERPORT_40};
 pub use snap::Snap;
 
 /// Errors of the localizer core.

@@ -9,8 +9,8 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use common::{blob, label_grid, occupancy, Recorder};
 use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{
-    Completion, ControllerReport, ExecutionState, ExecutorInput, GoalCommand, LocalizerConfig,
-    LocalizerError, PlanExecutor, Update,
+    ChoiceReason, Completion, ControllerReport, ExecutionState, ExecutorInput, GoalCommand, GroundingMode,
+    LocalizerConfig, LocalizerError, PlanExecutor, Update,
 };
 use vln_parser::MacroAction;
 
@@ -191,8 +191,9 @@ fn landmark_goals_are_regrounded_as_the_map_improves() {
     let input =
         ExecutorInput { now: Stamp::default(), pose: Pose2::default(), controller: None, occupancy: None };
     let first = exec.update(&input, &mut q).unwrap().goal.unwrap();
-    // The mapper now sees the chair 0.4 m further and another chair to the side (not tracked).
-    q.answer = label_grid(&[blob(0, [4.4, 0.0], 0.25), blob(0, [2.0, 1.5], 0.25)]);
+    // The mapper now sees the chair 0.4 m further and another chair to the side, outside the
+    // front cone (not tracked: the choice rule does not prefer it).
+    q.answer = label_grid(&[blob(0, [4.4, 0.0], 0.25), blob(0, [0.5, 2.0], 0.25)]);
     let second = exec.update(&input, &mut q).unwrap();
     let g = second.goal.unwrap();
     assert!((g.target_in_odom[0] - first.target_in_odom[0] - 0.4).abs() < 0.06, "{first:?} -> {g:?}");
@@ -420,4 +421,44 @@ fn a_pure_motion_of_whole_steps_is_not_cut_one_step_short() {
     }
     assert_eq!(exec.status().state, ExecutionState::Succeeded);
     assert_eq!(forward_steps, 4, "stopped at x = {}", pose.x_m);
+}
+
+/// A wrong first choice is given up once the map shows a chair that the choice rule clearly
+/// prefers (in front and nearer by more than `switch_margin_m`), not for one barely nearer; the
+/// paper's grounding keeps the first.
+#[test]
+fn a_clearly_better_landmark_that_appears_later_takes_over_the_goal() {
+    for (mode, nearer_by, switches) in [
+        (GroundingMode::Evidence, 1.5, true),
+        (GroundingMode::Evidence, 0.3, false),
+        (GroundingMode::Paper, 1.5, false),
+    ] {
+        let config = LocalizerConfig { grounding: mode, ..LocalizerConfig::default() };
+        let mut exec = PlanExecutor::new(config).unwrap();
+        exec.start(vec![MacroAction::MoveTo { landmark: "chair".into(), near: None }]).unwrap();
+        // At first only the far chair is on the map.
+        let mut q = Recorder::new(label_grid(&[blob(0, [4.0, 0.0], 0.25)]));
+        let input = ExecutorInput {
+            now: Stamp::default(),
+            pose: Pose2::default(),
+            controller: None,
+            occupancy: None,
+        };
+        let first = exec.update(&input, &mut q).unwrap();
+        assert!(first.goal.unwrap().target_in_odom[0] > 3.0);
+        // Then a nearer one in front.
+        let near = [4.0 - nearer_by, 0.3];
+        q.answer = label_grid(&[blob(0, [4.0, 0.0], 0.25), blob(0, near, 0.25)]);
+        let second = exec.update(&input, &mut q).unwrap();
+        let fix = &second.landmarks[0];
+        let chosen = fix.chosen_cluster().unwrap().centre_in_odom;
+        let on_near = (chosen[0] - near[0]).abs() < 0.1;
+        assert_eq!(on_near, switches, "{mode:?}, nearer by {nearer_by}: chose {chosen:?}");
+        let want = if switches { ChoiceReason::Regrounded } else { ChoiceReason::Tracked };
+        assert_eq!(fix.reason, want, "{mode:?}, nearer by {nearer_by}");
+        // Once switched it stays: the next update tracks the new choice.
+        let third = exec.update(&input, &mut q).unwrap();
+        assert_eq!(third.landmarks[0].reason, ChoiceReason::Tracked);
+        assert_eq!(third.landmarks[0].chosen_cluster().unwrap().centre_in_odom, chosen);
+    }
 }

@@ -243,7 +243,7 @@ fn the_chair_near_the_table_is_the_one_next_to_a_table_and_a_missing_table_is_no
     // No table on the map: not found, with the reference named, never the chair in front.
     let mut q = Recorder::new(label_grid(&[blob(0, [3.0, 0.5], 0.25), blob(0, [-2.0, 0.0], 0.25)]));
     match localizer().ground(&near, FROM_WEST, None, &[], &mut q).unwrap() {
-        Grounding::NotFound { missing } => assert_eq!(missing, vec!["table".to_owned()]),
+        Grounding::NotFound { missing, .. } => assert_eq!(missing, vec!["table".to_owned()]),
         other => panic!("expected not found, got {other:?}"),
     }
 }
@@ -258,11 +258,11 @@ fn an_absent_label_is_not_found_not_a_wrong_waypoint() {
         &[],
         &mut q,
     );
-    assert_eq!(out.unwrap(), Grounding::NotFound { missing: vec!["unicorn".into()] });
+    assert_eq!(out.unwrap(), Grounding::NotFound { missing: vec!["unicorn".into()], why: vec![] });
     // One of two missing is named.
     let action = MacroAction::MoveInBetween { landmark: "unicorn".into(), landmark2: "box".into() };
     let out = localizer().ground(&action, FROM_WEST, None, &[], &mut q).unwrap();
-    assert_eq!(out, Grounding::NotFound { missing: vec!["unicorn".into()] });
+    assert_eq!(out, Grounding::NotFound { missing: vec!["unicorn".into()], why: vec![] });
 }
 
 #[test]
@@ -376,5 +376,5 @@ fn in_between_two_of_the_same_label_pairs_distinct_instances() {
     // Only one chair: "between the chairs" cannot be grounded.
     let mut q = Recorder::new(label_grid(&[blob(0, [3.0, 1.0], 0.25)]));
     let out = localizer().ground(&action, FROM_WEST, None, &[], &mut q).unwrap();
-    assert_eq!(out, Grounding::NotFound { missing: vec!["chair".into()] });
+    assert_eq!(out, Grounding::NotFound { missing: vec!["chair".into()], why: vec![] });
 }

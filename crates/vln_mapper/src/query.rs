@@ -78,7 +78,12 @@ impl VlMap {
 
     /// [`VlMap::query`], and every cell's score for the first `scored` labels (the same scores the
     /// best label was chosen from).
-    pub fn query_scored(&self, embeddings: &[f32], labels: usize, scored: usize) -> Result<QueryAnswer, MapError> {
+    pub fn query_scored(
+        &self,
+        embeddings: &[f32],
+        labels: usize,
+        scored: usize,
+    ) -> Result<QueryAnswer, MapError> {
         if scored > labels {
             return Err(MapError::QueryMismatch(format!("{scored} labels to score of {labels}")));
         }
@@ -153,7 +158,12 @@ impl VlMap {
 
     /// [`VlMap::query_slots`] through the cache; `None` when the cache cannot answer (its
     /// revision counter is exhausted, after 4 billion queries).
-    fn query_cached(&self, text: &[f32], labels: usize, scored: usize) -> Option<(Vec<LabelScore>, Vec<f32>)> {
+    fn query_cached(
+        &self,
+        text: &[f32],
+        labels: usize,
+        scored: usize,
+    ) -> Option<(Vec<LabelScore>, Vec<f32>)> {
         // Shapes were checked by the caller, so scoring cannot fail here; if it ever did, the
         // uncached path reports it.
         let dim = self.arena.dim;

@@ -10,8 +10,14 @@ use vln_core::{CameraMount, Cell, Intrinsics, Pose2, Stamp};
 use vln_mapper::{DepthFrame, DepthImage, FeatureImage, MapperConfig, VlMap};
 
 fn config(dim: usize) -> MapperConfig {
-    // The per-pixel reference projects raw depth: no smoothing (its own unit test checks it).
-    MapperConfig { feature_dim: dim, depth_filter_radius_px: 0, ..MapperConfig::default() }
+    // The per-pixel reference projects raw depth: no smoothing, no edge dropping (their own unit
+    // tests check them).
+    MapperConfig {
+        feature_dim: dim,
+        depth_filter_radius_px: 0,
+        drop_depth_edges: false,
+        ..MapperConfig::default()
+    }
 }
 
 /// A feature image with the same C-vector at every pixel.

@@ -6,7 +6,7 @@
 //! update with the reason in the status, and fails the plan after a configured number of tries.
 
 use serde::{Deserialize, Serialize};
-use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, OccupancyGrid, Pose2, Stamp};
+use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, OccupancyGrid, Pose2, QueryAnswer, Stamp};
 use vln_localizer::{
     ControllerReport, ExecutionState, ExecutionStatus, ExecutorInput, LandmarkFix, LocalizerConfig,
     LocalizerError, MapQuery, PlanExecutor, Update,
@@ -144,14 +144,35 @@ impl<T: QueryTransport> ServiceMapQuery<T> {
 }
 
 impl<T: QueryTransport> MapQuery for ServiceMapQuery<T> {
-    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+    fn query(&mut self, labels: &[String], scored: usize) -> Result<QueryAnswer, LocalizerError> {
         let texts: Vec<&str> = labels.iter().map(String::as_str).collect();
         let embeddings =
             self.encoder.encode(&texts).map_err(|e| LocalizerError::Query(format!("text encoder: {e}")))?;
-        let request = vm::QueryMapReq { num_labels: labels.len() as u32, text_embeddings: embeddings.data };
+        let request = vm::QueryMapReq {
+            num_labels: labels.len() as u32,
+            text_embeddings: embeddings.data,
+            num_scored_labels: scored as u32,
+        };
         let response = self.transport.call(request).map_err(LocalizerError::Query)?;
-        label_grid_from_response(&response, labels.len())
+        answer_from_response(&response, labels.len(), scored)
     }
+}
+
+/// The mapper's answer with the scores of its first `scored` labels, every size checked.
+pub fn answer_from_response(
+    res: &vm::QueryMapRes,
+    num_labels: usize,
+    scored: usize,
+) -> Result<QueryAnswer, LocalizerError> {
+    let best = label_grid_from_response(res, num_labels)?;
+    let cells = best.data.len();
+    if res.label_scores.len() != scored * cells {
+        return Err(LocalizerError::Query(format!(
+            "answer of {cells} cells holds {} label scores for {scored} labels",
+            res.label_scores.len()
+        )));
+    }
+    Ok(QueryAnswer { best, scored, scores: res.label_scores.clone() })
 }
 
 /// The mapper's answer as a label grid, every size and index checked.
@@ -710,7 +731,11 @@ mod tests {
             height: 0,
             data: Vec::new(),
         };
-        LocalizerNode::new(LocalizerNodeConfig::default(), vln_localizer::FixedAnswer(empty)).unwrap()
+        LocalizerNode::new(
+            LocalizerNodeConfig::default(),
+            vln_localizer::FixedAnswer(QueryAnswer::best_only(empty)),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -764,7 +789,7 @@ mod tests {
             let chair = (p[0] - 2.0).abs() < 0.2 && p[1].abs() < 0.2;
             grid.data[i] = Some(LabelScore { label: if chair { 0 } else { 5 }, score: 0.5 });
         }
-        node.query.0 = grid;
+        node.query.0 = QueryAnswer::best_only(grid);
         let goal = node.update(Stamp::from_secs_f64(12.0)).goal.expect("a goal to the chair");
         assert!(!goal.heading_only && goal.target.x > 1.0, "{goal:?}");
         let stop_at = |secs: f64| {
@@ -848,6 +873,14 @@ mod tests {
         let grid = label_grid_from_response(&res, 3).unwrap();
         assert_eq!(grid.data[0], Some(LabelScore { label: 0, score: 0.9 }));
         assert_eq!(grid.data[1], None);
+        // Two labels' scores for the two cells, and an answer whose scores do not fit.
+        res.label_scores = vec![0.9, f32::NAN, 0.4, f32::NAN];
+        let answer = answer_from_response(&res, 3, 2).unwrap();
+        assert_eq!(answer.score(1, Cell { col: 0, row: 0 }), Some(0.4));
+        assert!(answer_from_response(&res, 3, 1)
+            .unwrap_err()
+            .to_string()
+            .contains("4 label scores for 1 labels"));
         res.best_label[1] = 3;
         assert!(label_grid_from_response(&res, 3).unwrap_err().to_string().contains("label 3 of 3"));
         res.best_label.pop();

@@ -1017,8 +1017,9 @@ pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
     }
     let started = std::time::Instant::now();
     let scored_before = map.query_cache_stats().scored;
-    match map.query(&req.text_embeddings, req.num_labels as usize) {
-        Ok(grid) => {
+    match map.query_scored(&req.text_embeddings, req.num_labels as usize, req.num_scored_labels as usize) {
+        Ok(answer) => {
+            let grid = &answer.best;
             debug!(
                 labels = req.num_labels,
                 cells = map.feature_cells(),
@@ -1032,9 +1033,13 @@ pub fn answer_query(map: &VlMap, req: &vm::QueryMapReq) -> vm::QueryMapRes {
             res.width = grid.width;
             res.height = grid.height;
             // Every index fits: num_labels <= MAX_QUERY_LABELS was checked above.
-            res.best_label =
-                grid.data.iter().map(|l| l.map_or(-1, |l| i16::try_from(l.label).unwrap_or(i16::MAX))).collect();
+            res.best_label = grid
+                .data
+                .iter()
+                .map(|l| l.map_or(-1, |l| i16::try_from(l.label).unwrap_or(i16::MAX)))
+                .collect();
             res.score = grid.data.iter().map(|l| l.map_or(0.0, |l| l.score)).collect();
+            res.label_scores = answer.scores;
         }
         Err(e) => {
             warn!(error = %e, "map query refused");
@@ -1161,7 +1166,7 @@ mod tests {
         let req = |k: usize| {
             let mut text_embeddings = vec![0.0f32; 4 * k];
             text_embeddings[4 * (k - 1)] = 1.0;
-            vm::QueryMapReq { num_labels: k as u32, text_embeddings }
+            vm::QueryMapReq { num_labels: k as u32, text_embeddings, num_scored_labels: 0 }
         };
         let res = answer_query(&map, &req(vln_core::MAX_QUERY_LABELS + 1));
         assert!(!res.success);

@@ -342,11 +342,26 @@ fn mapper_node_builds_the_lab_through_bad_input_and_vln_map_rebuilds_it() {
     }
     let query = ros.client::<vm::QueryMap>("/vln/vlmap/query").unwrap();
     let answer = query
-        .req(&vm::QueryMapReq { num_labels: labels.len() as u32, text_embeddings: flat.clone() })
+        .req(&vm::QueryMapReq {
+            num_labels: labels.len() as u32,
+            text_embeddings: flat.clone(),
+            num_scored_labels: 2,
+        })
         .unwrap()
         .unwrap();
     assert!(answer.success, "{}", answer.message);
-    let bad = query.req(&vm::QueryMapReq { num_labels: 3, text_embeddings: vec![0.0; 5] }).unwrap().unwrap();
+    // The first two labels' scores for every cell of the window; the best label's is its score.
+    let cells = (answer.width * answer.height) as usize;
+    assert_eq!(answer.label_scores.len(), 2 * cells);
+    for (i, (&best, &score)) in answer.best_label.iter().zip(&answer.score).enumerate() {
+        if (0..2).contains(&best) {
+            assert_eq!(answer.label_scores[best as usize * cells + i], score);
+        }
+    }
+    let bad = query
+        .req(&vm::QueryMapReq { num_labels: 3, text_embeddings: vec![0.0; 5], num_scored_labels: 0 })
+        .unwrap()
+        .unwrap();
     assert!(!bad.success && bad.message.contains("query mismatch"), "{}", bad.message);
 
     // Save through the service; then stop the node (it saves again at shutdown).

@@ -1,7 +1,7 @@
 //! Hand-built maps for the localizer's tests: a 20 m x 20 m frame, square landmark blobs.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
-use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, Occupancy, OccupancyGrid};
+use vln_core::{Cell, LabelGrid, LabelScore, MapFrame, Occupancy, OccupancyGrid, QueryAnswer};
 use vln_localizer::{LocalizerError, MapQuery};
 
 /// Label index the floor wins with in these maps (any non-landmark index).
@@ -78,11 +78,11 @@ impl Recorder {
 }
 
 impl MapQuery for Recorder {
-    fn query(&mut self, labels: &[String]) -> Result<LabelGrid, LocalizerError> {
+    fn query(&mut self, labels: &[String], _scored: usize) -> Result<QueryAnswer, LocalizerError> {
         if self.fail {
             return Err(LocalizerError::Query("service unavailable".into()));
         }
         self.asked.push(labels.to_vec());
-        Ok(self.answer.clone())
+        Ok(QueryAnswer::best_only(self.answer.clone()))
     }
 }
