@@ -48,6 +48,9 @@ controller:
     goal_snap_radius_m: 1.0
     border_m: 1.0
     max_plan_cells: 4000000
+    # No path outside the inflation band (a robot wedged against an object): plan once more
+    # through the band before calling the goal unreachable.
+    squeeze_when_blocked: true
     # Bumper contacts: on a forward step that ends against something, an arc of cells just in
     # front of the footprint becomes an obstacle for the next plans (laid over the map before
     # inflation), so the robot goes round what the camera never saw.

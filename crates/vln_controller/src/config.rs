@@ -76,6 +76,11 @@ pub struct PlannerConfig {
     pub border_m: f64,
     /// Largest planning area in cells; a goal so far away that the area would be bigger is refused.
     pub max_plan_cells: usize,
+    /// When no path keeps out of the inflation band, plan once more through it (only obstacle
+    /// and unknown cells closed, the band at twice the clearance cost) before calling the goal
+    /// unreachable: a robot that touched an object, or stands in its noisy outline, is otherwise
+    /// walled in by its own margin. The forward-safety check still guards the footprint.
+    pub squeeze_when_blocked: bool,
     /// Obstacles learned from bumper contacts, laid over the map before inflation.
     pub contact: ContactConfig,
 }
@@ -95,6 +100,7 @@ impl Default for PlannerConfig {
             goal_snap_radius_m: 1.0,
             border_m: 1.0,
             max_plan_cells: 4_000_000,
+            squeeze_when_blocked: true,
             contact: ContactConfig::default(),
         }
     }

@@ -60,6 +60,9 @@ struct Traversal<'a> {
     config: &'a PlannerConfig,
     start_cell: Cell,
     escape_radius_m: f64,
+    /// The second try after no path was found: the inflation band may be crossed anywhere (at a
+    /// higher cost), only obstacle and unknown cells are closed.
+    squeeze: bool,
 }
 
 impl Traversal<'_> {
@@ -77,10 +80,13 @@ impl Traversal<'_> {
                 let res = self.map.frame().resolution_m;
                 let dc = f64::from(c.col - self.start_cell.col) * res;
                 let dr = f64::from(c.row - self.start_cell.row) * res;
-                if dc.hypot(dr) > self.escape_radius_m {
+                if self.squeeze {
+                    1.0 + 2.0 * cfg.clearance_cost
+                } else if dc.hypot(dr) > self.escape_radius_m {
                     return None;
+                } else {
+                    1.0 + cfg.clearance_cost
                 }
-                1.0 + cfg.clearance_cost
             }
         };
         let inflation_m = self.escape_radius_m;
@@ -126,6 +132,7 @@ pub fn plan_on(
         config,
         start_cell: map.cell_at(start),
         escape_radius_m: config.robot_radius_m + config.inflation_margin_m,
+        squeeze: false,
     };
     let goal = if rules.cost(requested_goal).is_some() {
         requested_goal
@@ -139,9 +146,12 @@ pub fn plan_on(
     };
     // Entry costs (x100) of every cell, 0 where the robot's centre may not go: computed once so
     // that the search does no per-neighbour geometry.
-    let costs: Vec<u32> = (0..map.width() * map.height())
-        .map(|i| rules.cost(i).map_or(0, |m| u32::try_from(m).unwrap_or(u32::MAX)))
-        .collect();
+    let entry_costs = |rules: &Traversal<'_>| -> Vec<u32> {
+        (0..map.width() * map.height())
+            .map(|i| rules.cost(i).map_or(0, |m| u32::try_from(m).unwrap_or(u32::MAX)))
+            .collect()
+    };
+    let costs = entry_costs(&rules);
     let (goal_col, goal_row) = (goal % map.width(), goal / map.width());
     let heuristic = |index: usize| {
         let dx = (index % map.width()).abs_diff(goal_col) as u64;
@@ -149,7 +159,23 @@ pub fn plan_on(
         let (lo, hi) = (dx.min(dy), dx.max(dy));
         DIAGONAL_COST * lo + STEP_COST * (hi - lo)
     };
-    let Some(cells) = grid_astar(&costs, map.width(), map.height(), start, goal, heuristic) else {
+    let found = grid_astar(&costs, map.width(), map.height(), start, goal, heuristic);
+    // Wedged in the inflation band (a bumper contact, noise round an object the robot stands
+    // next to): try once more through the band, as a recovery; the forward-safety check still
+    // keeps the footprint itself off obstacles.
+    let found = match found {
+        Some(cells) => Some(cells),
+        None if config.squeeze_when_blocked => {
+            let squeezed = Traversal { squeeze: true, ..rules };
+            let cells = grid_astar(&entry_costs(&squeezed), map.width(), map.height(), start, goal, heuristic);
+            if cells.is_some() {
+                tracing::debug!("no path outside the inflation band: planned through it");
+            }
+            cells
+        }
+        None => None,
+    };
+    let Some(cells) = found else {
         return Err(PlanFailure::Unreachable);
     };
     let unknown_cells = cells.iter().filter(|&&i| map.class_at(i) == CellClass::Unknown).count();
@@ -514,5 +540,21 @@ mod tests {
         fill(&mut g, [-0.5, 0.15], [2.0, 0.25], Occupancy::Obstacle); // wall 0.15 m to the left
         let path = plan(&g, [0.0, 0.0], [0.0, -1.0], &PlannerConfig::default()).unwrap().unwrap();
         assert!((path.length_m - 1.0).abs() < 0.1, "{}", path.length_m);
+    }
+
+    #[test]
+    fn a_gap_narrower_than_the_inflation_is_crossed_only_as_a_recovery() {
+        // Two walls with a 0.42 m gap (the footprint is 0.36 m across, the inflated one 0.48 m):
+        // the goal beyond is reached through the gap only with the second try.
+        let mut g = room(6.0, 6.0);
+        fill(&mut g, [1.0, -3.0], [1.1, -0.21], Occupancy::Obstacle);
+        fill(&mut g, [1.0, 0.21], [1.1, 3.0], Occupancy::Obstacle);
+        let strict = PlannerConfig { squeeze_when_blocked: false, ..PlannerConfig::default() };
+        assert_eq!(plan(&g, [0.0, 0.0], [2.0, 0.0], &strict).unwrap(), Err(PlanFailure::Unreachable));
+        let path = plan(&g, [0.0, 0.0], [2.0, 0.0], &PlannerConfig::default()).unwrap().unwrap();
+        assert!((path.length_m - 2.0).abs() < 0.15, "{}", path.length_m);
+        // Closed walls stay closed.
+        fill(&mut g, [1.0, -0.3], [1.1, 0.3], Occupancy::Obstacle);
+        assert_eq!(plan(&g, [0.0, 0.0], [2.0, 0.0], &PlannerConfig::default()).unwrap(), Err(PlanFailure::Unreachable));
     }
 }
