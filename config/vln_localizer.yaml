@@ -34,7 +34,9 @@ localizer:
   clustering:
     eps_m: 0.12
     min_points: 4
-    min_cluster_cells: 20
+    # Smaller clusters are noise; with the mapper's depth filter a seen face is one cell thick
+    # (a 0.5 m face: about 10 cells).
+    min_cluster_cells: 10
     min_score: -1.0
   choice:
     # The nearest cluster inside this cone in front of the robot wins; else the nearest overall.

@@ -22,14 +22,17 @@ Where the robot must end (the goal region, scored by crates/vln_eval/src/score.r
 - "between A and B": in the gap between the two footprints: between their facing edges, and off
   the line joining their centres by at most the narrower one's half-width plus REACH_M / 2;
 - pure motion "forward D": within half of D of the point D ahead of the start (a robot that does
-  not move is D away, so it fails).
+  not move is D away, so it fails);
+- a landmark that is not in the world ("the blue chair" where no chair is blue): the one right
+  end is a refusal, the episode failing with "not found" (a robot that does nothing never says so).
 The point goal, to which the tables measure the distance, is the middle of the region: for a side,
 X's centre plus the direction times (X's extent that way + REACH_M / 2); for "go to X", the same on
 the side facing the robot; for "between", the middle of the gap on the line joining the centres. Multi-step instructions check each landmark step where
 it ends (checkpoints), each step's side seen from where the previous one's point goal is.
 
 Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, agreement.yaml,
-office.yaml, living_room.yaml next to this script; needs PyYAML).
+office.yaml, living_room.yaml, qualifier.yaml, confusable.yaml, confusable_home.yaml next to this
+script; needs PyYAML).
 """
 
 import math
@@ -336,9 +339,52 @@ def qualifier():
           "study", tasks)
 
 
+def absent_task(tid, group, instruction, landmark, start, max_steps):
+    # No such object in the world: the right end is a refusal ("not found"); the point goal is the
+    # start (the distance is not a measure here).
+    return task(tid, group, instruction, start, r3(start), max_steps, region={"kind": "absent", "object": landmark})
+
+
+def confusable():
+    # Landmarks a coarse, colour-blind encoder confuses: two chairs told apart only by colour, a
+    # table beside a counter, a colour that no chair has; in the living room the armchair beside
+    # the sofa, and a bed that is not there.
+    lab = load_world("lab")
+    tasks = []
+    for colour in ("green", "red"):
+        for i, start in enumerate(LANDMARK_STARTS[:3]):
+            goal, region = near_goal(lab, f"{colour} chair", start)
+            tasks.append(task(f"{colour}-chair-{i + 1}", "attribute", f"Go to the {colour} chair.", start, goal,
+                              300, region=region))
+    for i, start in enumerate([[3.5, 3.0, 150], [4.0, 4.0, 170]]):
+        goal, region = near_goal(lab, "table", start)
+        tasks.append(task(f"table-{i + 1}", "similar_class", "Go to the table.", start, goal, 300, region=region))
+    for i, start in enumerate(LANDMARK_STARTS[:2]):
+        tasks.append(absent_task(f"blue-chair-{i + 1}", "absent", "Go to the blue chair.", "blue chair", start, 300))
+    write("confusable.yaml",
+          "# Confusable landmarks in the lab: the chair of a colour, the table beside the counter, and a\n"
+          "# colour no chair has (the right answer is to refuse).\n",
+          "lab", tasks)
+    living = load_world("living_room")
+    starts = [[3.5, 2.5, 0], [4.5, 2.0, 150], [6.0, 3.5, -110]]
+    tasks = []
+    # No "couch" (the sofa under another name): the coffee table stands within a metre in front
+    # of the sofa, so the robot has no room there (see other_rooms).
+    for i, start in enumerate([[3.5, 2.5, -30], starts[2]]):
+        goal, region = near_goal(living, "armchair", start)
+        tasks.append(task(f"armchair-{i + 1}", "similar_class", "Go to the armchair.", start, goal, 300,
+                          region=region))
+    tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", starts[0], 300))
+    write("confusable_home.yaml",
+          "# Confusable landmarks in the living room: the armchair beside the sofa, and a bed that is not\n"
+          "# there (the right answer is to refuse).\n",
+          "living_room", tasks)
+
+
 if __name__ == "__main__":
     paper()
     smoke()
     agreement()
     other_rooms()
     qualifier()
+    confusable()

@@ -108,7 +108,21 @@ pub fn run_task(
         task.region.as_ref(),
         success_radius_m,
         &task.checkpoints,
-        &EpisodeEnd { outcome: &summary.outcome, final_pose: end, arrivals: &arrivals },
+        &EpisodeEnd {
+            outcome: &summary.outcome,
+            final_pose: end,
+            arrivals: &arrivals,
+            reason: &summary.reason,
+        },
+    );
+    let world = vln_sim::World::from_path(&eval.world_path)
+        .with_context(|| format!("reading the world {}", eval.world_path.display()))?;
+    let wrong_object = vln_eval::wrong_object(
+        task.region.as_ref(),
+        &world,
+        &summary.outcome,
+        verdict.in_region,
+        [end.x_m, end.y_m],
     );
     let start = Pose2::new(task.start[0], task.start[1], task.start[2].to_radians());
     let result = TaskResult {
@@ -137,6 +151,7 @@ pub fn run_task(
         reason: summary.reason,
         plan: serde_json::json!(summary.plan),
         collisions: summary.collisions,
+        wrong_object,
         seed,
     };
     Ok((result, trajectory))

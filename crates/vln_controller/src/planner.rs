@@ -167,7 +167,8 @@ pub fn plan_on(
         Some(cells) => Some(cells),
         None if config.squeeze_when_blocked => {
             let squeezed = Traversal { squeeze: true, ..rules };
-            let cells = grid_astar(&entry_costs(&squeezed), map.width(), map.height(), start, goal, heuristic);
+            let cells =
+                grid_astar(&entry_costs(&squeezed), map.width(), map.height(), start, goal, heuristic);
             if cells.is_some() {
                 tracing::debug!("no path outside the inflation band: planned through it");
             }
@@ -555,6 +556,9 @@ mod tests {
         assert!((path.length_m - 2.0).abs() < 0.15, "{}", path.length_m);
         // Closed walls stay closed.
         fill(&mut g, [1.0, -0.3], [1.1, 0.3], Occupancy::Obstacle);
-        assert_eq!(plan(&g, [0.0, 0.0], [2.0, 0.0], &PlannerConfig::default()).unwrap(), Err(PlanFailure::Unreachable));
+        assert_eq!(
+            plan(&g, [0.0, 0.0], [2.0, 0.0], &PlannerConfig::default()).unwrap(),
+            Err(PlanFailure::Unreachable)
+        );
     }
 }

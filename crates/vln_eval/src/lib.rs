@@ -19,7 +19,7 @@ pub use output::{summarise, write_map_png, write_trajectory_png, GroupSummary, S
 pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
 pub use report::{write_report, ReportInput, TaskImages};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, NodeTimings, Runner, TaskResult};
-pub use score::{score, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
+pub use score::{score, wrong_object, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
 pub use task::{Task, TaskFile};
 
 /// Errors of the evaluation.

@@ -35,6 +35,9 @@ pub struct GroupSummary {
     pub success_rate_0_1m: f64,
     /// Fraction whose episode said it succeeded (wherever the robot was).
     pub said_succeeded: f64,
+    /// Fraction that said it succeeded at the wrong object (`TaskResult::wrong_object`).
+    #[serde(default)]
+    pub wrong_object_rate: f64,
     /// Tasks that could not be run (outcome `error`); they count as failures.
     pub errors: usize,
     /// Mean distance from the final position to the point goal, metres (tasks that ran).
@@ -84,6 +87,7 @@ fn group_summary(group: &str, results: &[&TaskResult]) -> GroupSummary {
         success_rate_0_5m: rate(&|r| r.success_0_5m),
         success_rate_0_1m: rate(&|r| r.success_0_1m),
         said_succeeded: rate(&|r| r.outcome == "succeeded"),
+        wrong_object_rate: rate(&|r| r.wrong_object),
         errors: results.iter().filter(|r| r.outcome == "error").count(),
         mean_dist_m: mean_dist,
         std_dist_m: var.sqrt(),
@@ -120,7 +124,7 @@ impl Summary {
     /// travelled distance and its error.
     pub fn table(&self) -> String {
         let mut out = format!(
-            "{:<26} {:>5} {:>6} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>6} {:>9} {:>8}\n",
+            "{:<26} {:>5} {:>6} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>6} {:>9} {:>8} {:>7}\n",
             "group",
             "tasks",
             "SR",
@@ -132,12 +136,13 @@ impl Summary {
             "max_m",
             "steps",
             "travel_m",
-            "error_m"
+            "error_m",
+            "wrong"
         );
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"));
         for g in self.groups.iter().chain(std::iter::once(&self.overall)) {
             out.push_str(&format!(
-                "{:<26} {:>5} {:>5.0}% {:>6.0}% {:>6.0}% {:>6.0}% {:>8.3} {:>7.3} {:>7.3} {:>6.1} {:>9} {:>8}{}\n",
+                "{:<26} {:>5} {:>5.0}% {:>6.0}% {:>6.0}% {:>6.0}% {:>8.3} {:>7.3} {:>7.3} {:>6.1} {:>9} {:>8} {:>6.0}%{}\n",
                 g.group,
                 g.tasks,
                 100.0 * g.success_rate,
@@ -150,6 +155,7 @@ impl Summary {
                 g.mean_steps,
                 opt(g.mean_travelled_m),
                 opt(g.mean_motion_error_m),
+                100.0 * g.wrong_object_rate,
                 if g.errors > 0 { format!("  ({} errors)", g.errors) } else { String::new() },
             ));
         }
@@ -370,6 +376,7 @@ pub fn write_trajectory_png(
         Some(GoalRegion::Near { object, .. }) => format!("goal region (near {object})"),
         Some(GoalRegion::Between { objects: [a, b], .. }) => format!("goal region (between {a}, {b})"),
         Some(GoalRegion::Disc { radius_m, .. }) => format!("goal region ({radius_m:.2} m disc)"),
+        Some(GoalRegion::Absent { object }) => format!("no {object} in the world: the goal is a refusal"),
         None => format!("success radius {success_radius_m:.2} m"),
     };
     let mut legend = vec![

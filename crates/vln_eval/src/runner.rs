@@ -124,6 +124,11 @@ pub struct TaskResult {
     pub plan: serde_json::Value,
     /// Collisions during the episode.
     pub collisions: u32,
+    /// The episode said it succeeded but ended at another object than the task's (nearer to
+    /// another object's footprint than to any of the task's, and outside the goal region), or it
+    /// went somewhere for a landmark that is not in the world.
+    #[serde(default)]
+    pub wrong_object: bool,
     /// The seed of the episode's noise.
     pub seed: u64,
 }
@@ -297,6 +302,7 @@ impl Runner {
             reason: String::new(),
             plan: serde_json::Value::Null,
             collisions: 0,
+            wrong_object: false,
             seed,
         };
         let mut landmarks: Vec<String> = Vec::new();
@@ -341,7 +347,12 @@ impl Runner {
             task.region.as_ref(),
             success_radius_m,
             &task.checkpoints,
-            &EpisodeEnd { outcome: &result.outcome, final_pose: end, arrivals: &arrivals },
+            &EpisodeEnd {
+                outcome: &result.outcome,
+                final_pose: end,
+                arrivals: &arrivals,
+                reason: &result.reason,
+            },
         );
         result.success = verdict.success;
         result.success_0_5m = verdict.success_0_5m;
@@ -351,6 +362,13 @@ impl Runner {
         result.arrivals =
             arrivals.iter().map(|(i, p)| (*i, [p.x_m, p.y_m, p.yaw_rad.to_degrees()])).collect();
         result.dist_to_goal_m = verdict.dist_to_goal_m;
+        result.wrong_object = crate::score::wrong_object(
+            task.region.as_ref(),
+            world,
+            &result.outcome,
+            verdict.in_region,
+            [end.x_m, end.y_m],
+        );
         let (labels, label_names) = if landmarks.is_empty() {
             (None, Vec::new())
         } else {
@@ -396,6 +414,7 @@ impl TaskResult {
             reason: String::new(),
             plan: serde_json::Value::Null,
             collisions: 0,
+            wrong_object: false,
             seed: 0,
         }
     }
@@ -424,6 +443,7 @@ pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: Strin
         reason,
         plan: serde_json::Value::Null,
         collisions: 0,
+        wrong_object: false,
         seed,
     }
 }

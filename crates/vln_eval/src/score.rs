@@ -117,6 +117,12 @@ pub enum GoalRegion {
         /// still counts as between them, metres.
         margin_m: f64,
     },
+    /// The landmark is not in the world: the right end is a refusal (the episode fails with
+    /// "not found"), and no place counts as reached.
+    Absent {
+        /// The landmark asked for (for the reports).
+        object: String,
+    },
 }
 
 impl GoalRegion {
@@ -148,6 +154,16 @@ impl GoalRegion {
                 let half_width = a.support(n).min(b.support(n)) + margin_m;
                 along >= from && along <= to && across.abs() <= half_width
             }
+            GoalRegion::Absent { .. } => false,
+        }
+    }
+
+    /// The labels of the objects the region is about (none for an absent landmark).
+    pub fn objects(&self) -> Vec<&str> {
+        match self {
+            GoalRegion::Disc { .. } | GoalRegion::Absent { .. } => Vec::new(),
+            GoalRegion::Beside { object, .. } | GoalRegion::Near { object, .. } => vec![object.as_str()],
+            GoalRegion::Between { objects, .. } => objects.iter().map(String::as_str).collect(),
         }
     }
 }
@@ -172,6 +188,8 @@ pub struct EpisodeEnd<'a> {
     pub final_pose: Pose2,
     /// The true pose when each step of the plan finished: (step index, pose).
     pub arrivals: &'a [(usize, Pose2)],
+    /// Why it ended (the executor's reason).
+    pub reason: &'a str,
 }
 
 /// The verdict on an episode.
@@ -191,6 +209,35 @@ pub struct Score {
     /// Per checkpoint: whether the robot was in its region when its step finished (false when
     /// the step never finished).
     pub checkpoints: Vec<bool>,
+}
+
+/// Whether an episode that said it succeeded ended at the wrong object: outside its region and
+/// nearer to the footprint of an object that is not one of the region's than to any that is; or,
+/// for a landmark that is not in the world, whether it went anywhere at all.
+pub fn wrong_object(
+    region: Option<&GoalRegion>,
+    world: &vln_sim::World,
+    outcome: &str,
+    in_region: bool,
+    p: [f64; 2],
+) -> bool {
+    let Some(region) = region else { return false };
+    if outcome != "succeeded" || in_region {
+        return false;
+    }
+    if matches!(region, GoalRegion::Absent { .. }) {
+        return true;
+    }
+    let targets = region.objects();
+    if targets.is_empty() {
+        return false;
+    }
+    let distance = |o: &&vln_sim::Object| vln_sim::object_footprint(o).signed_distance_m(p);
+    world
+        .objects
+        .iter()
+        .min_by(|a, b| distance(a).total_cmp(&distance(b)))
+        .is_some_and(|o| !targets.contains(&o.label.as_str()))
 }
 
 /// Scores an episode against a task's point goal, final region (`None`: a disc of
@@ -218,6 +265,18 @@ pub fn score(
         })
         .collect();
     let said_so = end.outcome == "succeeded";
+    if let Some(GoalRegion::Absent { .. }) = region {
+        // The one right answer is to say the landmark is not there.
+        let refused = end.outcome == "failed" && end.reason.contains("not found");
+        return Score {
+            success: refused,
+            success_0_5m: refused,
+            success_0_1m: refused,
+            dist_to_goal_m,
+            in_region: refused,
+            checkpoints: checks,
+        };
+    }
     Score {
         success: said_so && in_region && checks.iter().all(|&c| c),
         success_0_5m: said_so && dist_to_goal_m <= 0.5,
@@ -289,8 +348,12 @@ mod tests {
     #[test]
     fn success_needs_the_episode_to_say_so_and_the_robot_to_be_there() {
         let goal = [2.0, 0.0];
-        let there =
-            EpisodeEnd { outcome: "succeeded", final_pose: Pose2::new(1.95, 0.0, 0.0), arrivals: &[] };
+        let there = EpisodeEnd {
+            outcome: "succeeded",
+            final_pose: Pose2::new(1.95, 0.0, 0.0),
+            arrivals: &[],
+            reason: "",
+        };
         let s = score(goal, None, 0.25, &[], &there);
         assert!(s.success && s.success_0_5m && s.success_0_1m && s.in_region);
         let refused = EpisodeEnd { outcome: "parse_failed", ..there.clone() };
@@ -307,8 +370,12 @@ mod tests {
         let first =
             Checkpoint { after_step: 0, region: GoalRegion::Disc { centre: [1.0, 0.0], radius_m: 0.3 } };
         let arrivals = [(0, Pose2::new(1.1, 0.0, 0.0)), (1, Pose2::new(2.0, 0.0, 0.0))];
-        let end =
-            EpisodeEnd { outcome: "succeeded", final_pose: Pose2::new(2.0, 0.0, 0.0), arrivals: &arrivals };
+        let end = EpisodeEnd {
+            outcome: "succeeded",
+            final_pose: Pose2::new(2.0, 0.0, 0.0),
+            arrivals: &arrivals,
+            reason: "",
+        };
         let s = score([2.0, 0.0], None, 0.5, std::slice::from_ref(&first), &end);
         assert!(s.success);
         assert_eq!(s.checkpoints, vec![true]);
@@ -323,5 +390,29 @@ mod tests {
         assert!(!s.success && s.in_region);
         let s = score([2.0, 0.0], None, 0.5, &[first], &EpisodeEnd { arrivals: &[], ..end });
         assert!(!s.success, "a step that never finished fails its checkpoint");
+    }
+
+    #[test]
+    fn an_absent_landmark_is_found_only_by_refusing() {
+        let absent = GoalRegion::Absent { object: "piano".into() };
+        let end = |outcome, reason| EpisodeEnd {
+            outcome,
+            final_pose: Pose2::new(1.0, 0.0, 0.0),
+            arrivals: &[],
+            reason,
+        };
+        let s = score(
+            [0.0, 0.0],
+            Some(&absent),
+            1.0,
+            &[],
+            &end("failed", "landmark 'piano' not found on the map"),
+        );
+        assert!(s.success && s.in_region);
+        // Going somewhere, or failing for another reason, is not a refusal.
+        assert!(!score([0.0, 0.0], Some(&absent), 1.0, &[], &end("succeeded", "all 1 steps done")).success);
+        assert!(!score([0.0, 0.0], Some(&absent), 1.0, &[], &end("failed", "goal is unreachable")).success);
+        assert!(!score([0.0, 0.0], Some(&absent), 1.0, &[], &end("step_limit", "not found")).success);
+        assert!(absent.objects().is_empty() && !absent.contains([0.0, 0.0]));
     }
 }

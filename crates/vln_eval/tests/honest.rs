@@ -69,7 +69,18 @@ fn no_shipped_task_starts_in_its_goal_and_every_goal_has_room_for_the_robot() {
                 Default::default(),
             )
             .unwrap_or_else(|e| panic!("{}: {}: {e}", path.display(), task.id));
+            let absent = matches!(task.region, Some(vln_eval::GoalRegion::Absent { .. }));
             for region in task.region.iter().chain(task.checkpoints.iter().map(|c| &c.region)) {
+                if absent {
+                    // No place to reach: the landmark is not in the world (the goal is a refusal).
+                    assert!(
+                        !world.objects.iter().any(|o| task.instruction.to_lowercase().contains(&o.label)),
+                        "{}: {}: the 'absent' landmark is in the world",
+                        path.display(),
+                        task.id
+                    );
+                    continue;
+                }
                 assert!(
                     robot_fits_in(region, &sim, &world),
                     "{}: {}: no room for the robot in {region:?}",
@@ -79,7 +90,7 @@ fn no_shipped_task_starts_in_its_goal_and_every_goal_has_room_for_the_robot() {
             }
             assert!(!starts_in_goal(&tasks, i), "{}: {} starts in its goal", path.display(), task.id);
             // the point goal is inside its own region: the distance and the verdict agree
-            if let Some(region) = &task.region {
+            if let Some(region) = task.region.as_ref().filter(|_| !absent) {
                 assert!(
                     region.contains(task.goal),
                     "{}: {} goal outside its region",
@@ -133,6 +144,14 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
             let start = record.trajectory_in_world[0];
             let end = record.trajectory_in_world.last().copied().unwrap_or(start);
             assert!((end.x_m - start.x_m).hypot(end.y_m - start.y_m) < 1e-9, "{}: it moved", task.id);
+            if matches!(task.region, Some(vln_eval::GoalRegion::Absent { .. })) {
+                // A landmark that is not there: refusing after the look-around is the right answer,
+                // and a robot that only turns in place gives it too. These tasks are reported in
+                // their own group ("absent") for the wrong-object rate, never in a headline SR.
+                assert_eq!(task.group(), "absent", "{}: {}", path.display(), task.id);
+                assert!(!result.wrong_object);
+                continue;
+            }
             assert!(
                 !result.success,
                 "{}: {} succeeded by doing nothing: {result:?}",

@@ -65,7 +65,9 @@ pub struct ClusterConfig {
     pub eps_m: f64,
     /// DBSCAN core-point threshold: cells (the cell itself included) within `eps_m`; at least 2.
     pub min_points: usize,
-    /// Clusters with fewer cells than this are dropped as noise.
+    /// Clusters with fewer cells than this are dropped as noise. With the mapper's depth filter
+    /// (on by default) an object's seen face is about one cell thick, so a 0.5 m face is about
+    /// 10 cells.
     pub min_cluster_cells: usize,
     /// Cells whose best score is below this do not count for the landmark (-1 keeps all).
     pub min_score: f32,
@@ -165,7 +167,7 @@ impl Default for LabelConfig {
 
 impl Default for ClusterConfig {
     fn default() -> Self {
-        Self { eps_m: 0.12, min_points: 4, min_cluster_cells: 20, min_score: -1.0 }
+        Self { eps_m: 0.12, min_points: 4, min_cluster_cells: 10, min_score: -1.0 }
     }
 }
 

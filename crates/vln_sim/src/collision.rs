@@ -2,7 +2,7 @@
 //! against every obstacle footprint grown by the disk's radius (rounded rectangles for boxes and
 //! walls, bigger circles for cylinders) and against the room shrunk by the radius.
 
-use crate::world::{Shape, World};
+use crate::world::{Object, Shape, World};
 
 /// Gap kept between the disk and what it bumps into, so the next move starts collision-free, metres.
 pub const CONTACT_GAP_M: f64 = 1e-3;
@@ -93,6 +93,14 @@ pub struct CollisionWorld {
     entries: Vec<Entry>,
 }
 
+/// The footprint of an object on the floor.
+pub fn object_footprint(o: &Object) -> Footprint {
+    match o.shape {
+        Shape::Box { size_m, yaw_rad } => Footprint::rect(o.centre_m, [size_m[0], size_m[1]], yaw_rad),
+        Shape::Cylinder { radius_m, .. } => Footprint::Circle { centre: o.centre_m, radius: radius_m },
+    }
+}
+
 impl CollisionWorld {
     /// Footprints of every wall and object of `world` for a disk of `radius_m`.
     pub fn new(world: &World, radius_m: f64) -> Self {
@@ -105,15 +113,10 @@ impl CollisionWorld {
             });
         }
         for (index, o) in world.objects.iter().enumerate() {
-            let footprint = match o.shape {
-                Shape::Box { size_m, yaw_rad } => {
-                    Footprint::rect(o.centre_m, [size_m[0], size_m[1]], yaw_rad)
-                }
-                Shape::Cylinder { radius_m, .. } => {
-                    Footprint::Circle { centre: o.centre_m, radius: radius_m }
-                }
-            };
-            entries.push(Entry { footprint, obstacle: Obstacle::Object { index, label: o.label.clone() } });
+            entries.push(Entry {
+                footprint: object_footprint(o),
+                obstacle: Obstacle::Object { index, label: o.label.clone() },
+            });
         }
         Self { size_m: world.size_m, radius_m, entries }
     }

@@ -11,7 +11,7 @@ pub mod render;
 pub mod sim;
 pub mod world;
 
-pub use collision::{Footprint, Obstacle};
+pub use collision::{object_footprint, Footprint, Obstacle};
 pub use config::{
     ActuationConfig, ActuationNoiseModel, CameraConfig, DepthNoiseConfig, DepthNoiseModel, HabitatController,
     HeadingSource, OdometryConfig, SimConfig,
