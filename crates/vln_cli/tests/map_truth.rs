@@ -221,7 +221,10 @@ fn on_the_corner_bag_the_report_matches_where_is_and_the_picture_draws_the_objec
         assert_eq!(errors.len(), 1, "{label}");
         let e = errors[0].unwrap_or_else(|| panic!("{label} not found: {}", summary["truth"]));
         assert!(e < 0.3, "{label}: {e:.2} m from its centre: {}", summary["truth"]);
-        assert_eq!((*clusters, *wrong), (1, 0), "{label}: {}", summary["truth"]);
+        // One cluster, or two: with clusters of 10 cells accepted (the depth filter leaves a face
+        // one cell thick) a stretch of a chair's face seen apart from the rest can be its own;
+        // none lies elsewhere.
+        assert!((1..=2).contains(clusters) && *wrong == 0, "{label}: {}", summary["truth"]);
     }
     let s = &summary["truth"]["summary"];
     let found = figures.iter().filter(|f| f.1 > 0).count();

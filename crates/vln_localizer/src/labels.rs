@@ -108,7 +108,8 @@ impl LabelList {
                 }
             }
         }
-        let scored = labels.len();
+        // Scores are only read to tell attribute variants apart: none asked when there are none.
+        let scored = if named.iter().any(|(variants, _)| variants.len() > 1) { labels.len() } else { 0 };
         let other = normalise(&config.other_label);
         for default in config.default_labels.iter().map(|d| normalise(d)).chain(std::iter::once(other)) {
             if !default.is_empty() && !labels.contains(&default) {
@@ -142,7 +143,7 @@ impl LabelList {
     }
 
     /// How many of the first labels need their per-cell scores in the answer (the landmarks and
-    /// their contrasts).
+    /// their contrasts; 0 when no landmark has an attribute to tell apart).
     pub fn scored_count(&self) -> usize {
         self.scored
     }
@@ -205,7 +206,7 @@ mod tests {
         // No attribute, no contrast; a compound name is not an attribute ("potted plant").
         assert_eq!(list.family("box").unwrap().variants, [1]);
         let plant = LabelList::with_contrasts(&["potted plant"], &cfg).unwrap();
-        assert_eq!(plant.scored_count(), 1);
+        assert_eq!(plant.scored_count(), 0);
         assert_eq!(plant.labels(), LabelList::new(&["potted plant"], &cfg).unwrap().labels());
         // Two attributed landmarks of one kind share their variants ("between the red and the green chair").
         let both = LabelList::with_contrasts(&["red chair", "green chair"], &cfg).unwrap();

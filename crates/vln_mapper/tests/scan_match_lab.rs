@@ -40,7 +40,15 @@ fn drifted_priors_in_the_lab_are_brought_back_within_3_cm_and_1_deg() {
     let mount = config.camera.mount;
     let start = Pose2::new(4.0, 3.0, 0.0);
     let mut sim = Simulator::new(lab(), config, start, Stamp::from_secs_f64(100.0)).unwrap();
-    let mut map = VlMap::new(MapperConfig::default()).unwrap();
+    // The map's hits from the same unfiltered depth the scans below are cut from (the corrector
+    // cuts its scans from raw depth too; docs/vln_mapper.md, Pose correction, says what the
+    // mapper's depth filter does to it).
+    let mut map = VlMap::new(MapperConfig {
+        depth_filter_radius_px: 0,
+        drop_depth_edges: false,
+        ..MapperConfig::default()
+    })
+    .unwrap();
     // The map: a full turn at the start in 15 deg steps, integrated at the true poses (the world
     // frame is the map's frame here).
     for k in 0..24 {
