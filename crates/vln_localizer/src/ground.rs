@@ -191,11 +191,24 @@ impl Localizer {
         pose: Pose2,
         query: &mut dyn MapQuery,
     ) -> Result<Vec<Cluster>, LocalizerError> {
+        Ok(self.where_is_explained(label, pose, query)?.0)
+    }
+
+    /// [`Localizer::where_is`], and when nothing is found but objects of the kind were refused,
+    /// why ([`LandmarkClusters::why_refused`]).
+    pub fn where_is_explained(
+        &self,
+        label: &str,
+        pose: Pose2,
+        query: &mut dyn MapQuery,
+    ) -> Result<(Vec<Cluster>, Option<String>), LocalizerError> {
         let labels = self.label_list(&[label])?;
         let answer = query.query(labels.labels(), labels.scored_count())?;
-        let mut clusters = self.landmark_clusters(&answer, &labels, label)?.accepted;
+        let found = self.landmark_clusters(&answer, &labels, label)?;
+        let why = found.why_refused(label);
+        let mut clusters = found.accepted;
         clusters.sort_by(|a, b| a.distance_from(pose).total_cmp(&b.distance_from(pose)));
-        Ok(clusters)
+        Ok((clusters, why))
     }
 
     /// Grounds `action` seen from `viewpoint`, querying the map only for landmark actions.

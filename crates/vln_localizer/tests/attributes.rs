@@ -162,6 +162,11 @@ fn an_absent_attribute_is_refused_with_what_was_seen() {
         why.contains("2 object(s)") && why.contains("'green chair'") && why.contains("'red chair'"),
         "{why}"
     );
+    // "Where is the blue chair?" says the same.
+    let (found, why) = localizer(GroundingMode::Evidence)
+        .where_is_explained("blue chair", Pose2::default(), &mut two_chairs())
+        .unwrap();
+    assert!(found.is_empty() && why.unwrap().contains("'red chair'"));
     // The paper's goes to a chair anyway (no cell is won by "blue chair" only through noise, or
     // some are: either way it never says why).
     if let Err((_, why)) = ground(GroundingMode::Paper, "blue chair") {

@@ -540,11 +540,14 @@ impl<Q: MapQuery> LocalizerNode<Q> {
     pub fn where_is(&mut self, label: &str) -> vm::WhereIsRes {
         let mut res = vm::WhereIsRes { frame_id: self.pose.frame().to_owned(), ..Default::default() };
         let pose = self.pose.pose().unwrap_or_default();
-        match self.executor.localizer().where_is(label, pose, &mut self.query) {
-            Ok(clusters) => {
+        match self.executor.localizer().where_is_explained(label, pose, &mut self.query) {
+            Ok((clusters, why)) => {
                 res.success = true;
                 res.message = match clusters.first() {
-                    None => format!("'{label}' is not on the map"),
+                    None => match why {
+                        Some(why) => format!("'{label}' is not on the map: {why}"),
+                        None => format!("'{label}' is not on the map"),
+                    },
                     Some(c) => format!(
                         "{} instance(s) of '{label}'; nearest at ({:.2}, {:.2}), {:.2} m away",
                         clusters.len(),
@@ -616,6 +619,16 @@ fn colour(r: f32, g: f32, b: f32, a: f32) -> std_msgs::ColorRGBA {
     std_msgs::ColorRGBA { r, g, b, a }
 }
 
+/// A cluster's label in rviz: the landmark, whether it was chosen, and with evidence grounding
+/// of an attribute how the cluster reads ("red chair (chosen), reads as red chair +0.012").
+fn marker_text(landmark: &str, cluster: &vln_localizer::Cluster, chosen: bool) -> String {
+    let mut text = if chosen { format!("{landmark} (chosen)") } else { landmark.to_owned() };
+    if let Some(a) = &cluster.attribute {
+        text.push_str(&format!(", reads as {} {:+.3}", a.best, a.margin));
+    }
+    text
+}
+
 /// rviz markers: every cluster of every landmark (the chosen one green, others grey) with its
 /// label, and the waypoint as a red sphere. The first marker deletes the previous set.
 pub fn markers(
@@ -659,7 +672,7 @@ pub fn markers(
             let mut t = base(id, "labels", viz::Marker::TEXT_VIEW_FACING, c.centre_in_odom, 0.5);
             t.scale.z = 0.2;
             t.color = colour(1.0, 1.0, 1.0, 1.0);
-            t.text = if chosen { format!("{} (chosen)", fix.landmark) } else { fix.landmark.clone() };
+            t.text = marker_text(&fix.landmark, c, chosen);
             out.push(t);
             id += 1;
         }
@@ -855,6 +868,24 @@ mod tests {
         fresh.set_plan_before_restart(None);
         plan.header.stamp = time_from_stamp(Stamp::default());
         assert_eq!(fresh.on_plan(&plan, t).status.unwrap().state, vm::EpisodeStatus::RUNNING);
+    }
+
+    #[test]
+    fn cluster_labels_in_rviz_say_how_an_attribute_reads() {
+        let cluster = vln_localizer::Cluster {
+            centre_in_odom: [1.0, 2.0],
+            size_cells: 12,
+            bbox_min: Cell { col: 0, row: 0 },
+            bbox_max: Cell { col: 3, row: 3 },
+            radius_m: 0.2,
+            mean_score: 0.9,
+            cells_in_odom: vec![[1.0, 2.0]],
+            resolution_m: 0.05,
+            attribute: Some(vln_localizer::AttributeReading { best: "red chair".into(), margin: 0.0123 }),
+        };
+        assert_eq!(marker_text("red chair", &cluster, true), "red chair (chosen), reads as red chair +0.012");
+        let plain = vln_localizer::Cluster { attribute: None, ..cluster };
+        assert_eq!(marker_text("chair", &plain, false), "chair");
     }
 
     #[test]
