@@ -1,8 +1,11 @@
 //! Language indexing and spatial goals: grounding macro-actions on the visual-language map.
 //! The label list `[landmark, default labels..., other]` is sent to the mapper through the
 //! [`MapQuery`] trait, the cells that won for the landmark are clustered with DBSCAN, the instance
-//! nearest in front of the robot is chosen, and each macro-action of DESIGN.md becomes a waypoint
-//! in the odometry frame plus the egocentric polar goal the controller wants. [`PlanExecutor`] is
+//! nearest in front of the robot is chosen (the paper's grounding, [`GroundingMode::Paper`]), and
+//! each macro-action of DESIGN.md becomes a waypoint in the odometry frame plus the egocentric
+//! polar goal the controller wants. [`GroundingMode::Evidence`] (the default) reads an attributed
+//! landmark on whole clusters against the other attributes of its group and re-grounds a step's
+//! landmark when the map shows a clearly better one. [`PlanExecutor`] is
 //! the pure state machine that sequences a plan (time and pose injected); the `vln_localizer` ROS
 //! node is a thin shell around it. Nothing here knows about ROS.
 
