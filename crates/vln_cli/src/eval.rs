@@ -149,7 +149,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
                     Some(out) => out.join(&stem),
                     None => std::env::temp_dir().join(format!("vln_eval_{}", std::process::id())).join(&stem),
                 };
-                eval_ros::run_task(ros, &tasks, i, &work_dir)
+                eval_ros::run_task(ros, &world, &tasks, i, &work_dir)
                     .with_context(|| format!("task {} over ROS", task.id))
             }
             Backend::InProcess(runner) => runner

@@ -41,6 +41,7 @@ pub struct RosEval {
 /// One task's outcome over ROS and the true trajectory in the world.
 pub fn run_task(
     eval: &RosEval,
+    world: &vln_sim::World,
     tasks: &TaskFile,
     index: usize,
     work_dir: &Path,
@@ -115,11 +116,9 @@ pub fn run_task(
             reason: &summary.reason,
         },
     );
-    let world = vln_sim::World::from_path(&eval.world_path)
-        .with_context(|| format!("reading the world {}", eval.world_path.display()))?;
     let wrong_object = vln_eval::wrong_object(
         task.region.as_ref(),
-        &world,
+        world,
         &summary.outcome,
         verdict.in_region,
         [end.x_m, end.y_m],

@@ -171,11 +171,12 @@ pub fn read_attribute(
     names: &[String],
 ) -> Option<AttributeReading> {
     let frame = answer.best.frame;
+    let cells: Vec<Cell> = cluster.cells_in_odom.iter().map(|p| frame.cell_of(*p)).collect();
     let mut means = Vec::with_capacity(variants.len());
     for &v in variants {
         let (mut sum, mut n) = (0.0f64, 0u32);
-        for p in &cluster.cells_in_odom {
-            if let Some(score) = answer.score(v, frame.cell_of(*p)) {
+        for &cell in &cells {
+            if let Some(score) = answer.score(v, cell) {
                 sum += f64::from(score);
                 n += 1;
             }

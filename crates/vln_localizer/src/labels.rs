@@ -100,7 +100,10 @@ impl LabelList {
             }
             named.push((variants, vec![noun.to_owned()]));
         }
-        // The nouns are scored too when they are not defaults already (they only need a column).
+        // Scores are only read to tell attribute variants apart: none asked when there are none.
+        let scored = if named.iter().any(|(variants, _)| variants.len() > 1) { labels.len() } else { 0 };
+        // The nouns only compete for the cells (their scores are never read): after the scored
+        // labels, when they are not defaults already.
         for (_, nouns) in &named {
             for noun in nouns {
                 if !labels.contains(noun) {
@@ -108,8 +111,6 @@ impl LabelList {
                 }
             }
         }
-        // Scores are only read to tell attribute variants apart: none asked when there are none.
-        let scored = if named.iter().any(|(variants, _)| variants.len() > 1) { labels.len() } else { 0 };
         let other = normalise(&config.other_label);
         for default in config.default_labels.iter().map(|d| normalise(d)).chain(std::iter::once(other)) {
             if !default.is_empty() && !labels.contains(&default) {

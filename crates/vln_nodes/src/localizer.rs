@@ -154,25 +154,27 @@ impl<T: QueryTransport> MapQuery for ServiceMapQuery<T> {
             num_scored_labels: scored as u32,
         };
         let response = self.transport.call(request).map_err(LocalizerError::Query)?;
-        answer_from_response(&response, labels.len(), scored)
+        answer_from_response(response, labels.len(), scored)
     }
 }
 
-/// The mapper's answer with the scores of its first `scored` labels, every size checked.
+/// The mapper's answer with the scores of its first `scored` labels, every size checked (the
+/// scores are moved, not copied: `scored` x cells floats).
 pub fn answer_from_response(
-    res: &vm::QueryMapRes,
+    mut res: vm::QueryMapRes,
     num_labels: usize,
     scored: usize,
 ) -> Result<QueryAnswer, LocalizerError> {
-    let best = label_grid_from_response(res, num_labels)?;
-    let cells = best.data.len();
-    if res.label_scores.len() != scored * cells {
+    let best = label_grid_from_response(&res, num_labels)?;
+    let answer = QueryAnswer { best, scored, scores: std::mem::take(&mut res.label_scores) };
+    if !answer.is_consistent() {
         return Err(LocalizerError::Query(format!(
-            "answer of {cells} cells holds {} label scores for {scored} labels",
-            res.label_scores.len()
+            "answer of {} cells holds {} label scores for {scored} labels",
+            answer.best.data.len(),
+            answer.scores.len()
         )));
     }
-    Ok(QueryAnswer { best, scored, scores: res.label_scores.clone() })
+    Ok(answer)
 }
 
 /// The mapper's answer as a label grid, every size and index checked.
@@ -906,9 +908,9 @@ mod tests {
         assert_eq!(grid.data[1], None);
         // Two labels' scores for the two cells, and an answer whose scores do not fit.
         res.label_scores = vec![0.9, f32::NAN, 0.4, f32::NAN];
-        let answer = answer_from_response(&res, 3, 2).unwrap();
+        let answer = answer_from_response(res.clone(), 3, 2).unwrap();
         assert_eq!(answer.score(1, Cell { col: 0, row: 0 }), Some(0.4));
-        assert!(answer_from_response(&res, 3, 1)
+        assert!(answer_from_response(res.clone(), 3, 1)
             .unwrap_err()
             .to_string()
             .contains("4 label scores for 1 labels"));
