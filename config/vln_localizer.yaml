@@ -31,6 +31,11 @@ localizer:
     # Labels that compete with the landmark for every cell (Matterport's 40 categories).
     default_labels: ["wall","floor","chair","door","table","picture","cabinet","cushion","window","sofa","bed","curtain","chest of drawers","plant","sink","stairs","ceiling","toilet","stool","towel","mirror","tv monitor","shower","column","bathtub","counter","fireplace","lighting","beam","railing","shelving","blinds","gym equipment","seating","board panel","furniture","appliances","clothes","objects","misc"]
     other_label: other
+    # evidence grounding: a default label at least this close to the landmark's kind in text space
+    # is the same object under another name ("sofa" for "couch"); its cells count as the
+    # landmark's. The lexical stand-in puts one synset's words at 1.0 and compounds ("coffee table"
+    # / "table") at 0.97-0.98; measure a real CLIP's pairs before lowering it. Above 1: off.
+    synonym_min_cosine: 0.99
   clustering:
     eps_m: 0.12
     min_points: 4

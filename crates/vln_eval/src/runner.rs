@@ -189,6 +189,12 @@ impl MapQuery for InProcessQuery<'_> {
             .query_scored(&embeddings.data, labels.len(), scored)
             .map_err(|e| LocalizerError::Query(e.to_string()))
     }
+
+    fn text_cosines(&mut self, phrase: &str, labels: &[String]) -> Result<Option<Vec<f32>>, LocalizerError> {
+        vln_models::text_cosines(self.text, phrase, labels)
+            .map(Some)
+            .map_err(|e| LocalizerError::Query(e.to_string()))
+    }
 }
 
 /// Runs tasks; holds the text encoder (its cache spans tasks) and the policy model.

@@ -55,6 +55,13 @@ pub struct LabelConfig {
     /// whose first word is in a group is read against the same noun with each other word of the
     /// group. Synonyms must not share a group (they would tie).
     pub attribute_groups: Vec<Vec<String>>,
+    /// `evidence` grounding: a default label at least this close to the landmark's kind in text
+    /// space (cosine of the two embeddings) names the same object ("sofa" for "couch"), and its
+    /// cells count as the landmark's. Compounds of a default ("coffee table" for "table", 0.976 with
+    /// the lexical stand-in) and near kinds ("armchair" for "chair", 0.913) must stay below it; the
+    /// stand-in puts one WordNet synset's words at 1.0. Real CLIP compresses both: measure its pairs
+    /// before lowering this. Above 1 turns it off.
+    pub synonym_min_cosine: f32,
 }
 
 /// DBSCAN parameters, in metres and cells.
@@ -161,6 +168,7 @@ impl Default for LabelConfig {
             .iter()
             .map(|g| g.iter().map(|a| (*a).to_owned()).collect())
             .collect(),
+            synonym_min_cosine: 0.99,
         }
     }
 }
@@ -244,6 +252,12 @@ impl LocalizerConfig {
             return bad(format!(
                 "choice.switch_margin_m must be finite, got {}",
                 self.choice.switch_margin_m
+            ));
+        }
+        if !(self.labels.synonym_min_cosine.is_finite() && self.labels.synonym_min_cosine > 0.0) {
+            return bad(format!(
+                "labels.synonym_min_cosine must be positive and finite, got {}",
+                self.labels.synonym_min_cosine
             ));
         }
         if !self.choice.min_attribute_margin.is_finite() {

@@ -20,6 +20,14 @@ pub trait MapQuery {
     /// The answer for `labels` (label indices in the answer refer to this slice), with every
     /// cell's score for `labels[..scored]`. Failures are reported as [`LocalizerError::Query`].
     fn query(&mut self, labels: &[String], scored: usize) -> Result<QueryAnswer, LocalizerError>;
+
+    /// The text cosine of `phrase` with each of `labels`, from the same embeddings the query
+    /// uses; `None` where there is no text encoder (hand-built answers): then no default label is
+    /// taken for a synonym ([`LabelList::merge_synonyms`]).
+    fn text_cosines(&mut self, phrase: &str, labels: &[String]) -> Result<Option<Vec<f32>>, LocalizerError> {
+        let _ = (phrase, labels);
+        Ok(None)
+    }
 }
 
 /// A fixed answer, whatever the labels: for tests, benches and offline tools that built the
@@ -147,6 +155,21 @@ impl Localizer {
         }
     }
 
+    /// [`Localizer::label_list`], and in `evidence` grounding each landmark's synonyms among the
+    /// default labels, from `query`'s text space (`labels.synonym_min_cosine`).
+    pub fn label_list_for(
+        &self,
+        landmarks: &[&str],
+        query: &mut dyn MapQuery,
+    ) -> Result<LabelList, LocalizerError> {
+        let mut list = self.label_list(landmarks)?;
+        let min_cosine = self.config.labels.synonym_min_cosine;
+        if self.config.grounding == GroundingMode::Evidence && min_cosine <= 1.0 {
+            list.merge_synonyms(min_cosine, |kind, defaults| query.text_cosines(kind, defaults))?;
+        }
+        Ok(list)
+    }
+
     /// The clusters of `landmark` (one of `labels`' landmarks) in `answer`: in `paper` grounding
     /// those of the cells it won; in `evidence` grounding, for a landmark with an attribute, the
     /// clusters of its kind, each accepted when it reads as the landmark by
@@ -202,7 +225,7 @@ impl Localizer {
         pose: Pose2,
         query: &mut dyn MapQuery,
     ) -> Result<(Vec<Cluster>, Option<String>), LocalizerError> {
-        let labels = self.label_list(&[label])?;
+        let labels = self.label_list_for(&[label], query)?;
         let answer = query.query(labels.labels(), labels.scored_count())?;
         let found = self.landmark_clusters(&answer, &labels, label)?;
         let why = found.why_refused(label);
@@ -226,7 +249,7 @@ impl Localizer {
             return Ok(Grounding::Goal { goal, landmarks: Vec::new() });
         }
         let names = action.landmarks();
-        let labels = self.label_list(&names)?;
+        let labels = self.label_list_for(&names, query)?;
         let answer = query.query(labels.labels(), labels.scored_count())?;
         self.ground_on(action, viewpoint, occupancy, tracked, &answer, &labels)
     }

@@ -17,6 +17,8 @@ pub struct LabelList {
     labels: Vec<String>,
     landmarks: usize,
     scored: usize,
+    /// The default labels' indices (the candidates for synonyms), without the catch-all.
+    defaults: std::ops::Range<usize>,
     families: Vec<Family>,
 }
 
@@ -31,6 +33,12 @@ pub struct Family {
     /// landmark's own first; only the landmark for a landmark without an attribute. All of them
     /// are among the query's scored labels.
     pub variants: Vec<u16>,
+    /// The label naming the landmark's kind: its noun for an attributed landmark, else the
+    /// landmark itself.
+    pub kind: u16,
+    /// Default labels taken for the landmark's kind under another name ("sofa" for "couch",
+    /// [`LabelList::merge_synonyms`]); they are members too.
+    pub synonyms: Vec<u16>,
 }
 
 fn normalise(label: &str) -> String {
@@ -111,11 +119,16 @@ impl LabelList {
                 }
             }
         }
-        let other = normalise(&config.other_label);
-        for default in config.default_labels.iter().map(|d| normalise(d)).chain(std::iter::once(other)) {
+        let defaults_from = labels.len();
+        for default in config.default_labels.iter().map(|d| normalise(d)) {
             if !default.is_empty() && !labels.contains(&default) {
                 labels.push(default);
             }
+        }
+        let defaults_to = labels.len();
+        let other = normalise(&config.other_label);
+        if !other.is_empty() && !labels.contains(&other) {
+            labels.push(other);
         }
         if labels.len() > vln_core::MAX_QUERY_LABELS {
             return Err(LocalizerError::TooManyLabels(labels.len()));
@@ -127,10 +140,60 @@ impl LabelList {
                 let variants: Vec<u16> = variants.iter().filter_map(|v| index(v)).collect();
                 let mut members = variants.clone();
                 members.extend(nouns.iter().filter_map(|n| index(n)));
-                Family { members, variants }
+                let kind = nouns.first().and_then(|n| index(n)).unwrap_or(variants[0]);
+                Family { members, variants, kind, synonyms: Vec::new() }
             })
             .collect();
-        Ok(Self { labels, landmarks: n_landmarks, scored, families })
+        Ok(Self { labels, landmarks: n_landmarks, scored, defaults: defaults_from..defaults_to, families })
+    }
+
+    /// Takes for each landmark's kind every default label at least `min_cosine` from it in text
+    /// space: the same object under another name ("sofa" on the map, "couch" asked), whose cells
+    /// then count as the landmark's. `cosines(kind, defaults)` gives the kind's text cosine with
+    /// each default label; `None` (no text space known, as for a hand-built map) merges nothing.
+    /// A compound of the kind ("coffee table" for "table") must stay below `min_cosine`.
+    pub fn merge_synonyms<F>(&mut self, min_cosine: f32, mut cosines: F) -> Result<(), LocalizerError>
+    where
+        F: FnMut(&str, &[String]) -> Result<Option<Vec<f32>>, LocalizerError>,
+    {
+        let defaults = &self.labels[self.defaults.clone()];
+        if defaults.is_empty() {
+            return Ok(());
+        }
+        for family in &mut self.families {
+            let kind = &self.labels[usize::from(family.kind)];
+            let Some(cos) = cosines(kind, defaults)? else {
+                return Ok(());
+            };
+            if cos.len() != defaults.len() {
+                return Err(LocalizerError::Query(format!(
+                    "{} text cosines for {} default labels",
+                    cos.len(),
+                    defaults.len()
+                )));
+            }
+            for (offset, &c) in cos.iter().enumerate() {
+                let Ok(index) = u16::try_from(self.defaults.start + offset) else { break };
+                if c >= min_cosine && !family.members.contains(&index) {
+                    tracing::debug!(
+                        kind = kind.as_str(),
+                        synonym = self.labels[usize::from(index)].as_str(),
+                        cosine = c,
+                        "a default label names the landmark's kind"
+                    );
+                    family.members.push(index);
+                    family.synonyms.push(index);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The synonyms of a landmark taken from the default labels, by name.
+    pub fn synonyms_of(&self, landmark: &str) -> Vec<&str> {
+        self.family(landmark)
+            .map(|f| f.synonyms.iter().map(|&i| self.labels[usize::from(i)].as_str()).collect())
+            .unwrap_or_default()
     }
 
     /// All labels, in query order (this is what the text encoder and the mapper get).
@@ -213,6 +276,39 @@ mod tests {
         let both = LabelList::with_contrasts(&["red chair", "green chair"], &cfg).unwrap();
         assert_eq!(both.labels().iter().filter(|x| *x == "green chair").count(), 1);
         assert!(both.family("green chair").unwrap().variants.contains(&0));
+    }
+
+    #[test]
+    fn a_default_label_close_enough_in_text_space_is_taken_for_the_landmarks_kind() {
+        let cfg = LabelConfig::default();
+        let cosine = |a: &str, b: &str| match (a, b) {
+            ("couch", "sofa") => 1.0,
+            ("couch", "chair") | ("chair", "sofa") => 0.95,
+            _ => 0.7,
+        };
+        let mut asked = Vec::new();
+        let mut list = LabelList::with_contrasts(&["couch", "red couch", "chair"], &cfg).unwrap();
+        list.merge_synonyms(0.99, |kind, defaults| {
+            asked.push(kind.to_owned());
+            assert!(!defaults.iter().any(|d| d == "other" || d == "couch" || d == "red couch"));
+            Ok(Some(defaults.iter().map(|d| cosine(kind, d)).collect()))
+        })
+        .unwrap();
+        // Each landmark's kind is compared: "red couch" by its noun.
+        assert_eq!(asked, ["couch", "couch", "chair"]);
+        assert_eq!(list.synonyms_of("couch"), ["sofa"]);
+        assert_eq!(list.synonyms_of("red couch"), ["sofa"]);
+        let sofa = list.labels().iter().position(|l| l == "sofa").unwrap() as u16;
+        assert!(list.family("red couch").unwrap().members.contains(&sofa));
+        // Not a variant: the attribute is still read on the couch's variants only.
+        assert!(!list.family("red couch").unwrap().variants.contains(&sofa));
+        // Below the threshold nothing is merged; a landmark is never its own synonym.
+        assert!(list.synonyms_of("chair").is_empty());
+        // No text space: nothing merged; a wrong count is an error.
+        let mut plain = LabelList::with_contrasts(&["couch"], &cfg).unwrap();
+        plain.merge_synonyms(0.99, |_, _| Ok(None)).unwrap();
+        assert!(plain.synonyms_of("couch").is_empty());
+        assert!(plain.merge_synonyms(0.99, |_, _| Ok(Some(vec![1.0]))).is_err());
     }
 
     #[test]

@@ -27,6 +27,10 @@ struct Scene {
     objects: Vec<Object>,
     /// Half-width of the per-cell, per-label noise.
     noise: f32,
+    /// A word asked for that names a mapped label under another name, the label, and their text
+    /// cosine: the word scores a little below the label on its cells, as CLIP puts a synonym
+    /// close to but not onto the label LSeg was trained with.
+    synonym: Option<(&'static str, &'static str, f32)>,
 }
 
 /// Deterministic noise in [-1, 1] per cell and label text.
@@ -42,6 +46,11 @@ fn jitter(cell: Cell, label: &str) -> f32 {
 
 impl Scene {
     fn score(&self, cell: Cell, p: [f64; 2], label: &str) -> f32 {
+        if let Some((word, mapped, _)) = self.synonym {
+            if label == word {
+                return self.score(cell, p, mapped) - 0.004;
+            }
+        }
         let object = self
             .objects
             .iter()
@@ -84,6 +93,12 @@ impl MapQuery for Scene {
         }
         Ok(QueryAnswer { best, scored, scores })
     }
+
+    fn text_cosines(&mut self, phrase: &str, labels: &[String]) -> Result<Option<Vec<f32>>, LocalizerError> {
+        Ok(self.synonym.map(|(word, mapped, cosine)| {
+            labels.iter().map(|l| if phrase == word && l == mapped { cosine } else { 0.8 }).collect()
+        }))
+    }
 }
 
 /// A green chair 2 m ahead and a red one 3.5 m ahead (both in front of the robot at the origin
@@ -95,6 +110,7 @@ fn two_chairs() -> Scene {
             Object { colour: "red", noun: "chair", centre: [3.5, -0.5], half_m: 0.25 },
         ],
         noise: 0.01,
+        synonym: None,
     }
 }
 
@@ -171,6 +187,30 @@ fn an_absent_attribute_is_refused_with_what_was_seen() {
     // some are: either way it never says why).
     if let Err((_, why)) = ground(GroundingMode::Paper, "blue chair") {
         assert!(why.is_empty());
+    }
+}
+
+#[test]
+fn a_synonym_of_a_default_label_finds_its_object_only_when_taken_for_it() {
+    // A sofa 2 m ahead; asked for as "the couch", which scores just below "sofa" on its cells.
+    let scene = |cosine| Scene {
+        objects: vec![Object { colour: "grey", noun: "sofa", centre: [2.0, 0.0], half_m: 0.4 }],
+        noise: 0.001,
+        synonym: Some(("couch", "sofa", cosine)),
+    };
+    let ground_in = |mode, cosine| {
+        localizer(mode).ground(&go_to("couch"), Pose2::default(), None, &[], &mut scene(cosine)).unwrap()
+    };
+    match ground_in(GroundingMode::Evidence, 0.995) {
+        Grounding::Goal { landmarks, .. } => {
+            assert!(near(landmarks[0].chosen_cluster().unwrap().centre_in_odom, [2.0, 0.0]));
+        }
+        other => panic!("ours did not find the couch: {other:?}"),
+    }
+    // The paper's grounding: "sofa" wins every cell, so no couch is on the map; the same for ours
+    // when the text space does not put the two words together (below `synonym_min_cosine`).
+    for (mode, cosine) in [(GroundingMode::Paper, 0.995), (GroundingMode::Evidence, 0.95)] {
+        assert!(matches!(ground_in(mode, cosine), Grounding::NotFound { .. }), "{mode:?} at {cosine}");
     }
 }
 

@@ -22,7 +22,9 @@ pub use lseg_like::{LsegLikeConfig, LsegLikeSemanticEncoder, MPCAT40};
 pub use policy::{ActionSelection, DepthImage, PointGoalPolicy, PolicyConfig, PolicyDecision};
 pub use runtime::{ExecutionProvider, RuntimeOptions};
 pub use semantics::SemanticsConfig;
-pub use text::{ClipTokenizer, OnnxTextEncoder, TextEmbeddings, TextEncoder, TextEncoderConfig};
+pub use text::{
+    text_cosines, ClipTokenizer, OnnxTextEncoder, TextEmbeddings, TextEncoder, TextEncoderConfig,
+};
 pub use visual::{
     CameraFrame, FeatureImage, GroundTruthSemanticEncoder, GroundTruthSemanticsConfig, LsegEncoderConfig,
     OnnxVisualEncoder, Preprocess, VisualEncoder, WindowsConfig,

@@ -211,6 +211,27 @@ impl TextEmbeddings {
     }
 }
 
+/// The cosine of `phrase`'s embedding with each of `others`' (both L2-normalised: the dot product).
+pub fn text_cosines(
+    encoder: &mut dyn TextEncoder,
+    phrase: &str,
+    others: &[String],
+) -> Result<Vec<f32>, ModelError> {
+    let mut texts: Vec<&str> = Vec::with_capacity(others.len() + 1);
+    texts.push(phrase);
+    texts.extend(others.iter().map(String::as_str));
+    let e = encoder.encode(&texts)?;
+    let mismatch = || ModelError::InvalidInput(format!("{} embeddings for {} texts", e.len(), texts.len()));
+    if e.len() != texts.len() {
+        return Err(mismatch());
+    }
+    let first = e.row(0).ok_or_else(mismatch)?;
+    let cosines = (1..texts.len())
+        .map(|i| e.row(i).map(|row| row.iter().zip(first).map(|(a, b)| a * b).sum()).ok_or_else(mismatch))
+        .collect::<Result<Vec<f32>, _>>()?;
+    Ok(cosines)
+}
+
 /// Text -> L2-normalised embedding in the visual features' space.
 pub trait TextEncoder: Send {
     /// Embedding dimension C.

@@ -156,6 +156,12 @@ impl<T: QueryTransport> MapQuery for ServiceMapQuery<T> {
         let response = self.transport.call(request).map_err(LocalizerError::Query)?;
         answer_from_response(response, labels.len(), scored)
     }
+
+    fn text_cosines(&mut self, phrase: &str, labels: &[String]) -> Result<Option<Vec<f32>>, LocalizerError> {
+        vln_models::text_cosines(self.encoder.as_mut(), phrase, labels)
+            .map(Some)
+            .map_err(|e| LocalizerError::Query(format!("text encoder: {e}")))
+    }
 }
 
 /// The mapper's answer with the scores of its first `scored` labels, every size checked (the
