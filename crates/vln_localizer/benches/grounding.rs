@@ -13,6 +13,9 @@
 //! - `mapper_query/*`: `VlMap::query` alone, uncached (owned by vln_mapper).
 //! - `cluster_and_goal/*`: the localizer's own part on the query's answer ([`Localizer::ground_on`]).
 //!
+//! `move_to_left_red_chair` asks for an attributed landmark: `evidence` grounding adds its noun
+//! and the noun with the ten other colours (52 labels, 11 of them scored on every cell).
+//!
 //! The map's cells hold the embedding of the label of what lies there (as the ground-truth
 //! semantic encoder writes them): floor everywhere, a few chairs, a table, a counter, a sofa, a
 //! door, and a sprinkling of stray single chair cells that DBSCAN must drop. Embeddings are
@@ -30,7 +33,7 @@ use vln_mapper::{MapperConfig, VlMap};
 use vln_parser::MacroAction;
 
 /// Objects as (label, centre x, centre y, half size), metres in the odometry frame.
-const OBJECTS: [(&str, f64, f64, f64); 9] = [
+const OBJECTS: [(&str, f64, f64, f64); 10] = [
     ("chair", 3.0, 1.0, 0.3),
     ("chair", -4.0, 2.0, 0.3),
     ("chair", 6.0, -5.0, 0.4),
@@ -40,6 +43,7 @@ const OBJECTS: [(&str, f64, f64, f64); 9] = [
     ("sofa", 8.0, 8.0, 1.5),
     ("door", 0.0, -8.0, 0.5),
     ("cabinet", 5.0, 5.0, 0.5),
+    ("red chair", -3.0, -3.0, 0.3),
 ];
 
 /// Map side, cells (20 m at 5 cm).
@@ -137,6 +141,13 @@ fn bench(c: &mut Criterion) {
             "move_to_left_chair",
             MacroAction::MoveToLeft { landmark: "chair".into(), near: None },
             vec!["chair"],
+        ),
+        // Evidence grounding of an attributed landmark: 12 more labels (the noun with the other
+        // colours), whose per-cell scores come back with the answer, read on every chair.
+        (
+            "move_to_left_red_chair",
+            MacroAction::MoveToLeft { landmark: "red chair".into(), near: None },
+            vec!["red chair"],
         ),
         (
             "move_in_between_chair_table",

@@ -106,6 +106,7 @@ pub fn find_clusters_of(
         }
     }
     if cells.len() < config.min_points.max(1) {
+        tracing::trace!(?labels, cells = cells.len(), "too few landmark cells to cluster");
         return Ok(Vec::new());
     }
     let frame = grid.frame;
@@ -126,6 +127,8 @@ pub fn find_clusters_of(
             members[*c].push(i);
         }
     }
+    let dropped: Vec<usize> =
+        members.iter().map(Vec::len).filter(|&n| n > 0 && n < config.min_cluster_cells).collect();
     let mut clusters: Vec<Cluster> = members
         .into_iter()
         .filter(|m| !m.is_empty() && m.len() >= config.min_cluster_cells)
@@ -157,7 +160,13 @@ pub fn find_clusters_of(
         })
         .collect();
     clusters.sort_by_key(|c| std::cmp::Reverse(c.size_cells));
-    tracing::trace!(?labels, cells = cells.len(), clusters = clusters.len(), "clustered landmark cells");
+    tracing::trace!(
+        ?labels,
+        cells = cells.len(),
+        clusters = clusters.len(),
+        ?dropped,
+        "clustered landmark cells (dropped: sizes of the clusters under min_cluster_cells)"
+    );
     Ok(clusters)
 }
 
