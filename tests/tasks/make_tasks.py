@@ -31,7 +31,8 @@ the side facing the robot; for "between", the middle of the gap on the line join
 it ends (checkpoints), each step's side seen from where the previous one's point goal is.
 
 Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, agreement.yaml,
-office.yaml, living_room.yaml, qualifier.yaml, confusable.yaml, confusable_home.yaml next to this
+office.yaml, living_room.yaml, qualifier.yaml, confusable.yaml, confusable_home.yaml,
+confusable_den.yaml, small_objects_den.yaml, small_objects_office.yaml next to this
 script; needs PyYAML).
 """
 
@@ -140,6 +141,11 @@ def object_side_goal(o, relation, pose):
 
 def near_goal(world, landmark, pose):
     return near_object_goal(resolve(world, landmark, pose), pose)
+
+
+def object_goal_of(world, label, pose):
+    """near_goal for the object labelled exactly `label` (asked for under another word)."""
+    return near_object_goal(next(o for o in world["objects"] if o["label"] == label), pose)
 
 
 def near_object_goal(o, pose):
@@ -375,13 +381,52 @@ def confusable():
         tasks.append(task(f"armchair-{i + 1}", "similar_class", "Go to the armchair.", start, goal, 300,
                           region=region))
     tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", starts[0], 300))
+    den = load_world("den")
+    den_tasks = []
+    # The same three starts for every landmark: the centre facing west (the sofa ahead), facing
+    # east, and north of the centre facing south-east.
+    den_starts = [[3.0, 2.5, 180], [3.0, 2.5, 0], [2.6, 3.4, -60]]
+    for i, start in enumerate(den_starts):
+        # "The couch": the sofa under another name (the default labels say "sofa").
+        goal, region = object_goal_of(den, "sofa", start)
+        den_tasks.append(task(f"couch-{i + 1}", "synonym", "Go to the couch.", start, goal, 300, region=region))
+    for landmark in ("desk", "table"):
+        for i, start in enumerate(den_starts):
+            goal, region = near_goal(den, landmark, start)
+            den_tasks.append(task(f"{landmark}-{i + 1}", "similar_class", f"Go to the {landmark}.", start, goal, 300,
+                              region=region))
+    den_tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", den_starts[0], 300))
+    write("confusable_den.yaml",
+          "# Words the label list says otherwise, in the den: the couch (a sofa), the desk and the table (two\n"
+          "# tables), and a bed that is not there (the right answer is to refuse).\n",
+          "den", den_tasks)
     write("confusable_home.yaml",
           "# Confusable landmarks in the living room: the armchair beside the sofa, and a bed that is not\n"
           "# there (the right answer is to refuse).\n",
           "living_room", tasks)
 
 
+def small_objects():
+    # Objects a few cells across on the map (a 0.3 m lamp, a 0.36 m trash can) and one beyond the
+    # depth range from every start (the den's plant, 3.7-3.9 m away: it needs exploration).
+    den_starts = [[3.0, 2.5, 180], [3.0, 2.5, 0], [2.6, 3.4, -60]]
+    office_starts = [[3.0, 2.5, 0], [3.5, 2.5, 90], [2.0, 3.0, -90]]
+    for name, landmarks, starts in [("den", ("floor lamp", "potted plant"), den_starts),
+                                    ("office", ("trash can", "printer"), office_starts)]:
+        world = load_world(name)
+        tasks = []
+        for landmark in landmarks:
+            for i, start in enumerate(starts):
+                goal, region = near_goal(world, landmark, start)
+                tasks.append(task(f"{landmark.replace(' ', '-')}-{i + 1}", "small", f"Go to the {landmark}.", start,
+                                  goal, 300, region=region))
+        write(f"small_objects_{name}.yaml",
+              f"# Small objects in the {name}: the {landmarks[0]} and the {landmarks[1]}, three starts each.\n",
+              name, tasks)
+
+
 if __name__ == "__main__":
+    small_objects()
     paper()
     smoke()
     agreement()

@@ -25,7 +25,7 @@ objects:
 fn shipped_worlds_load_and_differ() {
     let mut names = Vec::new();
     let mut label_sets = Vec::new();
-    for file in ["lab.yaml", "living_room.yaml", "office.yaml"] {
+    for file in ["lab.yaml", "living_room.yaml", "office.yaml", "den.yaml"] {
         let world = World::from_path(&worlds_dir().join(file)).unwrap();
         assert!(world.objects.len() >= 8, "{file}: only {} objects", world.objects.len());
         names.push(world.name.clone());
@@ -34,9 +34,10 @@ fn shipped_worlds_load_and_differ() {
         labels.dedup();
         label_sets.push(labels);
     }
-    assert_eq!(names, ["lab", "living_room", "office"]);
+    assert_eq!(names, ["lab", "living_room", "office", "den"]);
     assert_ne!(label_sets[0], label_sets[1]);
     assert_ne!(label_sets[1], label_sets[2]);
+    assert_ne!(label_sets[1], label_sets[3]);
 }
 
 #[test]
