@@ -178,6 +178,8 @@ pub struct ControllerNode {
     waited_warned: bool,
     /// Whether this node has heard the bumper pressed and not released since.
     bumper_held: bool,
+    /// Whether the press now held (if any) is marked on the core's contact layer.
+    held_press_marked: bool,
     /// Retries used for the current goal (`max_retries_per_goal`).
     retries: u32,
     /// Since when a retry waits for odometry to come back (cleared by the next message).
@@ -211,6 +213,7 @@ impl ControllerNode {
             last_reason: "no goal yet".into(),
             waited_warned: false,
             bumper_held: false,
+            held_press_marked: false,
             retries: 0,
             awaiting_odometry_since: None,
         })
@@ -292,8 +295,9 @@ impl ControllerNode {
     }
 
     /// A bumper event (kobuki_msgs/BumperEvent's `bumper` and `state`). A press
-    /// while a forward step is out is handed to the core with the newest pose; when the core marks
-    /// it (the map planner's contact layer), that step's failure re-plans instead of stopping.
+    /// while a forward step or a turn is out is handed to the core with the newest pose; when the
+    /// core marks it (the map planner's contact layer), that step's failure re-plans instead of
+    /// stopping.
     pub fn on_bumper(&mut self, bumper: u8, state: u8) -> Result<(), String> {
         // An unknown bumper or state is refused before it changes anything: read as a press or a
         // release, it would hide a real one.
@@ -307,10 +311,15 @@ impl ControllerNode {
         if !pressed {
             return Ok(());
         }
-        let Phase::Waiting { step, action: DiscreteAction::MoveForward, ref mut contact, .. } = self.phase
-        else {
+        self.held_press_marked = false;
+        // A press during a turn counts too: turning in place, the base only touches what is at
+        // its front edge (habitat's turn noise moves it a little), and the next plan must know.
+        let Phase::Waiting { step, action, ref mut contact, .. } = self.phase else {
             return Ok(());
         };
+        if action == DiscreteAction::Stop {
+            return Ok(());
+        }
         let pose = self.pose.pose().ok_or("a bumper press before any odometry")?;
         if self.follower.on_contact(pose, side).map_err(|e| e.to_string())? {
             tracing::info!(
@@ -321,37 +330,32 @@ impl ControllerNode {
                 "bumper contact marked; will re-plan"
             );
             *contact = true;
+            self.held_press_marked = true;
         }
         Ok(())
     }
 
     /// The bridge finished an action. A failed motion stops the controller for this goal (the
-    /// returned stop action tells the bridge and the localizer why), except a forward step stopped
-    /// by a bumper contact that the planner marked: then it re-plans round the contact.
+    /// returned stop action tells the bridge and the localizer why), except a forward step or a
+    /// turn stopped by a bumper contact that the planner marked: then it re-plans round the contact.
     ///
     /// The bridge and this node both hear the bumper, on their own threads, so the bridge's
-    /// failed `action_done` may come first. A forward step that failed with the bridge's bumper
+    /// failed `action_done` may come first. A step that failed with the bridge's bumper
     /// reason before this node saw the press is marked here, as a centre contact at the newest
     /// pose (the press's side is not known yet). A bumper failure while this node knows the
-    /// bumper is held is the bridge refusing to drive into it: that stops.
+    /// bumper is held is the bridge refusing to drive into it: the contact is marked and the goal
+    /// decided again, as one of `max_retries_per_goal`.
     pub fn on_action_done(&mut self, msg: &vm::DiscreteAction, now: Stamp) -> Option<vm::DiscreteAction> {
         let Phase::Waiting { step, contact, action, .. } = self.phase else { return None };
         if msg.step != step {
             return None;
         }
-        let contact = contact
-            || (!msg.success
-                && action == DiscreteAction::MoveForward
-                && !self.bumper_held
-                && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper)
-                && self.pose.pose().is_some_and(|pose| {
-                    self.follower.on_contact(pose, BumperSide::Centre).unwrap_or_else(|e| {
-                        tracing::warn!(error = %e, "bumper contact not marked");
-                        false
-                    })
-                }));
+        let bumper_stop = !msg.success
+            && action != DiscreteAction::Stop
+            && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper);
+        let contact = contact || (bumper_stop && !self.bumper_held && self.mark_contact_here());
         if !msg.success && contact {
-            tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
+            tracing::info!(step, %action, reason = %msg.reason, "step ended at a marked contact: re-planning");
         }
         if msg.success || contact {
             self.phase = Phase::Settling { done_at: now };
@@ -368,9 +372,30 @@ impl ControllerNode {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
+        } else if bumper_stop && action == DiscreteAction::MoveForward && self.bumper_held {
+            // The bridge refused to drive into a bumper still held. Turning stays allowed, so
+            // with the press marked (once: a press heard outside a forward step is marked here)
+            // a new plan can turn away from it, and a release may come meanwhile: decided
+            // again, as one of the goal's retries (a robot pinned in place still stops).
+            if !self.held_press_marked {
+                self.mark_contact_here();
+            }
+            self.retry(now, format!("action {step} failed: {}", msg.reason))
         } else {
             Some(self.stop(now, false, format!("action {step} failed: {}", msg.reason)))
         }
+    }
+
+    /// Marks a centre contact at the newest pose (the press's side is not known here); whether
+    /// the core marked it.
+    fn mark_contact_here(&mut self) -> bool {
+        let Some(pose) = self.pose.pose() else { return false };
+        let marked = self.follower.on_contact(pose, BumperSide::Centre).unwrap_or_else(|e| {
+            tracing::warn!(error = %e, "bumper contact not marked");
+            false
+        });
+        self.held_press_marked |= marked;
+        marked
     }
 
     /// Decides the goal again after a failure that says nothing about the goal (a lost action,
@@ -677,11 +702,17 @@ mod tests {
         let next = n.poll(t(2.3)).unwrap();
         // Without the contact the free floor ahead would mean another forward.
         assert!(next.action == 2 || next.action == 3, "turns away from the contact: {next:?}");
-        // A press during a turn is not a forward contact: that failure stops as before.
+        // A press during a turn (habitat's turn noise nudges the base) is marked too: re-plans.
         n.on_bumper(kobuki_msgs::BumperEvent::LEFT, kobuki_msgs::BumperEvent::PRESSED).unwrap();
-        let failed = vm::DiscreteAction { step: next.step, success: false, reason: "x".into(), ..failed };
-        let stop = n.on_action_done(&failed, t(3.0)).unwrap();
-        assert_eq!(stop.action, 0);
+        let turn_failed = vm::DiscreteAction { step: next.step, action: next.action, ..failed.clone() };
+        assert!(n.on_action_done(&turn_failed, t(3.0)).is_none(), "no stop: the contact is marked");
+        // Released, a failure with no contact still stops.
+        n.on_bumper(kobuki_msgs::BumperEvent::LEFT, kobuki_msgs::BumperEvent::RELEASED).unwrap();
+        n.on_occupancy(t(3.2), free_grid());
+        let again = n.poll(t(3.3)).unwrap();
+        let other =
+            vm::DiscreteAction { step: again.step, action: again.action, reason: "x".into(), ..failed };
+        assert_eq!(n.on_action_done(&other, t(4.0)).unwrap().action, 0);
     }
 
     #[test]
@@ -712,9 +743,38 @@ mod tests {
             n.on_occupancy(t(3.5), free_grid());
             forward = n.poll(t(3.6)).unwrap();
         }
-        let refused = vm::DiscreteAction { step: forward.step, ..failed.clone() };
-        let stop = n.on_action_done(&refused, t(4.0)).unwrap();
+        // The bumper still held, the bridge refuses each forward: decided again (the planner
+        // may turn away) until the goal's retries are used, then it stops with the reason.
+        let mut clock = 4.0;
+        let mut refusals = 0;
+        let mut yaw_rad = 0.0;
+        let stop = loop {
+            clock += 1.0;
+            let reply = if forward.action == 1 {
+                refusals += 1;
+                vm::DiscreteAction { step: forward.step, ..failed.clone() }
+            } else {
+                // The turns happen: odometry follows them (the robot stays where it is).
+                yaw_rad += if forward.action == 2 { 15f64.to_radians() } else { -15f64.to_radians() };
+                n.on_odometry(Pose2::new(0.1, 0.0, yaw_rad));
+                vm::DiscreteAction {
+                    step: forward.step,
+                    action: forward.action,
+                    success: true,
+                    ..failed.clone()
+                }
+            };
+            if let Some(stop) = n.on_action_done(&reply, t(clock)) {
+                break stop;
+            }
+            assert!(refusals <= 4, "more refusals than retries");
+            n.on_occupancy(t(clock + 0.2), free_grid());
+            forward =
+                n.poll(t(clock + 0.3)).unwrap_or_else(|| panic!("no decision: {n:?}, {}", n.last_reason()));
+        };
         assert!(stop.action == 0 && stop.reason.contains("Bumper"), "{stop:?}");
+        assert!(stop.reason.contains("3 retries used"), "{stop:?}");
+        assert_eq!(refusals, 4, "the first refusal and one per retry");
         // A cliff stop on a forward step is not a contact: it stops.
         let mut n = forward_step_out();
         let cliff = vm::DiscreteAction { reason: "safety stop: Cliff".into(), ..failed };

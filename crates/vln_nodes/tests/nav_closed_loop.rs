@@ -481,11 +481,13 @@ fn a_bumper_press_and_lost_odometry_stop_the_robot_with_a_reason() {
         let stop = rig.wait_stop(LONG);
         record_stop("bumper", &stop);
         assert!(!stop.success && stop.reason.contains("Bumper"), "{stop:?}");
+        assert!(stop.reason.contains("retries used"), "{stop:?}");
         let h = rig.heard.lock().unwrap();
         assert_eq!(h.twists.last().map(|t| (t.0, t.1)), Some((0.0, 0.0)), "the base was not stopped");
         // The press during the forward step is marked on the planner's contact layer: the
-        // controller re-plans (it turns away) instead of stopping; the stop comes when the bridge
-        // refuses a later forward because this test never releases the bumper.
+        // controller re-plans (it turns away) instead of stopping. This test never releases the
+        // bumper, so the bridge refuses every later forward: each refusal is decided again until
+        // the goal's retries are used, and then the controller stops with the bumper's reason.
         let bumped = h.dones.iter().find(|d| !d.success && d.action == vm::DiscreteAction::MOVE_FORWARD);
         let bumped = bumped.map(|d| d.step).expect("the forward step stopped by the bumper");
         let turned = h.actions.iter().any(|a| {
