@@ -295,9 +295,8 @@ impl ControllerNode {
     }
 
     /// A bumper event (kobuki_msgs/BumperEvent's `bumper` and `state`). A press
-    /// while a forward step or a turn is out is handed to the core with the newest pose; when the
-    /// core marks it (the map planner's contact layer), that step's failure re-plans instead of
-    /// stopping.
+    /// while a forward step is out is handed to the core with the newest pose; when the core marks
+    /// it (the map planner's contact layer), that step's failure re-plans instead of stopping.
     pub fn on_bumper(&mut self, bumper: u8, state: u8) -> Result<(), String> {
         // An unknown bumper or state is refused before it changes anything: read as a press or a
         // release, it would hide a real one.
@@ -312,14 +311,13 @@ impl ControllerNode {
             return Ok(());
         }
         self.held_press_marked = false;
-        // A press during a turn counts too: turning in place, the base only touches what is at
-        // its front edge (habitat's turn noise moves it a little), and the next plan must know.
-        let Phase::Waiting { step, action, ref mut contact, .. } = self.phase else {
+        // Only a forward step's press is marked ahead of the robot: a press during a turn comes
+        // from an obstacle beside it (the simulator reports every press as the centre bumper),
+        // and marking it ahead put obstacles where there were none (docs/navigation_nodes.md).
+        let Phase::Waiting { step, action: DiscreteAction::MoveForward, ref mut contact, .. } = self.phase
+        else {
             return Ok(());
         };
-        if action == DiscreteAction::Stop {
-            return Ok(());
-        }
         let pose = self.pose.pose().ok_or("a bumper press before any odometry")?;
         if self.follower.on_contact(pose, side).map_err(|e| e.to_string())? {
             tracing::info!(
@@ -336,11 +334,11 @@ impl ControllerNode {
     }
 
     /// The bridge finished an action. A failed motion stops the controller for this goal (the
-    /// returned stop action tells the bridge and the localizer why), except a forward step or a
-    /// turn stopped by a bumper contact that the planner marked: then it re-plans round the contact.
+    /// returned stop action tells the bridge and the localizer why), except a forward step stopped
+    /// by a bumper contact that the planner marked: then it re-plans round the contact.
     ///
     /// The bridge and this node both hear the bumper, on their own threads, so the bridge's
-    /// failed `action_done` may come first. A step that failed with the bridge's bumper
+    /// failed `action_done` may come first. A forward step that failed with the bridge's bumper
     /// reason before this node saw the press is marked here, as a centre contact at the newest
     /// pose (the press's side is not known yet). A bumper failure while this node knows the
     /// bumper is held is the bridge refusing to drive into it: the contact is marked and the goal
@@ -351,11 +349,11 @@ impl ControllerNode {
             return None;
         }
         let bumper_stop = !msg.success
-            && action != DiscreteAction::Stop
+            && action == DiscreteAction::MoveForward
             && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper);
         let contact = contact || (bumper_stop && !self.bumper_held && self.mark_contact_here());
         if !msg.success && contact {
-            tracing::info!(step, %action, reason = %msg.reason, "step ended at a marked contact: re-planning");
+            tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
         }
         if msg.success || contact {
             self.phase = Phase::Settling { done_at: now };
@@ -372,7 +370,7 @@ impl ControllerNode {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
-        } else if bumper_stop && action == DiscreteAction::MoveForward && self.bumper_held {
+        } else if bumper_stop && self.bumper_held {
             // The bridge refused to drive into a bumper still held. Turning stays allowed, so
             // with the press marked (once: a press heard outside a forward step is marked here)
             // a new plan can turn away from it, and a release may come meanwhile: decided
@@ -702,17 +700,10 @@ mod tests {
         let next = n.poll(t(2.3)).unwrap();
         // Without the contact the free floor ahead would mean another forward.
         assert!(next.action == 2 || next.action == 3, "turns away from the contact: {next:?}");
-        // A press during a turn (habitat's turn noise nudges the base) is marked too: re-plans.
+        // A press during a turn is not marked ahead: the turn's failure stops as before.
         n.on_bumper(kobuki_msgs::BumperEvent::LEFT, kobuki_msgs::BumperEvent::PRESSED).unwrap();
-        let turn_failed = vm::DiscreteAction { step: next.step, action: next.action, ..failed.clone() };
-        assert!(n.on_action_done(&turn_failed, t(3.0)).is_none(), "no stop: the contact is marked");
-        // Released, a failure with no contact still stops.
-        n.on_bumper(kobuki_msgs::BumperEvent::LEFT, kobuki_msgs::BumperEvent::RELEASED).unwrap();
-        n.on_occupancy(t(3.2), free_grid());
-        let again = n.poll(t(3.3)).unwrap();
-        let other =
-            vm::DiscreteAction { step: again.step, action: again.action, reason: "x".into(), ..failed };
-        assert_eq!(n.on_action_done(&other, t(4.0)).unwrap().action, 0);
+        let turn_failed = vm::DiscreteAction { step: next.step, action: next.action, ..failed };
+        assert_eq!(n.on_action_done(&turn_failed, t(3.0)).unwrap().action, 0);
     }
 
     #[test]
