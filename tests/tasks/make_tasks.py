@@ -351,6 +351,11 @@ def absent_task(tid, group, instruction, landmark, start, max_steps):
     return task(tid, group, instruction, start, r3(start), max_steps, region={"kind": "absent", "object": landmark})
 
 
+# The den's starts, the same for every landmark asked there: the centre facing west (the sofa
+# ahead), facing east, and north of the centre facing south-east.
+DEN_STARTS = [[3.0, 2.5, 180], [3.0, 2.5, 0], [2.6, 3.4, -60]]
+
+
 def confusable():
     # Landmarks a coarse, colour-blind encoder confuses: two chairs told apart only by colour, a
     # table beside a counter, a colour that no chair has; in the living room the armchair beside
@@ -383,19 +388,16 @@ def confusable():
     tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", starts[0], 300))
     den = load_world("den")
     den_tasks = []
-    # The same three starts for every landmark: the centre facing west (the sofa ahead), facing
-    # east, and north of the centre facing south-east.
-    den_starts = [[3.0, 2.5, 180], [3.0, 2.5, 0], [2.6, 3.4, -60]]
-    for i, start in enumerate(den_starts):
+    for i, start in enumerate(DEN_STARTS):
         # "The couch": the sofa under another name (the default labels say "sofa").
         goal, region = object_goal_of(den, "sofa", start)
         den_tasks.append(task(f"couch-{i + 1}", "synonym", "Go to the couch.", start, goal, 300, region=region))
     for landmark in ("desk", "table"):
-        for i, start in enumerate(den_starts):
+        for i, start in enumerate(DEN_STARTS):
             goal, region = near_goal(den, landmark, start)
             den_tasks.append(task(f"{landmark}-{i + 1}", "similar_class", f"Go to the {landmark}.", start, goal, 300,
                               region=region))
-    den_tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", den_starts[0], 300))
+    den_tasks.append(absent_task("bed-1", "absent", "Go to the bed.", "bed", DEN_STARTS[0], 300))
     write("confusable_den.yaml",
           "# Words the label list says otherwise, in the den: the couch (a sofa), the desk and the table (two\n"
           "# tables), and a bed that is not there (the right answer is to refuse).\n",
@@ -409,9 +411,8 @@ def confusable():
 def small_objects():
     # Objects a few cells across on the map (a 0.3 m lamp, a 0.36 m trash can) and one beyond the
     # depth range from every start (the den's plant, 3.7-3.9 m away: it needs exploration).
-    den_starts = [[3.0, 2.5, 180], [3.0, 2.5, 0], [2.6, 3.4, -60]]
     office_starts = [[3.0, 2.5, 0], [3.5, 2.5, 90], [2.0, 3.0, -90]]
-    for name, landmarks, starts in [("den", ("floor lamp", "potted plant"), den_starts),
+    for name, landmarks, starts in [("den", ("floor lamp", "potted plant"), DEN_STARTS),
                                     ("office", ("trash can", "printer"), office_starts)]:
         world = load_world(name)
         tasks = []
