@@ -69,6 +69,26 @@ localizer:
     # Hold each look this long, seconds, so the map holds what the camera saw before it is
     # searched again (above the encoder's latency on a real robot).
     search_settle_s: 1.0
+  # Still not found after the look-around: explore (frontiers of the occupancy layer reachable
+  # with robot_radius_m of clearance, pieces shorter than min_frontier_m dropped), driving to the
+  # best by score = semantic_weight * landmark cells seen near it (within semantic_radius_m)
+  # + gain_weight * unknown m2 within gain_radius_m - distance_weight * path metres, looking
+  # around there (looks_on_arrival), and on to the next; a visited or unreachable frontier keeps
+  # others within blacklist_radius_m out. The step fails after max_frontiers frontiers or
+  # max_distance_m metres. enabled: false is the paper's look-around only (the baseline).
+  explore:
+    enabled: true
+    robot_radius_m: 0.2
+    min_frontier_m: 0.4
+    distance_weight: 1.0
+    gain_weight: 1.0
+    gain_radius_m: 1.5
+    semantic_weight: 1.0
+    semantic_radius_m: 1.5
+    blacklist_radius_m: 0.5
+    max_frontiers: 12
+    max_distance_m: 80.0
+    looks_on_arrival: 12
 
 topics:
   plan: /vln/plan

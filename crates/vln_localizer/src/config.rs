@@ -23,6 +23,8 @@ pub struct LocalizerConfig {
     pub goals: GoalConfig,
     /// Plan sequencing, step completion and the search behaviour.
     pub executor: ExecutorConfig,
+    /// Frontier exploration when the look-around does not find a landmark.
+    pub explore: ExploreConfig,
 }
 
 /// How a landmark is grounded on the map.
@@ -138,9 +140,11 @@ pub struct ExecutorConfig {
     /// A heading goal (turns, face) is reached within this angle, degrees. Keep it above half the
     /// controller's turn increment (15 deg) or turns can never finish by tolerance alone.
     pub heading_tolerance_deg: f64,
-    /// A step fails when it has not finished after this many updates.
+    /// A step fails when it has not finished after this many updates. Counted anew whenever the
+    /// step's goal changes kind: the look-around, each drive to a frontier and the look-around
+    /// there (bounded by `explore`'s budgets), and the landmark's goal once it is found.
     pub max_updates_per_step: u32,
-    /// A step fails when it has not finished after this long, seconds.
+    /// A step fails when it has not finished after this long, seconds (counted as the updates).
     pub step_timeout_s: f64,
     /// When a landmark is not found, the robot turns in place by this much per look, degrees
     /// (positive = left).
@@ -151,6 +155,60 @@ pub struct ExecutorConfig {
     /// map is searched again: the mapper (and an encoder slower than the camera) must first fuse
     /// what the camera sees there. Set it above the encoder's latency on a real robot.
     pub search_settle_s: f64,
+}
+
+/// Frontier exploration ([`crate::explore`]): when a landmark is still not on the map after the
+/// look-around, drive to the best frontier, look around there, and repeat until the landmark is
+/// grounded or a budget is spent. Off, the robot only looks around in place (the paper's
+/// behaviour, the baseline).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExploreConfig {
+    /// Explore after a failed look-around; `false`: fail "not found" there (the paper).
+    pub enabled: bool,
+    /// The robot's centre keeps this far from obstacles on the paths to frontiers, metres (the
+    /// Kobuki's radius is 0.18 m).
+    pub robot_radius_m: f64,
+    /// Frontier pieces shorter than this are holes in the floor's coverage, not openings, metres.
+    pub min_frontier_m: f64,
+    /// Cost of a metre of path to a frontier.
+    pub distance_weight: f64,
+    /// Value of a square metre of never-observed area within `gain_radius_m` of a frontier.
+    pub gain_weight: f64,
+    /// Radius of the unknown area counted for a frontier, metres (about the depth range's half).
+    pub gain_radius_m: f64,
+    /// Value of one cell the landmark won without making an object, near a frontier.
+    pub semantic_weight: f64,
+    /// How near a frontier such a cell counts, metres.
+    pub semantic_radius_m: f64,
+    /// A visited frontier, or one the controller could not reach, keeps frontiers whose target is
+    /// within this of it out, metres.
+    pub blacklist_radius_m: f64,
+    /// Give up after visiting this many frontiers in one step.
+    pub max_frontiers: u32,
+    /// Give up after driving this far while exploring in one step, metres.
+    pub max_distance_m: f64,
+    /// Looks (of `executor.search_turn_deg`) on arrival at a frontier.
+    pub looks_on_arrival: u32,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            robot_radius_m: 0.2,
+            min_frontier_m: 0.4,
+            distance_weight: 1.0,
+            gain_weight: 1.0,
+            gain_radius_m: 1.5,
+            semantic_weight: 1.0,
+            semantic_radius_m: 1.5,
+            blacklist_radius_m: 0.5,
+            max_frontiers: 12,
+            max_distance_m: 80.0,
+            looks_on_arrival: 12,
+        }
+    }
 }
 
 impl Default for LabelConfig {
@@ -292,6 +350,16 @@ impl LocalizerConfig {
         positive("executor.heading_tolerance_deg", e.heading_tolerance_deg)?;
         positive("executor.step_timeout_s", e.step_timeout_s)?;
         non_negative("executor.search_settle_s", e.search_settle_s)?;
+        let x = &self.explore;
+        non_negative("explore.robot_radius_m", x.robot_radius_m)?;
+        positive("explore.min_frontier_m", x.min_frontier_m)?;
+        non_negative("explore.distance_weight", x.distance_weight)?;
+        non_negative("explore.gain_weight", x.gain_weight)?;
+        non_negative("explore.gain_radius_m", x.gain_radius_m)?;
+        non_negative("explore.semantic_weight", x.semantic_weight)?;
+        non_negative("explore.semantic_radius_m", x.semantic_radius_m)?;
+        non_negative("explore.blacklist_radius_m", x.blacklist_radius_m)?;
+        positive("explore.max_distance_m", x.max_distance_m)?;
         if e.max_updates_per_step == 0 {
             return bad("executor.max_updates_per_step must be at least 1".into());
         }

@@ -6,16 +6,23 @@
 //! every update as the map improves, but against the viewpoint of the step's start (so "left of
 //! the chair" does not rotate around the chair as the robot walks) and on the cluster chosen
 //! before (so the goal does not jump to another chair). A landmark that is not on the map makes
-//! the robot turn in place to look around, and the step fails with a reason after a limit.
+//! the robot turn in place to look around; when it is still not found, the robot explores
+//! ([`crate::explore`]): it drives to the best frontier, looks around there, and goes on to the
+//! next until the landmark is grounded (re-grounded at every update) or a budget is spent, and
+//! the step fails with a reason. With `explore.enabled: false` the step fails after the
+//! look-around (the paper's behaviour).
 
 use serde::{Deserialize, Serialize};
 use vln_core::{wrap_angle, OccupancyGrid, PolarGoal, Pose2, Stamp};
 use vln_parser::MacroAction;
 
 use crate::config::LocalizerConfig;
+use crate::explore::{find_frontiers, Frontier};
 use crate::goals::{pure_motion_goal, SpatialGoal};
 use crate::ground::{Grounding, LandmarkFix, Localizer, MapQuery};
+use crate::labels::LabelList;
 use crate::LocalizerError;
+use vln_core::QueryAnswer;
 
 /// What the node knows at an update.
 #[derive(Debug, Clone, Copy)]
@@ -59,7 +66,8 @@ pub enum ExecutionState {
     Idle,
     /// Executing a step.
     Running,
-    /// Turning to look for a landmark that is not on the map.
+    /// Looking for a landmark that is not on the map: turning in place, or exploring (driving to
+    /// a frontier; the status reason says which).
     Searching,
     /// Every step finished.
     Succeeded,
@@ -97,6 +105,11 @@ pub struct GoalCommand {
     pub heading_rad: Option<f64>,
     /// This is a look-around turn of the search behaviour.
     pub searching: bool,
+    /// This drives to a frontier while exploring.
+    pub exploring: bool,
+    /// Grows whenever the step's goal changes kind or frontier (a look, a frontier, the
+    /// landmark's goal): a controller stop from before the current phase is for an older goal.
+    pub phase: u32,
 }
 
 /// Why a step finished.
@@ -124,11 +137,15 @@ pub struct Update {
     /// A map query failure while starting the next step (that step is started and retried at
     /// the next update).
     pub query_error: Option<LocalizerError>,
+    /// While exploring: the frontiers of the last decision, best first (for markers).
+    pub frontiers: Vec<Frontier>,
 }
 
 #[derive(Debug, Clone)]
 struct Search {
     looks: u32,
+    /// Looks before this look-around is over.
+    max_looks: u32,
     position_in_odom: [f64; 2],
     heading_rad: f64,
     /// When the current look's heading was reached (the look counts once it has settled).
@@ -147,9 +164,40 @@ struct Active {
     last: Option<(SpatialGoal, Vec<LandmarkFix>)>,
     tracked: Vec<Option<[f64; 2]>>,
     search: Option<Search>,
+    // Boxed: most steps never explore.
+    explore: Option<Box<Exploration>>,
+    phase: u32,
+}
+
+/// Exploration within one step.
+#[derive(Debug, Clone, Default)]
+struct Exploration {
+    /// Frontiers arrived at (and looked around from).
+    visited: u32,
+    /// Metres driven since exploring began.
+    travelled_m: f64,
+    last_position: Option<[f64; 2]>,
+    /// The frontier being driven to; `None` while looking around.
+    target: Option<Frontier>,
+    /// Goals sent for the current target (a controller stop counts only after one).
+    sent: u32,
+    /// Visited frontiers and frontiers the controller could not reach.
+    blacklist: Vec<[f64; 2]>,
+    /// The frontiers of the last decision, best first.
+    frontiers: Vec<Frontier>,
+    /// Looks of the first look-around (for the reason when the step fails).
+    first_looks: u32,
 }
 
 impl Active {
+    /// The step's goal changes kind or frontier: a new phase, and the step's update and time
+    /// limits count from here (a look-around or a drive to a frontier has its own).
+    fn next_phase(&mut self, now: Stamp) {
+        self.phase += 1;
+        self.updates = 0;
+        self.started_at = now;
+    }
+
     fn new(index: usize) -> Self {
         Self {
             index,
@@ -162,6 +210,8 @@ impl Active {
             last: None,
             tracked: Vec::new(),
             search: None,
+            explore: None,
+            phase: 0,
         }
     }
 }
@@ -169,7 +219,8 @@ impl Active {
 #[derive(Debug, Clone)]
 enum State {
     Idle,
-    Active(Active),
+    // Boxed: the other states are small.
+    Active(Box<Active>),
     Succeeded,
     Failed { index: usize, reason: String },
 }
@@ -177,6 +228,7 @@ enum State {
 enum StepGoal {
     Goal(SpatialGoal, Vec<LandmarkFix>),
     Search(SpatialGoal),
+    Explore(SpatialGoal),
     Fail(String),
 }
 
@@ -221,7 +273,7 @@ impl PlanExecutor {
         }
         tracing::info!(steps = plan.len(), "plan started");
         self.plan = plan;
-        self.state = State::Active(Active::new(0));
+        self.state = State::Active(Box::new(Active::new(0)));
         self.updates = 0;
         Ok(())
     }
@@ -251,16 +303,42 @@ impl PlanExecutor {
             State::Failed { index, reason } => mk(ExecutionState::Failed, *index, reason.clone()),
             State::Active(a) => {
                 let name = self.plan.get(a.index).map_or("?", MacroAction::name);
+                let landmarks = self.plan.get(a.index).map(MacroAction::landmarks).unwrap_or_default();
+                if let Some(Exploration { target: Some(f), visited, travelled_m, frontiers, .. }) =
+                    a.explore.as_deref()
+                {
+                    return mk(
+                        ExecutionState::Searching,
+                        a.index,
+                        format!(
+                            "step {} of {n} ({name}): exploring for {landmarks:?} (not on the map after \
+                             looking around): to the frontier at ({:.2}, {:.2}), {:.1} m away by path, \
+                             {:.1} m2 unknown near it, {} landmark cell(s) seen near it, score {:.2}, best of {}; \
+                             {visited} frontier(s) visited, {travelled_m:.1} m driven",
+                            a.index + 1,
+                            f.target_in_odom[0],
+                            f.target_in_odom[1],
+                            f.path_m,
+                            f.unknown_m2,
+                            f.hint_cells,
+                            f.score,
+                            frontiers.len().max(1),
+                        ),
+                    );
+                }
                 match &a.search {
                     Some(s) => mk(
                         ExecutionState::Searching,
                         a.index,
                         format!(
-                            "step {} of {n} ({name}): looking for {:?}, look {} of {}",
+                            "step {} of {n} ({name}): looking for {landmarks:?}, look {} of {}{}",
                             a.index + 1,
-                            self.plan.get(a.index).map(MacroAction::landmarks).unwrap_or_default(),
                             s.looks + 1,
-                            self.localizer.config().executor.search_max_turns
+                            s.max_looks,
+                            match &a.explore {
+                                Some(x) => format!(" at frontier {} (exploring)", x.visited),
+                                None => String::new(),
+                            }
                         ),
                     ),
                     None => {
@@ -272,7 +350,14 @@ impl PlanExecutor {
     }
 
     fn idle_update(&self, completed: Option<(usize, Completion)>) -> Update {
-        Update { status: self.status(), goal: None, landmarks: Vec::new(), completed, query_error: None }
+        Update {
+            status: self.status(),
+            goal: None,
+            landmarks: Vec::new(),
+            completed,
+            query_error: None,
+            frontiers: Vec::new(),
+        }
     }
 
     /// One update: re-grounds the current step, decides whether it is done (then starts the next
@@ -307,7 +392,7 @@ impl PlanExecutor {
             }
             if active.updates >= cfg.max_updates_per_step {
                 let reason = format!(
-                    "step {} ({}) did not finish within {} updates",
+                    "step {} ({}) did not finish within {} updates of its goal",
                     active.index + 1,
                     action.name(),
                     cfg.max_updates_per_step
@@ -317,7 +402,7 @@ impl PlanExecutor {
             let elapsed = input.now.secs_since(active.started_at);
             if elapsed > cfg.step_timeout_s {
                 let reason = format!(
-                    "step {} ({}) did not finish within {} s",
+                    "step {} ({}) did not finish within {} s of its goal",
                     active.index + 1,
                     action.name(),
                     cfg.step_timeout_s
@@ -339,6 +424,7 @@ impl PlanExecutor {
             let (goal, landmarks, searching) = match step_goal {
                 StepGoal::Fail(reason) => return Ok(self.fail(active.index, reason, completed)),
                 StepGoal::Search(goal) => (goal, Vec::new(), true),
+                StepGoal::Explore(goal) => (goal, Vec::new(), false),
                 StepGoal::Goal(goal, landmarks) => {
                     if let (true, true, Some(ControllerReport::Failed(why))) =
                         (first_pass, active.goals_sent > 0, input.controller)
@@ -355,7 +441,7 @@ impl PlanExecutor {
                             tracing::info!(index = active.index, ?how, "step done");
                             completed = Some((active.index, how));
                             first_pass = false;
-                            active = Active::new(active.index + 1);
+                            active = Box::new(Active::new(active.index + 1));
                             continue;
                         }
                     }
@@ -364,12 +450,16 @@ impl PlanExecutor {
             };
             active.updates += 1;
             active.goals_sent += 1;
+            let exploring = active.explore.as_ref().is_some_and(|x| x.target.is_some());
+            let frontiers = active.explore.as_ref().map(|x| x.frontiers.clone()).unwrap_or_default();
             let command = GoalCommand {
                 action_index: active.index,
                 target_in_odom: goal.target_in_odom,
                 polar: goal.polar_from(input.pose),
                 heading_rad: goal.heading_rad,
                 searching,
+                exploring,
+                phase: active.phase,
             };
             self.state = State::Active(active);
             self.updates += 1;
@@ -379,6 +469,7 @@ impl PlanExecutor {
                 landmarks,
                 completed,
                 query_error: None,
+                frontiers,
             });
         }
     }
@@ -400,17 +491,36 @@ impl PlanExecutor {
         if let Some(goal) = active.fixed {
             return Ok(StepGoal::Goal(goal, Vec::new()));
         }
-        // While looking around, the robot has turned: choose the cluster from where it looks now.
-        let viewpoint = if active.search.is_some() { input.pose } else { active.viewpoint };
-        let grounding = self.localizer.ground(action, viewpoint, input.occupancy, &active.tracked, query)?;
+        // While looking around or exploring, the robot has moved: choose the cluster from where
+        // it is now.
+        let viewpoint =
+            if active.search.is_some() || active.explore.is_some() { input.pose } else { active.viewpoint };
+        let labels = self.localizer.label_list_for(&action.landmarks(), query)?;
+        let answer = query.query(labels.labels(), labels.scored_count())?;
+        let grounding = self.localizer.ground_on(
+            action,
+            viewpoint,
+            input.occupancy,
+            &active.tracked,
+            &answer,
+            &labels,
+        )?;
         let cfg = &self.localizer.config().executor;
         match grounding {
             Grounding::Goal { goal, landmarks } => {
-                if active.search.take().is_some() {
-                    tracing::info!(index = active.index, "landmark found while looking around");
-                    // The controller's stop so far was for a look, not for this goal: the step is
-                    // judged only once this goal has been sent.
+                let looked = active.search.take().is_some();
+                let explored = active.explore.take();
+                if looked || explored.is_some() {
+                    tracing::info!(
+                        index = active.index,
+                        frontiers_visited = explored.as_ref().map_or(0, |x| x.visited),
+                        driven_m = explored.as_ref().map_or(0.0, |x| x.travelled_m),
+                        "landmark found while looking around or exploring"
+                    );
+                    // The controller's stop so far was for a look or a frontier, not for this
+                    // goal: the step is judged only once this goal has been sent.
                     active.goals_sent = 0;
+                    active.next_phase(input.now);
                 }
                 active.viewpoint = viewpoint;
                 active.tracked =
@@ -423,49 +533,204 @@ impl PlanExecutor {
                     // Seen before in this step: keep going to where it was.
                     return Ok(StepGoal::Goal(*goal, landmarks.clone()));
                 }
-                let not_found = |looks: u32| {
+                let explore_cfg = &self.localizer.config().explore;
+                let not_found = |active: &Active, looks: u32, end: &str| {
                     let why = if why.is_empty() { String::new() } else { format!(" ({})", why.join("; ")) };
+                    let explored = match &active.explore {
+                        Some(x) => format!(
+                            " and exploring {} frontier(s) over {:.1} m: {end}",
+                            x.visited, x.travelled_m
+                        ),
+                        None => String::new(),
+                    };
                     format!(
-                        "landmark {} not found on the map after looking around {} times by {} deg{why}",
+                        "landmark {} not found on the map after looking around {} times by {} deg{explored}{why}",
                         missing.iter().map(|m| format!("'{m}'")).collect::<Vec<_>>().join(" and "),
-                        looks,
+                        active.explore.as_ref().map_or(looks, |x| x.first_looks),
                         cfg.search_turn_deg
                     )
                 };
+                if let Some(x) = active.explore.as_mut() {
+                    let here = [input.pose.x_m, input.pose.y_m];
+                    if let Some(last) = x.last_position.replace(here) {
+                        x.travelled_m += (here[0] - last[0]).hypot(here[1] - last[1]);
+                    }
+                }
+                // Driving to a frontier.
+                if let Some(x) = active.explore.as_mut() {
+                    if let Some(target) = x.target.clone() {
+                        let t = target.target_in_odom;
+                        let d = (t[0] - input.pose.x_m).hypot(t[1] - input.pose.y_m);
+                        let report = if x.sent > 0 { input.controller } else { None };
+                        let arrived =
+                            d <= cfg.position_tolerance_m || report == Some(ControllerReport::Reached);
+                        if let Some(ControllerReport::Failed(why)) = report {
+                            tracing::info!(index = active.index, target = ?t, why, "frontier given up");
+                            x.blacklist.push(t);
+                            x.target = None;
+                        } else if arrived {
+                            x.visited += 1;
+                            x.blacklist.push(t);
+                            x.target = None;
+                            tracing::info!(
+                                index = active.index,
+                                visited = x.visited,
+                                "at the frontier, looking around"
+                            );
+                            active.next_phase(input.now);
+                            if explore_cfg.looks_on_arrival > 0 {
+                                active.search = Some(Search {
+                                    looks: 0,
+                                    max_looks: explore_cfg.looks_on_arrival,
+                                    position_in_odom: [input.pose.x_m, input.pose.y_m],
+                                    heading_rad: wrap_angle(
+                                        input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
+                                    ),
+                                    reached_at: None,
+                                });
+                            }
+                        } else {
+                            // Keep the frontier while it is one (hysteresis); choose again once
+                            // the map has filled it in.
+                            let hints = landmark_hints(&answer, &labels, &missing);
+                            let occupancy = input.occupancy;
+                            x.frontiers = occupancy
+                                .map(|occ| {
+                                    find_frontiers(
+                                        occ,
+                                        [input.pose.x_m, input.pose.y_m],
+                                        &hints,
+                                        &x.blacklist,
+                                        explore_cfg,
+                                    )
+                                })
+                                .unwrap_or_default();
+                            let r2 = explore_cfg.blacklist_radius_m.powi(2);
+                            let still = x.frontiers.iter().any(|f| {
+                                (f.target_in_odom[0] - t[0]).powi(2) + (f.target_in_odom[1] - t[1]).powi(2)
+                                    <= r2
+                            });
+                            if still {
+                                x.sent += 1;
+                                return Ok(StepGoal::Explore(SpatialGoal::position(t)));
+                            }
+                            tracing::debug!(index = active.index, target = ?t, "frontier filled in, choosing again");
+                            x.target = None;
+                        }
+                    }
+                }
+                if active.search.is_none() {
+                    if let Some(x) = active.explore.as_mut() {
+                        // Between frontiers: choose the next one.
+                        if x.visited >= explore_cfg.max_frontiers {
+                            let end =
+                                format!("the budget of {} frontiers is spent", explore_cfg.max_frontiers);
+                            return Ok(StepGoal::Fail(not_found(active, 0, &end)));
+                        }
+                        if x.travelled_m >= explore_cfg.max_distance_m {
+                            let end = format!("the budget of {} m is spent", explore_cfg.max_distance_m);
+                            return Ok(StepGoal::Fail(not_found(active, 0, &end)));
+                        }
+                        let Some(occupancy) = input.occupancy else {
+                            return Ok(StepGoal::Fail(not_found(active, 0, "no occupancy map to explore")));
+                        };
+                        let hints = landmark_hints(&answer, &labels, &missing);
+                        x.frontiers = find_frontiers(
+                            occupancy,
+                            [input.pose.x_m, input.pose.y_m],
+                            &hints,
+                            &x.blacklist,
+                            explore_cfg,
+                        );
+                        let Some(best) = x.frontiers.first().cloned() else {
+                            return Ok(StepGoal::Fail(not_found(active, 0, "no reachable frontier is left")));
+                        };
+                        tracing::info!(
+                            index = active.index,
+                            target = ?best.target_in_odom,
+                            path_m = best.path_m,
+                            unknown_m2 = best.unknown_m2,
+                            hint_cells = best.hint_cells,
+                            score = best.score,
+                            candidates = x.frontiers.len(),
+                            "exploring: driving to a frontier"
+                        );
+                        let t = best.target_in_odom;
+                        x.target = Some(best);
+                        x.sent = 1;
+                        active.next_phase(input.now);
+                        return Ok(StepGoal::Explore(SpatialGoal::position(t)));
+                    }
+                }
                 let turn_rad = cfg.search_turn_deg.to_radians();
                 let tolerance_rad = cfg.heading_tolerance_deg.to_radians();
                 let search = match active.search.as_mut() {
                     None => {
-                        if cfg.search_max_turns == 0 {
-                            return Ok(StepGoal::Fail(not_found(0)));
+                        if cfg.search_max_turns == 0 && !explore_cfg.enabled {
+                            return Ok(StepGoal::Fail(not_found(active, 0, "")));
                         }
+                        active.next_phase(input.now);
                         active.search.insert(Search {
                             looks: 0,
+                            max_looks: cfg.search_max_turns,
                             position_in_odom: [input.pose.x_m, input.pose.y_m],
                             heading_rad: wrap_angle(input.pose.yaw_rad + turn_rad),
                             reached_at: None,
                         })
                     }
-                    Some(s) => {
-                        let reached = wrap_angle(input.pose.yaw_rad - s.heading_rad).abs() <= tolerance_rad;
-                        let reached_at =
-                            if reached { *s.reached_at.get_or_insert(input.now) } else { input.now };
-                        // Only a look that has settled counts: the map must hold what it saw.
-                        if reached && input.now.secs_since(reached_at) >= cfg.search_settle_s {
-                            s.looks += 1;
-                            if s.looks >= cfg.search_max_turns {
-                                return Ok(StepGoal::Fail(not_found(s.looks)));
-                            }
-                            s.heading_rad = wrap_angle(input.pose.yaw_rad + turn_rad);
-                            s.reached_at = None;
-                        }
-                        s
-                    }
+                    Some(s) => s,
                 };
+                let reached = wrap_angle(input.pose.yaw_rad - search.heading_rad).abs() <= tolerance_rad;
+                let reached_at =
+                    if reached { *search.reached_at.get_or_insert(input.now) } else { input.now };
+                // Only a look that has settled counts: the map must hold what it saw.
+                let settled = reached && input.now.secs_since(reached_at) >= cfg.search_settle_s;
+                if settled {
+                    search.looks += 1;
+                    search.heading_rad = wrap_angle(input.pose.yaw_rad + turn_rad);
+                    search.reached_at = None;
+                }
+                if search.looks >= search.max_looks {
+                    let looks = search.looks;
+                    active.search = None;
+                    if !explore_cfg.enabled {
+                        return Ok(StepGoal::Fail(not_found(active, looks, "")));
+                    }
+                    let x = active.explore.get_or_insert_with(|| {
+                        Box::new(Exploration {
+                            first_looks: looks,
+                            last_position: Some([input.pose.x_m, input.pose.y_m]),
+                            ..Exploration::default()
+                        })
+                    });
+                    x.target = None;
+                    // Choose the first (or next) frontier at this same update.
+                    return self.step_goal(active, action, input, query);
+                }
                 Ok(StepGoal::Search(SpatialGoal::heading(search.position_in_odom, search.heading_rad)))
             }
         }
     }
+}
+
+/// Cells that one of the `missing` landmarks (its own label or a synonym) won on the map without
+/// making an object yet: a glimpse through a doorway, a face too small or too far to cluster.
+fn landmark_hints(answer: &QueryAnswer, labels: &LabelList, missing: &[String]) -> Vec<[f64; 2]> {
+    let mut wanted: Vec<u16> = Vec::new();
+    for name in missing {
+        if let Some(f) = labels.family(name) {
+            wanted.extend(f.variants.first().copied());
+            wanted.extend(f.synonyms.iter().copied());
+        }
+    }
+    if wanted.is_empty() {
+        return Vec::new();
+    }
+    let grid = &answer.best;
+    grid.iter()
+        .filter(|(_, v)| v.is_some_and(|b| wanted.contains(&b.label)))
+        .map(|(cell, _)| grid.frame.cell_centre_in_odom(cell))
+        .collect()
 }
 
 fn completion(

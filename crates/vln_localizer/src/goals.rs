@@ -23,6 +23,11 @@ pub struct SpatialGoal {
 }
 
 impl SpatialGoal {
+    /// A position goal, as given.
+    pub fn position(target_in_odom: [f64; 2]) -> Self {
+        Self { target_in_odom, heading_rad: None, snap: Snap::Kept }
+    }
+
     /// A rotate-in-place goal at a position.
     pub fn heading(position_in_odom: [f64; 2], heading_rad: f64) -> Self {
         Self {

@@ -5,13 +5,15 @@
 //! each macro-action of DESIGN.md becomes a waypoint in the odometry frame plus the egocentric
 //! polar goal the controller wants. [`GroundingMode::Evidence`] (the default) reads an attributed
 //! landmark on whole clusters against the other attributes of its group and re-grounds a step's
-//! landmark when the map shows a clearly better one. [`PlanExecutor`] is
+//! landmark when the map shows a clearly better one. A landmark that is not on the map is looked
+//! for by turning in place and then by frontier exploration ([`explore`]). [`PlanExecutor`] is
 //! the pure state machine that sequences a plan (time and pose injected); the `vln_localizer` ROS
 //! node is a thin shell around it. Nothing here knows about ROS.
 
 pub mod cluster;
 pub mod config;
 pub mod executor;
+pub mod explore;
 pub mod goals;
 pub mod ground;
 pub mod labels;
@@ -21,12 +23,14 @@ pub use cluster::{
     choose_cluster, find_clusters, find_clusters_of, read_attribute, AttributeReading, ChoiceReason, Cluster,
 };
 pub use config::{
-    ChoiceConfig, ClusterConfig, ExecutorConfig, GoalConfig, GroundingMode, LabelConfig, LocalizerConfig,
+    ChoiceConfig, ClusterConfig, ExecutorConfig, ExploreConfig, GoalConfig, GroundingMode, LabelConfig,
+    LocalizerConfig,
 };
 pub use executor::{
     Completion, ControllerReport, ExecutionState, ExecutionStatus, ExecutorInput, GoalCommand, PlanExecutor,
     Update,
 };
+pub use explore::{find_frontiers, Frontier};
 pub use goals::SpatialGoal;
 pub use ground::{FixedAnswer, Grounding, LandmarkClusters, LandmarkFix, Localizer, MapQuery};
 pub use labels::{Family, LabelList, MATTERPORT_40};

@@ -7,7 +7,7 @@ mod common;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use common::{blob, label_grid, occupancy, Recorder};
-use vln_core::{wrap_angle, OccupancyGrid, Pose2, Stamp};
+use vln_core::{wrap_angle, Occupancy, OccupancyGrid, Pose2, Stamp};
 use vln_localizer::{
     ChoiceReason, Completion, ControllerReport, ExecutionState, ExecutorInput, GoalCommand, GroundingMode,
     LocalizerConfig, LocalizerError, PlanExecutor, Update,
@@ -461,4 +461,118 @@ fn a_clearly_better_landmark_that_appears_later_takes_over_the_goal() {
         assert_eq!(third.landmarks[0].reason, ChoiceReason::Tracked);
         assert_eq!(third.landmarks[0].chosen_cluster().unwrap().centre_in_odom, chosen);
     }
+}
+
+/// Room A (|x|, |y| < 2 m) observed and walled, with a 1 m doorway east at x = 2 m; beyond it
+/// nothing observed until `beyond` is true, then room B (2..6 m) free with a chair at (5, 1.2).
+fn two_rooms(beyond: bool) -> OccupancyGrid {
+    let mut grid = occupancy(&[]);
+    for i in 0..grid.data.len() {
+        let [x, y] = grid.frame.cell_centre_in_odom(grid.cell_at(i));
+        let in_a = x.abs() < 2.0 && y.abs() < 2.0;
+        let wall_a = (x.abs() < 2.15 && y.abs() < 2.15) && !in_a;
+        let door = (2.0..2.15).contains(&x) && y.abs() < 0.5;
+        let in_b = beyond && (2.0..6.0).contains(&x) && y.abs() < 2.0;
+        let chair = beyond && (x - 5.0).abs() < 0.25 && (y - 1.2).abs() < 0.25;
+        grid.data[i] = if chair || (wall_a && !door && !in_b) {
+            Occupancy::Obstacle
+        } else if in_a || door || in_b {
+            Occupancy::Free
+        } else {
+            Occupancy::Unknown
+        };
+    }
+    grid
+}
+
+fn explore_run(cfg: LocalizerConfig) -> (Vec<Update>, Sim) {
+    let mut exec = PlanExecutor::new(cfg).unwrap();
+    exec.start(vec![MacroAction::MoveTo { landmark: "chair".into(), near: None }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(label_grid(&[]));
+    let (closed, open) = (two_rooms(false), two_rooms(true));
+    let mut updates = Vec::new();
+    for _ in 0..600 {
+        // The camera sees room B once the robot stands in the doorway.
+        let seen = sim.pose.x_m > 1.6;
+        if seen {
+            q.answer = label_grid(&[blob(0, [5.0, 1.2], 0.25)]);
+        }
+        let occ = if seen { &open } else { &closed };
+        let u = exec.update(&sim.input(Some(occ)), &mut q).unwrap();
+        if let Some(g) = &u.goal {
+            sim.act(g);
+        }
+        let done = matches!(u.status.state, ExecutionState::Succeeded | ExecutionState::Failed);
+        updates.push(u);
+        if done {
+            break;
+        }
+    }
+    (updates, sim)
+}
+
+#[test]
+fn a_landmark_in_another_room_is_found_by_exploring_through_the_doorway() {
+    let (updates, sim) = explore_run(LocalizerConfig::default());
+    let last = updates.last().unwrap();
+    assert_eq!(last.status.state, ExecutionState::Succeeded, "{}", last.status.reason);
+    assert!((sim.pose.x_m - 5.0).hypot(sim.pose.y_m - 1.2) < 0.25 + 0.35 + 0.3, "{:?}", sim.pose);
+    // It looked around first, then drove to the doorway's frontier, saying so.
+    let exploring: Vec<&Update> =
+        updates.iter().filter(|u| u.goal.as_ref().is_some_and(|g| g.exploring)).collect();
+    assert!(!exploring.is_empty());
+    let first = exploring[0];
+    assert!(first.status.reason.contains("exploring"), "{}", first.status.reason);
+    assert_eq!(first.status.state, ExecutionState::Searching);
+    let target = first.goal.as_ref().unwrap().target_in_odom;
+    assert!((target[0] - 2.0).abs() < 0.2 && target[1].abs() < 0.5, "{target:?}");
+    assert!(!first.frontiers.is_empty());
+    let first_explore = updates.iter().position(|u| u.goal.as_ref().is_some_and(|g| g.exploring)).unwrap();
+    assert!(updates[..first_explore].iter().any(|u| u.goal.as_ref().is_some_and(|g| g.searching)));
+    // Each change of goal is a new phase, so the node can drop a stop meant for an older goal.
+    let phases: Vec<u32> = updates.iter().filter_map(|u| u.goal.as_ref().map(|g| g.phase)).collect();
+    assert!(phases.windows(2).all(|w| w[1] >= w[0]) && phases.last() > phases.first(), "{phases:?}");
+}
+
+#[test]
+fn with_exploration_off_the_robot_only_looks_around_as_the_paper_does() {
+    let mut cfg = LocalizerConfig::default();
+    cfg.explore.enabled = false;
+    let (updates, sim) = explore_run(cfg);
+    let last = updates.last().unwrap();
+    assert_eq!(last.status.state, ExecutionState::Failed);
+    assert!(last.status.reason.contains("not found") && !last.status.reason.contains("exploring"));
+    assert!(updates.iter().all(|u| u.goal.as_ref().is_none_or(|g| !g.exploring)));
+    assert!(sim.pose.x_m.abs() < 1e-9 && sim.pose.y_m.abs() < 1e-9);
+}
+
+#[test]
+fn exploring_gives_up_with_the_reason_when_no_frontier_is_left_or_the_budget_is_spent() {
+    // A closed room: nothing to explore once the look-around is done.
+    let mut exec = executor();
+    exec.start(vec![MacroAction::MoveTo { landmark: "unicorn".into(), near: None }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let mut q = Recorder::new(label_grid(&[]));
+    let mut closed = two_rooms(false);
+    for i in 0..closed.data.len() {
+        let [x, y] = closed.frame.cell_centre_in_odom(closed.cell_at(i));
+        if closed.data[i] == Occupancy::Unknown || ((2.0..2.15).contains(&x) && y.abs() < 0.5) {
+            closed.data[i] = Occupancy::Obstacle;
+        }
+    }
+    let updates = run(&mut exec, &mut sim, &mut q, Some(&closed), 600);
+    let reason = &updates.last().unwrap().status.reason;
+    assert!(reason.contains("no reachable frontier is left") && reason.contains("'unicorn'"), "{reason}");
+    // Budget: at most one frontier.
+    let mut cfg = LocalizerConfig::default();
+    cfg.explore.max_frontiers = 1;
+    let mut exec = PlanExecutor::new(cfg).unwrap();
+    exec.start(vec![MacroAction::MoveTo { landmark: "unicorn".into(), near: None }]).unwrap();
+    let mut sim = Sim::new(Pose2::default());
+    let open = two_rooms(true);
+    let updates = run(&mut exec, &mut sim, &mut q, Some(&open), 900);
+    let reason = &updates.last().unwrap().status.reason;
+    assert!(reason.contains("budget of 1 frontiers"), "{reason}");
+    assert!(updates.iter().filter(|u| u.goal.as_ref().is_some_and(|g| g.exploring)).count() > 0);
 }

@@ -290,7 +290,7 @@ pub struct LocalizerNode<Q> {
     controller_stop: Option<Result<(), String>>,
     /// The goal being sent: its step, whether it is a look around, and since when. A stop
     /// stamped before it began answers the previous goal (a look that just found the landmark).
-    goal_phase: Option<(u32, bool, Stamp)>,
+    goal_phase: Option<(u32, u32, Stamp)>,
     instruction: String,
     /// A failure the executor cannot know of (the map service is gone).
     failure: Option<(usize, String)>,
@@ -506,7 +506,7 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         }
         if let Some(u) = update.filter(|_| self.failure.is_none()) {
             if let Some(goal) = &u.goal {
-                let phase = (goal.action_index as u32, goal.searching);
+                let phase = (goal.action_index as u32, goal.phase);
                 if self.goal_phase.map(|(i, s, _)| (i, s)) != Some(phase) {
                     self.goal_phase = Some((phase.0, phase.1, now));
                 }
@@ -523,7 +523,8 @@ impl<Q: MapQuery> LocalizerNode<Q> {
                 msg.header.stamp = time_from_stamp(now);
                 msg.target.x = goal.target_in_odom[0];
                 msg.target.y = goal.target_in_odom[1];
-                out.markers = Some(markers(self.pose.frame(), now, &u.landmarks, goal.target_in_odom));
+                out.markers =
+                    Some(markers(self.pose.frame(), now, &u.landmarks, &u.frontiers, goal.target_in_odom));
                 out.goal = Some(msg);
             }
         }
@@ -638,11 +639,14 @@ fn marker_text(landmark: &str, cluster: &vln_localizer::Cluster, chosen: bool) -
 }
 
 /// rviz markers: every cluster of every landmark (the chosen one green, others grey) with its
-/// label, and the waypoint as a red sphere. The first marker deletes the previous set.
+/// label, while exploring the frontiers (namespace `frontiers`, as explore_lite's `~frontiers`:
+/// the chosen one blue, others light blue, each with its score, path and unknown area), and the
+/// waypoint as a red sphere. The first marker deletes the previous set.
 pub fn markers(
     frame_id: &str,
     now: Stamp,
     landmarks: &[LandmarkFix],
+    frontiers: &[vln_localizer::Frontier],
     waypoint_in_odom: [f64; 2],
 ) -> viz::MarkerArray {
     let mut header = std_msgs::Header { frame_id: frame_id.into(), ..Default::default() };
@@ -684,6 +688,23 @@ pub fn markers(
             out.push(t);
             id += 1;
         }
+    }
+    for (i, f) in frontiers.iter().enumerate() {
+        let mut m = base(id, "frontiers", viz::Marker::SPHERE, f.target_in_odom, 0.05);
+        let d = (f.size_cells as f64).sqrt().clamp(1.0, 10.0) * 0.05;
+        m.scale = geometry_msgs::Vector3 { x: d, y: d, z: 0.05 };
+        m.color = if i == 0 { colour(0.1, 0.3, 1.0, 0.8) } else { colour(0.5, 0.7, 1.0, 0.5) };
+        out.push(m);
+        id += 1;
+        let mut t = base(id, "frontier_scores", viz::Marker::TEXT_VIEW_FACING, f.target_in_odom, 0.35);
+        t.scale.z = 0.15;
+        t.color = colour(0.7, 0.85, 1.0, 1.0);
+        t.text = format!(
+            "{:.2} ({:.1} m, {:.1} m2 unknown, {} hint)",
+            f.score, f.path_m, f.unknown_m2, f.hint_cells
+        );
+        out.push(t);
+        id += 1;
     }
     let mut w = base(id, "waypoint", viz::Marker::SPHERE, waypoint_in_odom, 0.1);
     w.scale = geometry_msgs::Vector3 { x: 0.2, y: 0.2, z: 0.2 };
