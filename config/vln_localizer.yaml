@@ -78,7 +78,7 @@ localizer:
   # max_distance_m metres. enabled: false is the paper's look-around only (the baseline).
   explore:
     enabled: true
-    robot_radius_m: 0.2
+    robot_radius_m: 0.25
     min_frontier_m: 0.4
     distance_weight: 1.0
     gain_weight: 1.0

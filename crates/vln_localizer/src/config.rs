@@ -166,8 +166,9 @@ pub struct ExecutorConfig {
 pub struct ExploreConfig {
     /// Explore after a failed look-around; `false`: fail "not found" there (the paper).
     pub enabled: bool,
-    /// The robot's centre keeps this far from obstacles on the paths to frontiers, metres (the
-    /// Kobuki's radius is 0.18 m).
+    /// The robot's centre keeps this far from obstacles on the paths to frontiers, metres: at least
+    /// the controller's inflation (`vln_controller`'s footprint radius plus margin, 0.24 m), or it
+    /// is sent to frontiers its planner finds unreachable (the Kobuki's radius is 0.18 m).
     pub robot_radius_m: f64,
     /// Frontier pieces shorter than this are holes in the floor's coverage, not openings, metres.
     pub min_frontier_m: f64,
@@ -196,7 +197,7 @@ impl Default for ExploreConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            robot_radius_m: 0.2,
+            robot_radius_m: 0.25,
             min_frontier_m: 0.4,
             distance_weight: 1.0,
             gain_weight: 1.0,

@@ -614,8 +614,32 @@ impl PlanExecutor {
                                 x.sent += 1;
                                 return Ok(StepGoal::Explore(SpatialGoal::position(t)));
                             }
-                            tracing::debug!(index = active.index, target = ?t, "frontier filled in, choosing again");
                             x.target = None;
+                            if d <= explore_cfg.gain_radius_m {
+                                // Filled in as the robot came near: what it was to open is in
+                                // view, so this counts as arriving (look around, then choose).
+                                x.visited += 1;
+                                x.blacklist.push(t);
+                                tracing::info!(
+                                    index = active.index,
+                                    visited = x.visited,
+                                    "frontier seen on the way, looking around"
+                                );
+                                active.next_phase(input.now);
+                                if explore_cfg.looks_on_arrival > 0 {
+                                    active.search = Some(Search {
+                                        looks: 0,
+                                        max_looks: explore_cfg.looks_on_arrival,
+                                        position_in_odom: [input.pose.x_m, input.pose.y_m],
+                                        heading_rad: wrap_angle(
+                                            input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
+                                        ),
+                                        reached_at: None,
+                                    });
+                                }
+                            } else {
+                                tracing::debug!(index = active.index, target = ?t, "frontier filled in, choosing again");
+                            }
                         }
                     }
                 }
