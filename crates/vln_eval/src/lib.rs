@@ -7,6 +7,7 @@
 //! legend, scale bar and text of every PNG of the project are drawn by [`draw`]. Pure: no ROS.
 
 pub mod draw;
+pub mod geodesic;
 pub mod output;
 pub mod profile;
 pub mod report;
