@@ -169,7 +169,17 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<ExitCode> {
             Err(e) => {
                 let reason = format!("{e:#}");
                 tracing::error!(task = %task.id, %reason, "task failed to run");
-                (error_result(task, tasks.seed_of(i), radius, reason), Vec::new())
+                let mut result = error_result(task, tasks.seed_of(i), radius, reason);
+                // A failure: SPL 0 where the task has a shortest path.
+                result.set_path_metrics(&vln_eval::path_metrics(
+                    &world,
+                    sim.robot_radius_m,
+                    task,
+                    radius,
+                    false,
+                    &[],
+                ));
+                (result, Vec::new())
             }
         };
         let mut line = serde_json::to_value(&result)?;

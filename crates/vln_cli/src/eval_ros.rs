@@ -124,7 +124,16 @@ pub fn run_task(
         [end.x_m, end.y_m],
     );
     let start = Pose2::new(task.start[0], task.start[1], task.start[2].to_radians());
-    let result = TaskResult {
+    // The simulator node's ground truth, one pose every 2 cm or 5 deg of motion (vln instruct).
+    let metrics = vln_eval::path_metrics(
+        world,
+        eval.sim.robot_radius_m,
+        task,
+        success_radius_m,
+        verdict.success,
+        &trajectory,
+    );
+    let mut result = TaskResult {
         task: task.id.clone(),
         group: task.group(),
         instruction: task.instruction.clone(),
@@ -141,6 +150,9 @@ pub fn run_task(
         dist_to_goal_m: verdict.dist_to_goal_m,
         asked_m: task.distance_m,
         travelled_m: task.distance_m.map(|_| (end.x_m - start.x_m).hypot(end.y_m - start.y_m)),
+        path_length_m: None,
+        shortest_path_m: None,
+        spl: None,
         steps: summary.steps,
         success_radius_m,
         final_pose: [end.x_m, end.y_m, end.yaw_rad.to_degrees()],
@@ -153,6 +165,7 @@ pub fn run_task(
         wrong_object,
         seed,
     };
+    result.set_path_metrics(&metrics);
     Ok((result, trajectory))
 }
 

@@ -1,7 +1,8 @@
 //! Closed-loop evaluation of vln-ros in the simulated LoCoBot (`vln eval`): the task file format
 //! of DESIGN.md ([`task`]), an episode runner that drives the simulator, the mapper, the
 //! localizer's plan executor and the controller in one process, lockstep and seeded
-//! ([`runner`]), and the outputs: per-task results, the summary tables of the paper's
+//! ([`runner`]), the path metrics (SPL over the shortest path in the world's true free space,
+//! [`spl`] and [`geodesic`]), and the outputs: per-task results, the summary tables of the paper's
 //! experiments, the final map and the trajectory over the world as PNG ([`output`]), and a
 //! report a person reads: `report.html` with the paper's tables beside ours ([`report`]). The
 //! legend, scale bar and text of every PNG of the project are drawn by [`draw`]. Pure: no ROS.
@@ -13,6 +14,7 @@ pub mod profile;
 pub mod report;
 pub mod runner;
 pub mod score;
+pub mod spl;
 pub mod task;
 pub mod trajectory;
 
@@ -21,6 +23,7 @@ pub use profile::{Profile, ProfileFile, DEFAULT_PROFILE};
 pub use report::{write_report, ReportInput, TaskImages};
 pub use runner::{error_result, EpisodeRecord, EvalConfig, InProcessQuery, NodeTimings, Runner, TaskResult};
 pub use score::{score, wrong_object, Checkpoint, EpisodeEnd, Footprint, GoalRegion, Score};
+pub use spl::{path_metrics, PathMetrics};
 pub use task::{Task, TaskFile};
 
 /// Errors of the evaluation.

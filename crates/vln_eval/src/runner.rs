@@ -107,6 +107,19 @@ pub struct TaskResult {
     /// Pure motion: the distance really travelled from the start, metres.
     #[serde(default)]
     pub travelled_m: Option<f64>,
+    /// The length of the path the robot really travelled (the simulator's true trajectory),
+    /// metres; none when the task did not run.
+    #[serde(default)]
+    pub path_length_m: Option<f64>,
+    /// The shortest path from the start through every checkpoint's region into the goal region in
+    /// the world's true free space ([`crate::geodesic`]), metres; none for a landmark that is not
+    /// in the world and for a goal the robot cannot reach.
+    #[serde(default)]
+    pub shortest_path_m: Option<f64>,
+    /// Success weighted by path length, `success * shortest / max(path, shortest)`
+    /// ([`crate::spl`]); none where the shortest path is none.
+    #[serde(default)]
+    pub spl: Option<f64>,
     /// Moving actions executed (forward and turns).
     pub steps: u32,
     /// The success radius used, metres.
@@ -300,6 +313,9 @@ impl Runner {
             dist_to_goal_m: f64::NAN,
             asked_m: task.distance_m,
             travelled_m: None,
+            path_length_m: None,
+            shortest_path_m: None,
+            spl: None,
             steps: 0,
             success_radius_m,
             final_pose: [0.0; 3],
@@ -368,6 +384,15 @@ impl Runner {
         result.arrivals =
             arrivals.iter().map(|(i, p)| (*i, [p.x_m, p.y_m, p.yaw_rad.to_degrees()])).collect();
         result.dist_to_goal_m = verdict.dist_to_goal_m;
+        let metrics = crate::spl::path_metrics(
+            world,
+            sim.config().robot_radius_m,
+            task,
+            success_radius_m,
+            verdict.success,
+            &trajectory,
+        );
+        result.set_path_metrics(&metrics);
         result.wrong_object = crate::score::wrong_object(
             task.region.as_ref(),
             world,
@@ -395,6 +420,15 @@ impl Runner {
     }
 }
 
+impl TaskResult {
+    /// Sets the path length, the shortest path and SPL ([`crate::spl::path_metrics`]).
+    pub fn set_path_metrics(&mut self, metrics: &crate::spl::PathMetrics) {
+        self.path_length_m = metrics.path_length_m;
+        self.shortest_path_m = metrics.shortest_path_m;
+        self.spl = metrics.spl;
+    }
+}
+
 #[cfg(test)]
 impl TaskResult {
     /// A result for unit tests of the summaries and reports: `success` as its verdict and outcome.
@@ -412,6 +446,9 @@ impl TaskResult {
             dist_to_goal_m: dist,
             asked_m: None,
             travelled_m: None,
+            path_length_m: None,
+            shortest_path_m: None,
+            spl: None,
             steps,
             success_radius_m: 1.0,
             final_pose: [0.0; 3],
@@ -426,7 +463,9 @@ impl TaskResult {
     }
 }
 
-/// The result of a task that could not be run: outcome `error`, the reason, no success.
+/// The result of a task that could not be run: outcome `error`, the reason, no success (and no
+/// path metrics: [`TaskResult::set_path_metrics`] with an empty trajectory gives it SPL 0 where
+/// the task has a shortest path).
 pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: String) -> TaskResult {
     TaskResult {
         task: task.id.clone(),
@@ -441,6 +480,9 @@ pub fn error_result(task: &Task, seed: u64, success_radius_m: f64, reason: Strin
         dist_to_goal_m: f64::NAN,
         asked_m: task.distance_m,
         travelled_m: None,
+        path_length_m: None,
+        shortest_path_m: None,
+        spl: None,
         steps: 0,
         success_radius_m,
         final_pose: [f64::NAN; 3],

@@ -1,6 +1,6 @@
 //! The benchmark cannot be passed by doing nothing: no shipped task starts in its own goal, a
-//! robot that never moves (its controller claims every goal reached at once) scores 0% on every
-//! shipped task file, a refused instruction is a failure, and the task generator shares no
+//! robot that never moves (its controller claims every goal reached at once) scores 0% and SPL 0
+//! on every shipped task file (and every goal there can be reached in the true free space), a refused instruction is a failure, and the task generator shares no
 //! constant with the localizer whose results it judges.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -150,6 +150,7 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
                 // their own group ("absent") for the wrong-object rate, never in a headline SR.
                 assert_eq!(task.group(), "absent", "{}: {}", path.display(), task.id);
                 assert!(!result.wrong_object);
+                assert_eq!((result.shortest_path_m, result.spl), (None, None), "no SPL without a place");
                 continue;
             }
             assert!(
@@ -159,6 +160,15 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
                 task.id
             );
             assert!(!result.success_0_5m || result.dist_to_goal_m <= 0.5);
+            // SPL 0, and every goal can be reached in the world's true free space
+            assert!(result.path_length_m.is_some_and(|p| p < 1e-9), "{}: {result:?}", task.id);
+            assert!(
+                result.shortest_path_m.is_some_and(|l| l > 0.0),
+                "{}: {} no path",
+                path.display(),
+                task.id
+            );
+            assert_eq!(result.spl, Some(0.0), "{}: {}", path.display(), task.id);
             total += 1;
         }
     }
