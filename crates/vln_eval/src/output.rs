@@ -1,5 +1,6 @@
 //! Outputs of an evaluation: the summary per experiment group (the columns of the paper's Tables
-//! I to III: success rate within 1.0 m and 0.5 m, distance to goal, steps), its text table, and
+//! I to III: success rate within 1.0 m and 0.5 m, distance to goal, steps; and SPL with the
+//! lengths of the paths travelled and of the shortest ones), its text table, and
 //! the per-task images (each with a 1 m scale bar and a legend, [`crate::draw`]).
 
 use std::path::Path;
@@ -54,6 +55,20 @@ pub struct GroupSummary {
     pub mean_travelled_m: Option<f64>,
     /// Pure motion: the mean of |travelled - asked|, metres.
     pub mean_motion_error_m: Option<f64>,
+    /// Mean SPL (success weighted by path length, [`crate::spl`]) over the tasks where it is
+    /// defined; none when it is defined for none (a landmark not in the world, a goal that cannot
+    /// be reached).
+    #[serde(default)]
+    pub spl: Option<f64>,
+    /// How many tasks the mean SPL is over.
+    #[serde(default)]
+    pub spl_tasks: usize,
+    /// Mean length of the path really travelled, metres (tasks that ran).
+    #[serde(default)]
+    pub mean_path_length_m: Option<f64>,
+    /// Mean length of the shortest path in the true free space, metres (tasks that have one).
+    #[serde(default)]
+    pub mean_shortest_path_m: Option<f64>,
 }
 
 /// Every group and all tasks together.
@@ -80,6 +95,9 @@ fn group_summary(group: &str, results: &[&TaskResult]) -> GroupSummary {
     let asked: Vec<f64> = motion.iter().map(|m| m.0).collect();
     let travelled: Vec<f64> = motion.iter().map(|m| m.1).collect();
     let errors: Vec<f64> = motion.iter().map(|(a, t)| (t - a).abs()).collect();
+    let spls: Vec<f64> = results.iter().filter_map(|r| r.spl).collect();
+    let paths: Vec<f64> = results.iter().filter_map(|r| r.path_length_m).collect();
+    let shortest: Vec<f64> = results.iter().filter_map(|r| r.shortest_path_m).collect();
     GroupSummary {
         group: group.to_owned(),
         tasks: results.len(),
@@ -96,6 +114,10 @@ fn group_summary(group: &str, results: &[&TaskResult]) -> GroupSummary {
         asked_m: mean_of(&asked),
         mean_travelled_m: mean_of(&travelled),
         mean_motion_error_m: mean_of(&errors),
+        spl: mean_of(&spls),
+        spl_tasks: spls.len(),
+        mean_path_length_m: mean_of(&paths),
+        mean_shortest_path_m: mean_of(&shortest),
     }
 }
 
@@ -119,44 +141,59 @@ pub fn summarise(results: &[TaskResult]) -> Summary {
 }
 
 impl Summary {
-    /// The summary as a text table: SR (goal region or radius), SR within 0.5 m and 0.1 m, the
-    /// share of episodes that said they succeeded, distances, steps, and for pure motion the
-    /// travelled distance and its error.
+    /// The summary as a text table: SR (goal region or radius), SR within 0.5 m and 0.1 m, SPL,
+    /// the share of episodes that said they succeeded, distances, steps, the mean path travelled
+    /// and the mean shortest path, and for pure motion the travelled distance and its error. A
+    /// group whose SPL leaves tasks out (a landmark not in the world, a goal that cannot be
+    /// reached) says over how many it is.
     pub fn table(&self) -> String {
         let mut out = format!(
-            "{:<26} {:>5} {:>6} {:>7} {:>7} {:>7} {:>8} {:>7} {:>7} {:>6} {:>9} {:>8} {:>7}\n",
+            "{:<26} {:>5} {:>6} {:>7} {:>7} {:>6} {:>7} {:>8} {:>7} {:>7} {:>6} {:>7} {:>7} {:>9} {:>8} {:>7}\n",
             "group",
             "tasks",
             "SR",
             "SR@0.5",
             "SR@0.1",
+            "SPL",
             "said_ok",
             "dist_m",
             "std_m",
             "max_m",
             "steps",
+            "path_m",
+            "short_m",
             "travel_m",
             "error_m",
             "wrong"
         );
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.3}"));
         for g in self.groups.iter().chain(std::iter::once(&self.overall)) {
+            let mut notes = Vec::new();
+            if g.errors > 0 {
+                notes.push(format!("{} errors", g.errors));
+            }
+            if g.spl_tasks < g.tasks {
+                notes.push(format!("SPL over {} of {}", g.spl_tasks, g.tasks));
+            }
             out.push_str(&format!(
-                "{:<26} {:>5} {:>5.0}% {:>6.0}% {:>6.0}% {:>6.0}% {:>8.3} {:>7.3} {:>7.3} {:>6.1} {:>9} {:>8} {:>6.0}%{}\n",
+                "{:<26} {:>5} {:>5.0}% {:>6.0}% {:>6.0}% {:>6} {:>6.0}% {:>8.3} {:>7.3} {:>7.3} {:>6.1} {:>7} {:>7} {:>9} {:>8} {:>6.0}%{}\n",
                 g.group,
                 g.tasks,
                 100.0 * g.success_rate,
                 100.0 * g.success_rate_0_5m,
                 100.0 * g.success_rate_0_1m,
+                opt(g.spl),
                 100.0 * g.said_succeeded,
                 g.mean_dist_m,
                 g.std_dist_m,
                 g.max_dist_m,
                 g.mean_steps,
+                opt(g.mean_path_length_m),
+                opt(g.mean_shortest_path_m),
                 opt(g.mean_travelled_m),
                 opt(g.mean_motion_error_m),
                 100.0 * g.wrong_object_rate,
-                if g.errors > 0 { format!("  ({} errors)", g.errors) } else { String::new() },
+                if notes.is_empty() { String::new() } else { format!("  ({})", notes.join("; ")) },
             ));
         }
         out
@@ -466,6 +503,41 @@ mod tests {
     }
 
     #[test]
+    fn spl_and_path_lengths_average_over_the_tasks_that_have_them() {
+        let mut a = result("landmark", 0.2, 10);
+        (a.spl, a.path_length_m, a.shortest_path_m) = (Some(0.8), Some(2.5), Some(2.0));
+        let mut b = result("landmark", 1.4, 10);
+        (b.spl, b.path_length_m, b.shortest_path_m) = (Some(0.0), Some(1.5), Some(3.0));
+        // an absent landmark: no shortest path, no SPL
+        let mut absent = result("landmark", 0.0, 4);
+        absent.path_length_m = Some(0.0);
+        let s = summarise(&[a, b, absent]);
+        let g = &s.groups[0];
+        assert_eq!((g.tasks, g.spl_tasks), (3, 2));
+        assert!((g.spl.unwrap() - 0.4).abs() < 1e-12);
+        assert!((g.mean_path_length_m.unwrap() - 4.0 / 3.0).abs() < 1e-12);
+        assert!((g.mean_shortest_path_m.unwrap() - 2.5).abs() < 1e-12);
+        let table = s.table();
+        assert!(
+            table.contains(" SPL ") && table.contains(" 0.400 ") && table.contains("(SPL over 2 of 3)"),
+            "{table}"
+        );
+        // old summaries without the fields still read
+        let mut old = serde_json::to_value(g).unwrap();
+        for field in ["spl", "spl_tasks", "mean_path_length_m", "mean_shortest_path_m"] {
+            old.as_object_mut().unwrap().remove(field);
+        }
+        let read: GroupSummary = serde_json::from_value(old).unwrap();
+        assert_eq!((read.spl, read.spl_tasks), (None, 0));
+        let mut old = serde_json::to_value(result("landmark", 0.2, 10)).unwrap();
+        for field in ["spl", "path_length_m", "shortest_path_m"] {
+            old.as_object_mut().unwrap().remove(field).unwrap();
+        }
+        let read: TaskResult = serde_json::from_value(old).unwrap();
+        assert_eq!((read.spl, read.path_length_m, read.shortest_path_m), (None, None, None));
+    }
+
+    #[test]
     fn pure_motion_reports_travelled_distance_and_errors_count_as_failures() {
         let mut a = result("pure", 0.05, 4);
         a.asked_m = Some(1.0);
@@ -485,6 +557,6 @@ mod tests {
         assert!((g.mean_travelled_m.unwrap() - 1.05).abs() < 1e-12);
         assert!((g.mean_motion_error_m.unwrap() - 0.15).abs() < 1e-12);
         assert!((g.mean_dist_m - 0.175).abs() < 1e-12, "errors have no distance");
-        assert!(s.table().contains("(1 errors)"));
+        assert!(s.table().contains("(1 errors; SPL over 0 of 3)"), "{}", s.table());
     }
 }

@@ -75,6 +75,16 @@ fn pct(rate: f64) -> String {
     format!("{:.0}%", 100.0 * rate)
 }
 
+/// SPL with 2 decimals, "–" where it is defined for no task, and over how many tasks when that is
+/// not all of them.
+fn spl(g: &GroupSummary) -> String {
+    match g.spl {
+        None => "–".to_owned(),
+        Some(v) if g.spl_tasks < g.tasks => format!("{v:.2} ({} of {})", g.spl_tasks, g.tasks),
+        Some(v) => format!("{v:.2}"),
+    }
+}
+
 /// Metres with 3 decimals; "–" for no value (tasks that could not run have no distance).
 fn metres(v: Option<f64>) -> String {
     v.filter(|v| v.is_finite()).map_or_else(|| "–".to_owned(), |v| format!("{v:.3}"))
@@ -125,7 +135,7 @@ fn groups_of(summary: &Summary, which: Table) -> Vec<&GroupSummary> {
 
 fn pure_motion_table(html: &mut String, summary: &Summary) {
     let ours = groups_of(summary, Table::PureMotion);
-    let header = ["", "asked (m)", "tasks", "travelled (m)", "error (m)", "SR", "SR@0.1 m"];
+    let header = ["", "asked (m)", "tasks", "travelled (m)", "error (m)", "SR", "SR@0.1 m", "SPL"];
     let mut rows = Vec::new();
     let matches = |g: &GroupSummary, asked: f64| g.asked_m.is_some_and(|a| (a - asked).abs() < 1e-6);
     for (asked, travelled) in PAPER_MOTION {
@@ -135,6 +145,7 @@ fn pure_motion_table(html: &mut String, summary: &Summary) {
             "–".into(),
             format!("{travelled:.3}"),
             format!("{:.3}", asked - travelled),
+            "–".into(),
             "–".into(),
             "–".into(),
         ]);
@@ -154,36 +165,61 @@ fn motion_row(g: &GroupSummary) -> Vec<String> {
         metres(g.mean_motion_error_m),
         pct(g.success_rate),
         pct(g.success_rate_0_1m),
+        spl(g),
     ]
 }
 
 fn landmark_table(html: &mut String, summary: &Summary, results: &[TaskResult]) {
-    let header = ["", "tasks", "SR", "SR@0.5 m", "mean distance (m)", "mean steps"];
     let (sr, dist, n) = PAPER_LANDMARK;
-    let mut rows =
-        vec![vec!["paper".to_owned(), n.to_string(), pct(sr), "–".into(), format!("{dist:.2}"), "–".into()]];
-    let row = |name: String, g: &GroupSummary| {
-        vec![
-            name,
-            g.tasks.to_string(),
-            pct(g.success_rate),
-            pct(g.success_rate_0_5m),
-            metres(Some(g.mean_dist_m)),
-            format!("{:.1}", g.mean_steps),
-        ]
-    };
+    let mut rows = vec![vec![
+        "paper".to_owned(),
+        n.to_string(),
+        pct(sr),
+        "–".into(),
+        format!("{dist:.2}"),
+        "–".into(),
+        "–".into(),
+        "–".into(),
+        "–".into(),
+    ]];
     let ours = groups_of(summary, Table::Landmark);
-    rows.extend(ours.iter().map(|g| row(format!("ours: {}", escape(&g.group)), g)));
+    rows.extend(ours.iter().map(|g| path_row(format!("ours: {}", escape(&g.group)), g)));
     if ours.len() > 1 {
         let landmark: Vec<TaskResult> =
             results.iter().filter(|r| table_of(&r.group) == Table::Landmark).cloned().collect();
-        rows.push(row("ours: all landmark tasks".into(), &summarise(&landmark).overall));
+        rows.push(path_row("ours: all landmark tasks".into(), &summarise(&landmark).overall));
     }
-    table(html, "Table II: landmark navigation", &header, &rows);
+    table(html, "Table II: landmark navigation", &PATH_HEADER, &rows);
+}
+
+/// The columns of Tables II and III: the paper's, then SPL and the mean path lengths.
+const PATH_HEADER: [&str; 9] = [
+    "",
+    "tasks",
+    "SR",
+    "SR@0.5 m",
+    "mean distance (m)",
+    "mean steps",
+    "SPL",
+    "mean path (m)",
+    "mean shortest path (m)",
+];
+
+fn path_row(name: String, g: &GroupSummary) -> Vec<String> {
+    vec![
+        name,
+        g.tasks.to_string(),
+        pct(g.success_rate),
+        pct(g.success_rate_0_5m),
+        metres(Some(g.mean_dist_m)),
+        format!("{:.1}", g.mean_steps),
+        spl(g),
+        metres(g.mean_path_length_m),
+        metres(g.mean_shortest_path_m),
+    ]
 }
 
 fn complex_table(html: &mut String, summary: &Summary) {
-    let header = ["", "tasks", "SR", "SR@0.5 m", "mean distance (m)", "mean steps"];
     let (sr, dist, steps) = PAPER_COMPLEX;
     let mut rows = vec![vec![
         "paper".to_owned(),
@@ -192,18 +228,14 @@ fn complex_table(html: &mut String, summary: &Summary) {
         "–".into(),
         format!("{dist:.3}"),
         format!("{steps:.1}"),
+        "–".into(),
+        "–".into(),
+        "–".into(),
     ]];
-    rows.extend(groups_of(summary, Table::Complex).iter().map(|g| {
-        vec![
-            format!("ours: {}", escape(&g.group)),
-            g.tasks.to_string(),
-            pct(g.success_rate),
-            pct(g.success_rate_0_5m),
-            metres(Some(g.mean_dist_m)),
-            format!("{:.1}", g.mean_steps),
-        ]
-    }));
-    table(html, "Table III: complex instruction", &header, &rows);
+    rows.extend(
+        groups_of(summary, Table::Complex).iter().map(|g| path_row(format!("ours: {}", escape(&g.group)), g)),
+    );
+    table(html, "Table III: complex instruction", &PATH_HEADER, &rows);
 }
 
 fn other_table(html: &mut String, summary: &Summary) {
@@ -217,11 +249,14 @@ fn other_table(html: &mut String, summary: &Summary) {
         "SR",
         "SR@0.5 m",
         "SR@0.1 m",
+        "SPL",
         "said succeeded",
         "mean distance (m)",
         "std (m)",
         "max (m)",
         "mean steps",
+        "mean path (m)",
+        "mean shortest path (m)",
         "errors",
     ];
     let rows: Vec<Vec<String>> = other
@@ -233,12 +268,15 @@ fn other_table(html: &mut String, summary: &Summary) {
                 pct(g.success_rate),
                 pct(g.success_rate_0_5m),
                 pct(g.success_rate_0_1m),
+                spl(g),
                 pct(g.said_succeeded),
                 metres(Some(g.mean_dist_m)),
                 metres(Some(g.std_dist_m)),
                 // a group where no task ran has no distances (its max folds to 0)
                 metres(Some(g.max_dist_m).filter(|_| g.mean_dist_m.is_finite())),
                 format!("{:.1}", g.mean_steps),
+                metres(g.mean_path_length_m),
+                metres(g.mean_shortest_path_m),
                 g.errors.to_string(),
             ]
         })
@@ -266,6 +304,9 @@ fn task_table(html: &mut String, dir: &Path, results: &[TaskResult], images: &[T
         "success",
         "distance (m)",
         "steps",
+        "path (m)",
+        "shortest path (m)",
+        "SPL",
         "checkpoints",
         "trajectory",
         "map",
@@ -291,6 +332,9 @@ fn task_table(html: &mut String, dir: &Path, results: &[TaskResult], images: &[T
                     .to_owned(),
                 metres(Some(r.dist_to_goal_m)),
                 r.steps.to_string(),
+                metres(r.path_length_m),
+                metres(r.shortest_path_m),
+                r.spl.map_or_else(|| "–".to_owned(), |v| format!("{v:.2}")),
                 checkpoints,
                 thumbnail(dir, img.trajectory.as_ref(), "trajectory"),
                 thumbnail(dir, img.map.as_ref(), "map"),
@@ -321,12 +365,13 @@ pub fn write_report(dir: &Path, input: &ReportInput<'_>) -> Result<(), EvalError
     let _ = writeln!(
         html,
         "<p class=\"meta\">profile <b>{}</b> · task file <code>{}</code> · {} tasks · SR {} · SR@0.5 m {} · \
-         {} could not run</p>",
+         SPL {} · {} could not run</p>",
         escape(input.profile),
         escape(&input.tasks_file.display().to_string()),
         overall.tasks,
         pct(overall.success_rate),
         pct(overall.success_rate_0_5m),
+        spl(overall),
         overall.errors,
     );
     html.push_str(
@@ -340,8 +385,15 @@ pub fn write_report(dir: &Path, input: &ReportInput<'_>) -> Result<(), EvalError
          episodes that reported success and stopped within that distance of the point goal; the \
          distances are to the point goal. A task that could not run counts as a failure. The \
          regions come from the world's geometry (<code>tests/tasks/make_tasks.py</code>), never from \
-         the localizer's own constants. The paper's rows are in italics.</p>\n<h2>The paper's tables \
-         and ours</h2>\n",
+         the localizer's own constants. SPL (success weighted by path length, Anderson et al. 2018, \
+         as habitat-lab) is <i>S</i> · <i>l</i> / max(<i>p</i>, <i>l</i>) per task, averaged: <i>S</i> \
+         the success above, <i>p</i> the length of the true trajectory, <i>l</i> the shortest path from \
+         the start through each checkpoint's region in order into the goal region (the success disc \
+         for a task without one) in the world's true free space (5 cm cells where the robot's disc \
+         fits, 8-connected, then straightened). It is not defined for a landmark that is not in the \
+         world, nor for a goal the robot cannot reach: those tasks are left out of its mean (the \
+         tables say over how many tasks it is). The paper reports no SPL. The paper's rows are in \
+         italics.</p>\n<h2>The paper's tables and ours</h2>\n",
     );
     pure_motion_table(&mut html, input.summary);
     landmark_table(&mut html, input.summary, input.results);
@@ -370,11 +422,13 @@ mod tests {
         let mut b = result("pure-1m-2", "pure_motion_1m", 0.2, 4, true);
         b.asked_m = Some(1.0);
         b.travelled_m = Some(1.2);
-        let left = result("landmark-left-1", "landmark_left", 0.3, 14, true);
+        let mut left = result("landmark-left-1", "landmark_left", 0.3, 14, true);
         let mut between = result("landmark-between-1", "landmark_between", 1.4, 30, false);
         between.reason = "no <script>alert(1)</script> here".into();
         let mut complex = result("complex-1", "complex", 0.25, 90, true);
         complex.checkpoints = vec![true, false];
+        (complex.spl, complex.path_length_m, complex.shortest_path_m) = (Some(0.8), Some(12.0), Some(9.6));
+        (left.spl, left.path_length_m, left.shortest_path_m) = (Some(0.5), Some(4.0), Some(2.0));
         let mut odd = result("odd-1", "odd", f64::NAN, 0, false);
         odd.outcome = "error".into();
         odd.instruction = "Go to the <b>box</b> & \"stop\"".into();
@@ -412,6 +466,14 @@ mod tests {
             "<td>ours: complex</td><td>1</td><td>100%</td><td>100%</td><td>0.250</td><td>90.0</td>"
         ));
         assert!(html.contains("1/2 ✓✗"));
+        // SPL and the path lengths: per group, per task, and over how many tasks when not all
+        assert!(
+            html.contains("<td>0.250</td><td>90.0</td><td>0.80</td><td>12.000</td><td>9.600</td>"),
+            "{html}"
+        );
+        assert!(html.contains("<td>ours: all landmark tasks</td><td>2</td><td>50%</td><td>50%</td><td>0.850</td><td>22.0</td><td>0.50 (1 of 2)</td><td>4.000</td><td>2.000</td>"), "{html}");
+        assert!(html.contains("<td>12.000</td><td>9.600</td><td>0.80</td><td>1/2 ✓✗</td>"), "{html}");
+        assert!(html.contains("SPL 0.65 (2 of 6)") && html.contains("max(<i>p</i>, <i>l</i>)"), "{html}");
         // other groups, the error's missing distance
         assert!(
             html.contains("Other groups") && html.contains("<td>odd</td><td>1</td><td>0%</td>"),
