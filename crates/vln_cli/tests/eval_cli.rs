@@ -46,6 +46,13 @@ fn vln_eval_runs_the_smoke_tasks() {
         assert!(out.path().join(format!("{id}_trajectory.png")).is_file());
     }
     assert!(stdout.contains("SR@0.5") && stdout.contains("travel_m"), "no summary table: {stdout}");
+    // SPL over the shortest path in the world's true free space, the path from the true poses
+    for line in &lines {
+        let (p, l) = (line["path_length_m"].as_f64().unwrap(), line["shortest_path_m"].as_f64().unwrap());
+        let spl = line["spl"].as_f64().unwrap();
+        assert!(p > 0.4 && l > 0.4 && (spl - l / p.max(l)).abs() < 1e-9, "{line}");
+    }
+    assert!(stdout.contains(" SPL ") && stdout.contains("path_m"), "{stdout}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.path().join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["summary"]["overall"]["success_rate"], 1.0);
@@ -96,6 +103,13 @@ fn a_task_that_cannot_run_is_recorded_and_the_run_goes_on() {
     assert_eq!(lines[0]["outcome"], "error", "{}", lines[0]);
     assert!(lines[0]["reason"].as_str().unwrap().contains("bad-1"), "{}", lines[0]);
     assert_eq!(lines[0]["success"], false);
+    // a failure: SPL 0 (it has a shortest path), no path travelled
+    assert_eq!(
+        (lines[0]["spl"].as_f64(), lines[0]["path_length_m"].as_f64()),
+        (Some(0.0), None),
+        "{}",
+        lines[0]
+    );
     assert_eq!(lines[1]["outcome"], "succeeded", "{}", lines[1]);
     assert!(stdout.contains("(1 errors)"), "{stdout}");
 }

@@ -108,6 +108,11 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
             .collect();
         steps.sort_by(f64::total_cmp);
         let ros_steps = r["steps"].as_f64().unwrap();
+        // The path travelled, from the simulator node's ground truth over ROS as from the true
+        // poses in process.
+        for l in std::iter::once(r).chain(runs) {
+            assert!(l["path_length_m"].as_f64().is_some_and(|p| p >= 0.0), "{l}");
+        }
         table.push_str(&format!(
             "{id:<24} same seed {:>9} {:>3} | over ROS {outcome:>9} {ros_steps:>3} | in process {reached:>2}/{SEEDS} {outcome}, steps {steps:?} | {}\n",
             runs[0]["outcome"].as_str().unwrap(),
