@@ -49,13 +49,16 @@ pub fn spl(success: bool, shortest_m: f64, path_m: f64) -> f64 {
 }
 
 /// The regions a task's shortest path must reach in order: its checkpoints' (by step) and last its
-/// final region (the disc of `success_radius_m` round the goal for a task without one); none when
-/// one of them is a landmark that is not in the world.
+/// final region; for a task without one (pure motion) the point goal itself, as habitat-lab's
+/// PointNav measures it (its success disc is half the asked distance: a path to the disc's edge
+/// would score a perfect run 0.5); none when one of them is a landmark that is not in the world.
 pub fn stages(task: &Task, success_radius_m: f64) -> Option<Vec<GoalRegion>> {
     let mut checkpoints: Vec<_> = task.checkpoints.iter().collect();
     checkpoints.sort_by_key(|c| c.after_step);
+    // The cell holding the point goal (a disc of one cell reaches the nearest cell centre).
+    let point_radius_m = CELL_M.min(success_radius_m);
     let last =
-        task.region.clone().unwrap_or(GoalRegion::Disc { centre: task.goal, radius_m: success_radius_m });
+        task.region.clone().unwrap_or(GoalRegion::Disc { centre: task.goal, radius_m: point_radius_m });
     let out: Vec<GoalRegion> =
         checkpoints.into_iter().map(|c| c.region.clone()).chain(std::iter::once(last)).collect();
     (!out.iter().any(|r| matches!(r, GoalRegion::Absent { .. }))).then_some(out)

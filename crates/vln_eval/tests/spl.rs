@@ -139,9 +139,10 @@ fn go_east() -> Task {
 fn spl_is_zero_for_a_failure_and_near_one_for_a_straight_success() {
     let world = two_rooms(0.9);
     let far = Task { start: [2.0, 1.0, 0.0], goal: [6.0, 1.0], success_radius_m: Some(0.3), ..go_east() };
-    // along the shortest path itself: SPL 1 (up to the straightening's last centimetres)
+    // along the shortest path itself (to the point goal: the task has no region): SPL 1 (up to
+    // the straightening's last centimetres)
     let path =
-        FreeSpace::new(&world, R, CELL_M).shortest_path([2.0, 1.0], &[&disc([6.0, 1.0], 0.3)]).unwrap();
+        FreeSpace::new(&world, R, CELL_M).shortest_path([2.0, 1.0], &[&disc([6.0, 1.0], CELL_M)]).unwrap();
     let along: Vec<Pose2> = path.waypoints.iter().map(|p| Pose2::new(p[0], p[1], 0.0)).collect();
     let m = vln_eval::path_metrics(&world, R, &far, 0.3, true, &along);
     assert!(m.spl.unwrap() > 0.99, "{m:?}");
@@ -178,7 +179,8 @@ fn a_straight_run_that_succeeds_has_spl_near_one_in_the_closed_loop() {
         .unwrap();
     assert!(result.success, "{result:?}");
     let l = result.shortest_path_m.unwrap();
-    assert!((l - (2.0 - 0.15)).abs() < CELL_M, "{l}");
+    // to the point goal, not to the success disc's edge
+    assert!((l - 2.0).abs() < CELL_M, "{l}");
     let p = result.path_length_m.unwrap();
     let travelled: f64 =
         record.trajectory_in_world.windows(2).map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m)).sum();
