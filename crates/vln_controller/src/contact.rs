@@ -25,7 +25,7 @@ use crate::ControllerError;
 pub enum BumperSide {
     /// The left bumper.
     Left,
-    /// The centre bumper (also what a simulator that only knows "contact" reports).
+    /// The centre bumper (also what a simulator that only knows "contact" would report).
     Centre,
     /// The right bumper.
     Right,

@@ -649,11 +649,15 @@ impl Episode<'_> {
             let outcome = self.sim.step(decision.action);
             if outcome.collision.is_some() {
                 self.result.collisions += 1;
-                // The simulator only says "contact" (as vln_sim's node does: the centre bumper);
-                // the core marks it where odometry puts the robot, as the node does.
+                // The bumper segment the contact pressed (as vln_sim's node publishes it); the core
+                // marks it where odometry puts the robot, as the node does.
+                let side = outcome
+                    .bumper
+                    .and_then(|b| BumperSide::from_kobuki(b.kobuki()))
+                    .unwrap_or(BumperSide::Centre);
                 let map_from_odom =
                     self.corrector.as_deref().map_or(Pose2::default(), PoseCorrector::map_from_odom);
-                self.follower.on_contact(map_from_odom.compose(outcome.odom_pose), BumperSide::Centre)?;
+                self.follower.on_contact(map_from_odom.compose(outcome.odom_pose), side)?;
             }
             self.result.steps += 1;
             self.trajectory.push(self.sim.true_pose());

@@ -312,8 +312,9 @@ impl ControllerNode {
         }
         self.held_press_marked = false;
         // Only a forward step's press is marked ahead of the robot: a press during a turn comes
-        // from an obstacle beside it (the simulator reports every press as the centre bumper),
-        // and marking it ahead put obstacles where there were none (docs/navigation_nodes.md).
+        // from an obstacle beside it, and marking it ahead (as the simulator then reported every
+        // press, on the centre bumper) put obstacles where there were none
+        // (docs/navigation_nodes.md).
         let Phase::Waiting { step, action: DiscreteAction::MoveForward, ref mut contact, .. } = self.phase
         else {
             return Ok(());

@@ -232,10 +232,10 @@ impl SimNodeConfig {
 /// A change of the bumper.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Contact {
-    /// The base touched something (and stopped).
-    Pressed(Obstacle),
-    /// The base is free again.
-    Released,
+    /// The base touched something (and stopped), on this bumper segment.
+    Pressed(Obstacle, vln_sim::Bumper),
+    /// The base is free again (the Kobuki reports the release on the segment that was pressed).
+    Released(vln_sim::Bumper),
 }
 
 /// What one step of simulated time produced: everything the node publishes at `stamp`.
@@ -277,7 +277,7 @@ pub struct SimLoop {
     odom_ticks: u64,
     frame_ticks: u64,
     command: Option<(Twist, Stamp)>,
-    in_contact: bool,
+    pressed: Option<vln_sim::Bumper>,
     script: Option<Script>,
     pause_s: f64,
     tail_s: f64,
@@ -310,7 +310,7 @@ impl SimLoop {
             odom_ticks: 0,
             frame_ticks: 0,
             command: None,
-            in_contact: false,
+            pressed: None,
             script,
             pause_s,
             tail_s,
@@ -386,15 +386,21 @@ impl SimLoop {
 
         let outcome = self.sim.apply_twist(twist.linear_mps, twist.angular_rps, dt_s)?;
         let stamp = self.sim.now();
-        let touching = outcome.collision.is_some();
-        let contact = match (outcome.collision, self.in_contact) {
-            (Some(obstacle), false) => Some(Contact::Pressed(obstacle)),
-            (None, true) => Some(Contact::Released),
+        let contact = match (outcome.collision, self.pressed) {
+            (Some(obstacle), None) => {
+                let bumper = outcome.bumper.unwrap_or(vln_sim::Bumper::Centre);
+                self.pressed = Some(bumper);
+                Some(Contact::Pressed(obstacle, bumper))
+            }
+            (None, Some(bumper)) => {
+                self.pressed = None;
+                Some(Contact::Released(bumper))
+            }
             _ => None,
         };
-        self.in_contact = touching;
         if let (Some(change), Some(script)) = (&contact, &mut self.script) {
-            let event = SafetyEvent { hazard: Hazard::Bumper, active: matches!(change, Contact::Pressed(_)) };
+            let event =
+                SafetyEvent { hazard: Hazard::Bumper, active: matches!(change, Contact::Pressed(..)) };
             completions.extend(script.executor.on_safety_event(event, stamp).completion);
         }
 
@@ -603,15 +609,15 @@ impl Publishers {
             ))
             .map_err(ros_err)?;
         if let Some(contact) = &out.contact {
-            let state = match contact {
-                Contact::Pressed(obstacle) => {
-                    info!(?obstacle, "bumper pressed");
-                    kobuki_msgs::BumperEvent::PRESSED
+            let (state, bumper) = match contact {
+                Contact::Pressed(obstacle, bumper) => {
+                    info!(?obstacle, ?bumper, "bumper pressed");
+                    (kobuki_msgs::BumperEvent::PRESSED, bumper.kobuki())
                 }
-                Contact::Released => kobuki_msgs::BumperEvent::RELEASED,
+                // The Kobuki reports a release on the segment that was pressed.
+                Contact::Released(bumper) => (kobuki_msgs::BumperEvent::RELEASED, bumper.kobuki()),
             };
-            // Contacts happen driving straight on: the centre bumper.
-            let event = kobuki_msgs::BumperEvent { bumper: kobuki_msgs::BumperEvent::CENTER, state };
+            let event = kobuki_msgs::BumperEvent { bumper, state };
             self.bumper.send(event).map_err(ros_err)?;
         }
         if let Some(frame) = &out.frame {
@@ -870,11 +876,11 @@ mod tests {
             changes.extend(sim.step().unwrap().contact);
         }
         assert_eq!(changes.len(), 1, "{changes:?}");
-        assert!(matches!(changes[0], Contact::Pressed(_)));
+        assert!(matches!(changes[0], Contact::Pressed(_, vln_sim::Bumper::Centre)), "{changes:?}");
         assert!((sim.simulator().true_pose().x_m - 0.73).abs() < 0.005);
         sim.set_command(Twist { linear_mps: 0.0, angular_rps: 1.0 }).unwrap();
         let out = sim.step().unwrap();
-        assert_eq!(out.contact, Some(Contact::Released));
+        assert_eq!(out.contact, Some(Contact::Released(vln_sim::Bumper::Centre)));
     }
 
     #[test]

@@ -17,7 +17,7 @@ pub use config::{
     HeadingSource, OdometryConfig, SimConfig,
 };
 pub use render::{Frame, Gray16Image, Renderer};
-pub use sim::{world_from_camera, MotionOutcome, Odometry, Simulator};
+pub use sim::{world_from_camera, Bumper, MotionOutcome, Odometry, Simulator};
 pub use vln_core::DiscreteAction;
 pub use world::{Object, Shape, Wall, World, FIRST_OBJECT_ID, LABEL_FLOOR, LABEL_NONE, LABEL_WALL};
 

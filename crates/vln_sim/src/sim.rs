@@ -35,6 +35,9 @@ pub struct MotionOutcome {
     pub turned_rad: f64,
     /// What the base bumped into, if it did (it stops at contact).
     pub collision: Option<Obstacle>,
+    /// Which of the Kobuki's bumpers that contact pressed ([`Bumper::of_bearing`] of where the
+    /// obstacle touches the base); `None` without a collision.
+    pub bumper: Option<Bumper>,
     /// True pose of the base in the world afterwards.
     pub true_pose: Pose2,
     /// The odometry estimate afterwards (odom frame = world pose at start).
@@ -52,6 +55,43 @@ pub struct Odometry {
     pub linear_mps: f64,
     /// Measured turn rate during the last motion, rad/s (0 when idle).
     pub angular_radps: f64,
+}
+
+/// The Kobuki's three bumper segments (kobuki_msgs/BumperEvent's LEFT, CENTER, RIGHT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bumper {
+    /// Front left.
+    Left,
+    /// Straight ahead.
+    Centre,
+    /// Front right.
+    Right,
+}
+
+impl Bumper {
+    /// Half the angle the centre segment covers either side of straight ahead: the three split
+    /// the front half of the base in about equal thirds.
+    pub const CENTRE_HALF_ANGLE_RAD: f64 = std::f64::consts::PI / 6.0;
+
+    /// The segment a contact at `bearing_rad` from straight ahead (positive left) presses.
+    pub fn of_bearing(bearing_rad: f64) -> Self {
+        if bearing_rad > Self::CENTRE_HALF_ANGLE_RAD {
+            Bumper::Left
+        } else if bearing_rad < -Self::CENTRE_HALF_ANGLE_RAD {
+            Bumper::Right
+        } else {
+            Bumper::Centre
+        }
+    }
+
+    /// kobuki_msgs/BumperEvent's `bumper` value (0 left, 1 centre, 2 right).
+    pub fn kobuki(self) -> u8 {
+        match self {
+            Bumper::Left => 0,
+            Bumper::Centre => 1,
+            Bumper::Right => 2,
+        }
+    }
 }
 
 /// The simulated LoCoBot.
@@ -227,6 +267,20 @@ impl Simulator {
             linear_mps: self.odom_velocity.0,
             angular_radps: self.odom_velocity.1,
         }
+    }
+
+    /// Where the nearest obstacle touches the base, as a bearing from straight ahead, radians
+    /// (positive to the left): against the clearance field's gradient at the base's centre.
+    fn contact_bearing_rad(&self) -> f64 {
+        const H_M: f64 = 0.005;
+        let p = self.world_from_base;
+        let c = |dx: f64, dy: f64| self.collision.clearance_m([p.x_m + dx, p.y_m + dy]);
+        let gx = c(H_M, 0.0) - c(-H_M, 0.0);
+        let gy = c(0.0, H_M) - c(0.0, -H_M);
+        if gx == 0.0 && gy == 0.0 {
+            return 0.0;
+        }
+        wrap_angle(f64::atan2(-gy, -gx) - p.yaw_rad)
     }
 
     /// Distance from the base's edge to the nearest obstacle at a world position, metres.
@@ -674,12 +728,14 @@ impl Simulator {
         turned_rad: f64,
         collision: Option<Obstacle>,
     ) -> MotionOutcome {
+        let bumper = collision.as_ref().map(|_| Bumper::of_bearing(self.contact_bearing_rad()));
         MotionOutcome {
             stamp: self.now,
             duration_s,
             travelled_m,
             turned_rad,
             collision,
+            bumper,
             true_pose: self.world_from_base,
             odom_pose: self.reported_odom_from_base(),
         }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use proptest::prelude::*;
 use vln_core::{Pose2, Stamp};
-use vln_sim::{DiscreteAction, Obstacle, SimConfig, SimError, Simulator, World};
+use vln_sim::{Bumper, DiscreteAction, Obstacle, SimConfig, SimError, Simulator, World};
 
 fn lab() -> World {
     World::from_path(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds/lab.yaml")).unwrap()
@@ -86,6 +86,29 @@ fn forward_into_a_wall_stops_at_contact_and_reports_it() {
     let third = sim.step(DiscreteAction::MoveForward);
     assert_eq!(third.collision, Some(Obstacle::BorderWall));
     assert!(third.travelled_m < 1e-9);
+}
+
+#[test]
+fn a_contact_presses_the_bumper_segment_on_the_side_it_touches() {
+    // Head-on into the east wall: the centre segment; driving along it at 45 deg towards it with
+    // the wall to the left or right: that side's segment (the Kobuki's three split the front).
+    for (yaw_deg, expected) in [(0.0, Bumper::Centre), (50.0, Bumper::Right), (-50.0, Bumper::Left)] {
+        // Facing +x at +50 deg (north-east), the east wall is to the robot's right.
+        let mut sim = sim_at(room(), SimConfig::noise_free(), Pose2::new(5.5, 2.0, f64::to_radians(yaw_deg)));
+        let mut pressed = None;
+        for _ in 0..8 {
+            let out = sim.step(DiscreteAction::MoveForward);
+            assert_eq!(out.bumper.is_some(), out.collision.is_some());
+            if out.collision.is_some() {
+                pressed = out.bumper;
+                break;
+            }
+        }
+        assert_eq!(pressed, Some(expected), "heading {yaw_deg} deg");
+    }
+    assert_eq!(Bumper::of_bearing(0.0).kobuki(), 1);
+    assert_eq!(Bumper::of_bearing(1.0), Bumper::Left);
+    assert_eq!(Bumper::of_bearing(-1.0), Bumper::Right);
 }
 
 #[test]
