@@ -70,7 +70,8 @@ localizer:
     # searched again (above the encoder's latency on a real robot).
     search_settle_s: 1.0
   # Still not found after the look-around: explore (frontiers of the occupancy layer reachable
-  # with robot_radius_m of clearance, pieces shorter than min_frontier_m dropped), driving to the
+  # with robot_radius_m of clearance, or down to min_clearance_m at squeeze_cost times the cost;
+  # pieces shorter than min_frontier_m dropped), driving to the
   # best by score = semantic_weight * landmark cells seen near it (within semantic_radius_m)
   # + gain_weight * unknown m2 within gain_radius_m - distance_weight * path metres, looking
   # around there (looks_on_arrival), and on to the next; a visited or unreachable frontier keeps
@@ -79,6 +80,8 @@ localizer:
   explore:
     enabled: true
     robot_radius_m: 0.25
+    min_clearance_m: 0.18
+    squeeze_cost: 3.0
     min_frontier_m: 0.4
     distance_weight: 1.0
     gain_weight: 1.0

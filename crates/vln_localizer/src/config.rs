@@ -170,6 +170,12 @@ pub struct ExploreConfig {
     /// the controller's inflation (`vln_controller`'s footprint radius plus margin, 0.24 m), or it
     /// is sent to frontiers its planner finds unreachable (the Kobuki's radius is 0.18 m).
     pub robot_radius_m: f64,
+    /// Paths may pass closer to obstacles than `robot_radius_m`, down to this, metres (the
+    /// Kobuki's radius, 0.18 m), at `squeeze_cost` times the cost: a 0.9 m doorway whose mapped
+    /// edges are a few noisy cells thick leaves no room at `robot_radius_m`.
+    pub min_clearance_m: f64,
+    /// Cost factor of a path cell closer to an obstacle than `robot_radius_m` (>= 1).
+    pub squeeze_cost: f64,
     /// Frontier pieces shorter than this are holes in the floor's coverage, not openings, metres.
     pub min_frontier_m: f64,
     /// Cost of a metre of path to a frontier.
@@ -198,6 +204,8 @@ impl Default for ExploreConfig {
         Self {
             enabled: true,
             robot_radius_m: 0.25,
+            min_clearance_m: 0.18,
+            squeeze_cost: 3.0,
             min_frontier_m: 0.4,
             distance_weight: 1.0,
             gain_weight: 1.0,
@@ -353,6 +361,10 @@ impl LocalizerConfig {
         non_negative("executor.search_settle_s", e.search_settle_s)?;
         let x = &self.explore;
         non_negative("explore.robot_radius_m", x.robot_radius_m)?;
+        non_negative("explore.min_clearance_m", x.min_clearance_m)?;
+        if !(x.squeeze_cost.is_finite() && x.squeeze_cost >= 1.0) {
+            return bad(format!("explore.squeeze_cost must be at least 1, got {}", x.squeeze_cost));
+        }
         positive("explore.min_frontier_m", x.min_frontier_m)?;
         non_negative("explore.distance_weight", x.distance_weight)?;
         non_negative("explore.gain_weight", x.gain_weight)?;

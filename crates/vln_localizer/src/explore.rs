@@ -12,6 +12,10 @@
 //!
 //! Pure: occupancy, robot position and hints in, frontiers out (best first). Nothing here knows
 //! about ROS or the simulator.
+//!
+//! Paths keep `robot_radius_m` from obstacles where they can and pass closer, down to
+//! `min_clearance_m`, at `squeeze_cost` times the cost (a doorway whose mapped edges are noisy),
+//! as the controller's planner plans through its inflation band when it must.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -124,16 +128,25 @@ pub fn find_frontiers(
     let to_local = |cell: Cell| (cell.col - grid.origin.col, cell.row - grid.origin.row);
     let centre_of = |i: usize| grid.frame.cell_centre_in_odom(grid.cell_at(i));
 
-    // Cells the robot's centre may pass: free and `robot_radius_m` clear of obstacles, or any
-    // observed cell near its start (it stands where it stands: closer to a wall than the margin,
-    // or on a cell that noise or a bumper contact marked).
+    // Cells the robot's centre may pass: free and `min_clearance_m` clear of obstacles (below
+    // `robot_radius_m` at a higher cost), or any observed cell near its start (it stands where it
+    // stands: closer to a wall than the margin, or on a cell that noise or a bumper contact marked).
     let clear_thirds = (config.robot_radius_m / res * 3.0).round() as u32;
+    let min_thirds = (config.min_clearance_m.min(config.robot_radius_m) / res * 3.0).round() as u32;
+    let squeeze = config.squeeze_cost.max(1.0);
     let obstacle_thirds = obstacle_distance_thirds(grid);
     let (rc, rr) = to_local(grid.frame.cell_of(robot_in_odom));
     let escape_cost = (config.robot_radius_m / res * f64::from(STRAIGHT)).ceil() as u32;
     let passable = |i: usize, cost_so_far: u32| {
-        (grid.data[i] == Occupancy::Free && obstacle_thirds[i] >= clear_thirds)
+        (grid.data[i] == Occupancy::Free && obstacle_thirds[i] >= min_thirds)
             || (cost_so_far <= escape_cost && grid.data[i] != Occupancy::Unknown)
+    };
+    let step_cost = |j: usize, step: u32| {
+        if obstacle_thirds[j] >= clear_thirds {
+            step
+        } else {
+            (f64::from(step) * squeeze).round() as u32
+        }
     };
 
     let mut cost = vec![u32::MAX; w * h];
@@ -149,7 +162,7 @@ pub fn find_frontiers(
         let (c, r) = ((i % w) as i32, (i / w) as i32);
         for (dc, dr, step) in NEIGHBOURS_8 {
             let Some(j) = at(c + dc, r + dr) else { continue };
-            let nd = d + step;
+            let nd = d + step_cost(j, step);
             if nd < cost[j] && passable(j, nd) {
                 cost[j] = nd;
                 heap.push(Reverse((nd, j)));
@@ -227,6 +240,7 @@ pub fn find_frontiers(
             }
         }
         let hint_cells = hints_in_odom.iter().filter(|&&p| dist2(p, target_in_odom) <= semantic_r2).count();
+        // Metres of path, squeezed stretches counted at their cost.
         let path_m = f64::from(cost[target]) / f64::from(STRAIGHT) * res;
         let unknown_m2 = unknown_cells as f64 * res * res;
         let score = config.semantic_weight * hint_cells as f64 + config.gain_weight * unknown_m2
@@ -293,7 +307,8 @@ mod tests {
 
     #[test]
     fn a_frontier_behind_a_gap_narrower_than_the_robot_is_not_reachable() {
-        // Two free rooms joined by a 4-cell (0.2 m) gap in a wall; the second opens to unknown.
+        // Two free rooms joined by a 4-cell (0.2 m) gap in a wall (narrower than the robot at any
+        // clearance); the second opens to unknown.
         let wall_with_gap = [(40, 0, 42, 28), (40, 32, 42, 60)];
         let grid = grid_with(&[(2, 2, 40, 58), (40, 28, 42, 32), (42, 2, 70, 58)], &wall_with_gap);
         let robot = centre(&grid, 20, 30);
@@ -309,6 +324,40 @@ mod tests {
         );
         let found = find_frontiers(&wide, robot, &[], &[], &cfg);
         assert!(found.iter().any(|f| f.target_in_odom[0] > centre(&grid, 60, 30)[0]), "{found:?}");
+    }
+
+    #[test]
+    fn a_doorway_narrower_than_the_preferred_clearance_is_passed_at_a_higher_cost() {
+        // A 0.4 m (8-cell) gap: its middle is 0.2 m from the wall's ends, less than robot_radius_m
+        // but more than min_clearance_m.
+        let grid = grid_with(
+            &[(2, 2, 40, 58), (40, 26, 42, 34), (42, 2, 70, 58)],
+            &[(40, 0, 42, 26), (40, 34, 42, 60)],
+        );
+        let robot = centre(&grid, 20, 30);
+        let beyond =
+            |found: &[Frontier]| found.iter().any(|f| f.target_in_odom[0] > centre(&grid, 60, 30)[0]);
+        let cfg = ExploreConfig::default();
+        assert!(cfg.min_clearance_m < cfg.robot_radius_m && cfg.squeeze_cost > 1.0);
+        assert!(beyond(&find_frontiers(&grid, robot, &[], &[], &cfg)));
+        let strict = ExploreConfig { min_clearance_m: cfg.robot_radius_m, ..cfg.clone() };
+        assert!(!beyond(&find_frontiers(&grid, robot, &[], &[], &strict)));
+        // The squeezed stretch costs more than its length: the same frontier through a wide door
+        // is nearer by path.
+        let wide = grid_with(
+            &[(2, 2, 40, 58), (40, 15, 42, 45), (42, 2, 70, 58)],
+            &[(40, 0, 42, 15), (40, 45, 42, 60)],
+        );
+        let far_path = |found: Vec<Frontier>| {
+            found
+                .into_iter()
+                .filter(|f| f.target_in_odom[0] > centre(&grid, 60, 30)[0])
+                .map(|f| f.path_m)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let narrow_m = far_path(find_frontiers(&grid, robot, &[], &[], &cfg));
+        let wide_m = far_path(find_frontiers(&wide, robot, &[], &[], &cfg));
+        assert!(narrow_m > wide_m + 0.1, "narrow {narrow_m} wide {wide_m}");
     }
 
     #[test]
