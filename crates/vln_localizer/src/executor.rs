@@ -187,6 +187,8 @@ struct Exploration {
     frontiers: Vec<Frontier>,
     /// Looks of the first look-around (for the reason when the step fails).
     first_looks: u32,
+    /// Already looked around again because no frontier was reachable from here.
+    looked_here: bool,
 }
 
 impl Active {
@@ -667,8 +669,38 @@ impl PlanExecutor {
                             explore_cfg,
                         );
                         let Some(best) = x.frontiers.first().cloned() else {
-                            return Ok(StepGoal::Fail(not_found(active, 0, "no reachable frontier is left")));
+                            if x.looked_here || explore_cfg.looks_on_arrival == 0 {
+                                return Ok(StepGoal::Fail(not_found(
+                                    active,
+                                    0,
+                                    "no reachable frontier is left",
+                                )));
+                            }
+                            // None from here: the robot may stand in a tight spot whose mapped
+                            // edges close it in. Look around once (the map round it fills in)
+                            // before giving up.
+                            x.looked_here = true;
+                            tracing::info!(
+                                index = active.index,
+                                "no reachable frontier from here: looking around once more"
+                            );
+                            active.next_phase(input.now);
+                            active.search = Some(Search {
+                                looks: 0,
+                                max_looks: explore_cfg.looks_on_arrival,
+                                position_in_odom: [input.pose.x_m, input.pose.y_m],
+                                heading_rad: wrap_angle(
+                                    input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
+                                ),
+                                reached_at: None,
+                            });
+                            let s = active.search.as_ref().map_or(0.0, |s| s.heading_rad);
+                            return Ok(StepGoal::Search(SpatialGoal::heading(
+                                [input.pose.x_m, input.pose.y_m],
+                                s,
+                            )));
                         };
+                        x.looked_here = false;
                         tracing::info!(
                             index = active.index,
                             target = ?best.target_in_odom,

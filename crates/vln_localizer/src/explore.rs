@@ -129,14 +129,16 @@ pub fn find_frontiers(
     let centre_of = |i: usize| grid.frame.cell_centre_in_odom(grid.cell_at(i));
 
     // Cells the robot's centre may pass: free and `min_clearance_m` clear of obstacles (below
-    // `robot_radius_m` at a higher cost), or any observed cell near its start (it stands where it
-    // stands: closer to a wall than the margin, or on a cell that noise or a bumper contact marked).
+    // `robot_radius_m` at a higher cost), or any observed cell within twice `robot_radius_m` of
+    // its start (it stands where it stands: closer to a wall than the margin, or on a cell that
+    // noise or a bumper contact marked).
     let clear_thirds = (config.robot_radius_m / res * 3.0).round() as u32;
     let min_thirds = (config.min_clearance_m.min(config.robot_radius_m) / res * 3.0).round() as u32;
     let squeeze = config.squeeze_cost.max(1.0);
     let obstacle_thirds = obstacle_distance_thirds(grid);
     let (rc, rr) = to_local(grid.frame.cell_of(robot_in_odom));
-    let escape_cost = (config.robot_radius_m / res * f64::from(STRAIGHT)).ceil() as u32;
+    // Twice the clearance: a robot wedged against noisy edges must get out of their band first.
+    let escape_cost = (2.0 * config.robot_radius_m / res * f64::from(STRAIGHT)).ceil() as u32;
     let passable = |i: usize, cost_so_far: u32| {
         (grid.data[i] == Occupancy::Free && obstacle_thirds[i] >= min_thirds)
             || (cost_so_far <= escape_cost && grid.data[i] != Occupancy::Unknown)
