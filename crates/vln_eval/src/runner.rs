@@ -10,7 +10,7 @@ use vln_controller::{
     BumperSide, ControllerConfig, DepthView, FollowGoal, GoalFollower, LocalController, MapController,
     Observation, Outcome,
 };
-use vln_core::{LabelGrid, OccupancyGrid, Pose2, QueryAnswer, Stamp};
+use vln_core::{DiscreteAction, LabelGrid, OccupancyGrid, Pose2, QueryAnswer, Stamp};
 use vln_localizer::{
     ControllerReport, ExecutionState, ExecutorInput, LocalizerConfig, LocalizerError, MapQuery, PlanExecutor,
 };
@@ -649,6 +649,10 @@ impl Episode<'_> {
             let outcome = self.sim.step(decision.action);
             if outcome.collision.is_some() {
                 self.result.collisions += 1;
+            }
+            // Only a forward step's press is marked, as the controller node does (a press during
+            // a turn comes from beside the robot: docs/navigation_nodes.md, *Bumper contacts*).
+            if outcome.collision.is_some() && decision.action == DiscreteAction::MoveForward {
                 // The bumper segment the contact pressed (as vln_sim's node publishes it); the core
                 // marks it where odometry puts the robot, as the node does.
                 let side = outcome

@@ -258,6 +258,13 @@ pub fn find_frontiers(
         });
     }
     frontiers.sort_by(|a, b| b.score.total_cmp(&a.score));
+    tracing::debug!(
+        reached = cost.iter().filter(|&&c| c != u32::MAX).count(),
+        frontier_cells = frontier.iter().filter(|&&f| f).count(),
+        pieces = frontiers.len(),
+        blacklisted = blacklist_in_odom.len(),
+        "frontier search"
+    );
     frontiers
 }
 
