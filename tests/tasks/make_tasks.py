@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes the task files of tests/tasks/ from the world files. Every goal follows from the world's
 geometry by a definition a person would accept; nothing here comes from the localizer's
-configuration (crates/vln_eval/tests/task_files.rs checks that no constant of this script equals
+configuration (crates/vln_eval/tests/honest.rs checks that no constant of this script equals
 one of the localizer's goal or choice constants, and that no task starts in its own goal).
 
 Which object "the X" is: an object whose label is X or ends with " X" ("chair" -> "green chair").
@@ -30,12 +30,37 @@ X's centre plus the direction times (X's extent that way + REACH_M / 2); for "go
 the side facing the robot; for "between", the middle of the gap on the line joining the centres. Multi-step instructions check each landmark step where
 it ends (checkpoints), each step's side seen from where the previous one's point goal is.
 
+Multi-room worlds (multi_room_<world>.yaml; house_a, apartment_b, office_c): every landmark named
+there is the only one of its kind in the world, and only "go to X" and "between A and B" are asked
+(left / right / front are seen from the start, meaningless for a landmark first seen from another
+room). Interior walls are full height; objects hide nothing.
+- In sight: an object is in sight from a point when some straight segment from the point to a point
+  of the object's footprint outline (sampled SIGHT_SAMPLE_M apart) passes through the inside of no
+  interior wall.
+- Groups: in_room, the landmark is in the start's room (the world's rooms: rectangles between wall
+  centre lines, MULTI_ROOM), in sight from the start and within IN_ROOM_RANGE_M of it; out_of_sight,
+  every landmark of the step is in another room and not in sight from the start; cross_room, two
+  steps, the first one's landmark out of sight, checked where each step ends.
+- "Go to X" out of sight of where the step starts: the point goal is on the side facing where the
+  robot first sees X, the first point of the shortest route to X's region from which X is in sight
+  (the start itself when X is in sight from there).
+- Shortest route: over ROUTE_GRID_M cells where the robot's disc (ROBOT_RADIUS_M) is free, from
+  where the step starts to the nearest cell of the region from which the landmarks are in sight
+  (regions are distances to footprints and would reach through walls otherwise), pulled straight.
+  Its moving actions: a turn action per TURN_STEP_DEG of heading change, a forward action per
+  FORWARD_STEP_M. max_steps = ROUTE_FACTOR x the route's actions + a look-around (360 deg of turn
+  actions) per step, rounded up to ten, and at least 300 as in the other landmark sets.
+- Checked: starts are free floor and in no region of their world's tasks, point goals are free
+  floor, and no free part of a region lies behind a wall from its landmarks (so a landmark stands
+  more than REACH_M from the rooms on the other side of its walls).
+
 Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, agreement.yaml,
 office.yaml, living_room.yaml, qualifier.yaml, confusable.yaml, confusable_home.yaml,
-confusable_den.yaml, small_objects_den.yaml, small_objects_office.yaml next to this
-script; needs PyYAML).
+confusable_den.yaml, small_objects_den.yaml, small_objects_office.yaml and
+multi_room_{house_a,apartment_b,office_c}.yaml next to this script; needs PyYAML).
 """
 
+import heapq
 import math
 import os
 
@@ -426,6 +451,359 @@ def small_objects():
               name, tasks)
 
 
+# --- Multi-room worlds (issue 16): landmarks in rooms the robot cannot see from its start ---------
+# The simulated Kobuki (vln_sim's SimConfig defaults): the radius of its collision disc, one
+# move_forward and one turn action.
+ROBOT_RADIUS_M = 0.18
+FORWARD_STEP_M = 0.25
+TURN_STEP_DEG = 15.0
+# An in-room landmark is within this of the start (Intel gives the D435's ideal depth range as 3 m).
+IN_ROOM_RANGE_M = 3.0
+# The step limit of a task that leaves its start room: this many times the moving actions of its
+# shortest route, plus a full look-around per landmark step (an explorer crosses rooms it did not
+# need, turns at each doorway and looks around before it finds the landmark).
+ROUTE_FACTOR = 4
+# Cells of the shortest-route search, metres; points of a footprint's outline sampled for sight.
+ROUTE_GRID_M = 0.1
+SIGHT_SAMPLE_M = 0.05
+
+
+def wall_rects(world):
+    """The interior walls as rectangles: (centre x, centre y, unit x, unit y, half length, half
+    thickness)."""
+    rects = []
+    for w in world.get("walls") or []:
+        (x0, y0), (x1, y1) = w["from"], w["to"]
+        length = math.hypot(x1 - x0, y1 - y0)
+        rects.append(((x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / length, (y1 - y0) / length, length / 2,
+                      w["thickness"] / 2))
+    return rects
+
+
+def crosses(p, q, rect):
+    """Whether the segment p-q passes through the inside of the rectangle (touching it does not count)."""
+    cx, cy, ux, uy, hx, hy = rect
+
+    def local(pt):
+        dx, dy = pt[0] - cx, pt[1] - cy
+        return (dx * ux + dy * uy, -dx * uy + dy * ux)
+
+    a, b = local(p), local(q)
+    t0, t1 = 0.0, 1.0
+    for k, half in ((0, hx), (1, hy)):
+        d = b[k] - a[k]
+        if abs(d) < 1e-12:
+            if abs(a[k]) >= half:
+                return False
+            continue
+        s0, s1 = sorted(((-half - a[k]) / d, (half - a[k]) / d))
+        t0, t1 = max(t0, s0), min(t1, s1)
+        if t1 - t0 <= 1e-9:
+            return False
+    return True
+
+
+def outline(o):
+    """Points of the object's footprint outline, about SIGHT_SAMPLE_M apart."""
+    c = o["centre"]
+    if o["shape"] == "cylinder":
+        n = max(8, math.ceil(2 * math.pi * o["radius"] / SIGHT_SAMPLE_M))
+        r = o["radius"]
+        return [(c[0] + r * math.cos(2 * math.pi * k / n), c[1] + r * math.sin(2 * math.pi * k / n)) for k in range(n)]
+    yaw = math.radians(o.get("yaw_deg", 0.0))
+    hx, hy = o["size"][0] / 2, o["size"][1] / 2
+    corners = [(c[0] + math.cos(yaw) * x - math.sin(yaw) * y, c[1] + math.sin(yaw) * x + math.cos(yaw) * y)
+               for x, y in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))]
+    points = []
+    for a, b in zip(corners, corners[1:] + corners[:1]):
+        n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / SIGHT_SAMPLE_M))
+        points += [(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(n)]
+    return points
+
+
+def in_sight(world, p, o):
+    """Whether the object o can be seen from the point p: some straight line from p to a point of
+    its footprint's outline passes through no interior wall (objects hide nothing here, so a
+    landmark out of sight is hidden by walls alone; heights play no part, walls are full height)."""
+    walls = wall_rects(world)
+    return any(not any(crosses(p, s, r) for r in walls) for s in outline(o))
+
+
+def bounding_radius(o):
+    return o["radius"] if o["shape"] == "cylinder" else math.hypot(o["size"][0], o["size"][1]) / 2
+
+
+def footprint_distance(o, p):
+    """Distance from p to the object's footprint (negative inside)."""
+    c = o["centre"]
+    if o["shape"] == "cylinder":
+        return math.hypot(p[0] - c[0], p[1] - c[1]) - o["radius"]
+    return rect_distance(c, math.radians(o.get("yaw_deg", 0.0)), o["size"][0] / 2, o["size"][1] / 2, p)
+
+
+def rect_distance(c, yaw, hx, hy, p):
+    dx, dy = p[0] - c[0], p[1] - c[1]
+    lx, ly = dx * math.cos(yaw) + dy * math.sin(yaw), -dx * math.sin(yaw) + dy * math.cos(yaw)
+    qx, qy = abs(lx) - hx, abs(ly) - hy
+    return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+
+
+def region_contains(region, p):
+    """crates/vln_eval/src/score.rs's GoalRegion::contains for "near" and "between"."""
+    def as_object(f):
+        if f["shape"] == "cylinder":
+            return {"shape": "cylinder", "centre": f["centre"], "radius": f["radius"]}
+        return {"shape": "box", "centre": f["centre"], "size": f["size"], "yaw_deg": f["yaw_deg"]}
+
+    if region["kind"] == "near":
+        return footprint_distance(as_object(region["footprint"]), p) <= region["reach_m"]
+    assert region["kind"] == "between", region
+    a, b = (as_object(f) for f in region["footprints"])
+    ca, cb = a["centre"], b["centre"]
+    length = math.hypot(cb[0] - ca[0], cb[1] - ca[1])
+    d = ((cb[0] - ca[0]) / length, (cb[1] - ca[1]) / length)
+    n = (-d[1], d[0])
+    along = (p[0] - ca[0]) * d[0] + (p[1] - ca[1]) * d[1]
+    across = (p[0] - ca[0]) * n[0] + (p[1] - ca[1]) * n[1]
+    half_width = min(support(a, n), support(b, n)) + region["margin_m"]
+    return support(a, d) <= along <= length - support(b, (-d[0], -d[1])) and abs(across) <= half_width
+
+
+class Floor:
+    """Where the robot's disc fits (on a ROUTE_GRID_M grid), and shortest routes over it."""
+
+    def __init__(self, world):
+        self.world = world
+        self.walls = wall_rects(world)
+        self.bounds = [(o, bounding_radius(o)) for o in world["objects"]]
+        self.nx, self.ny = (int(round(s / ROUTE_GRID_M)) for s in world["size"])
+        self.free = [[self.clearance(self.centre((i, j))) >= 0 for j in range(self.ny)] for i in range(self.nx)]
+
+    def centre(self, cell):
+        return ((cell[0] + 0.5) * ROUTE_GRID_M, (cell[1] + 0.5) * ROUTE_GRID_M)
+
+    def cell(self, p):
+        return (min(self.nx - 1, int(p[0] / ROUTE_GRID_M)), min(self.ny - 1, int(p[1] / ROUTE_GRID_M)))
+
+    def clearance(self, p):
+        """Distance from the robot's disc at p to the nearest wall or object (negative: it overlaps)."""
+        sx, sy = self.world["size"]
+        d = min(p[0], p[1], sx - p[0], sy - p[1])
+        for cx, cy, ux, uy, hx, hy in self.walls:
+            d = min(d, rect_distance((cx, cy), math.atan2(uy, ux), hx, hy, p))
+        for o, bound in self.bounds:
+            if math.hypot(p[0] - o["centre"][0], p[1] - o["centre"][1]) - bound < d:
+                d = min(d, footprint_distance(o, p))
+        return d - ROBOT_RADIUS_M
+
+    def is_free(self, p):
+        i, j = self.cell(p)
+        return self.free[i][j]
+
+    def segment_free(self, a, b):
+        n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / (ROUTE_GRID_M / 4)))
+        return all(self.is_free((a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n))
+                   for k in range(n + 1))
+
+    def route(self, start, region, objs):
+        """The shortest route (8-connected cells, no corner cut) from the point start to the nearest
+        free cell whose centre is in region and from which the objects objs are in sight (a region
+        reaches through walls, the robot should not): the points start, cell centres..., end."""
+        first = self.cell(start)
+        assert self.free[first[0]][first[1]], f"{self.world['name']}: {start} is not free floor"
+        parent, done = {first: None}, set()
+        cost = {first: 0.0}
+        heap = [(0.0, first)]
+        while heap:
+            c, cur = heapq.heappop(heap)
+            if cur in done:
+                continue
+            done.add(cur)
+            here = self.centre(cur)
+            if region_contains(region, here) and all(in_sight(self.world, here, o) for o in objs):
+                cells = []
+                while cur is not None:
+                    cells.append(cur)
+                    cur = parent[cur]
+                return [tuple(start)] + [self.centre(k) for k in reversed(cells)][1:]
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    nxt = (cur[0] + di, cur[1] + dj)
+                    if (di, dj) == (0, 0) or not (0 <= nxt[0] < self.nx and 0 <= nxt[1] < self.ny):
+                        continue
+                    corner_free = self.free[cur[0] + di][cur[1]] and self.free[cur[0]][cur[1] + dj]
+                    if not (self.free[nxt[0]][nxt[1]] and corner_free):
+                        continue
+                    nc = c + ROUTE_GRID_M * math.hypot(di, dj)
+                    if nc < cost.get(nxt, math.inf):
+                        cost[nxt], parent[nxt] = nc, cur
+                        heapq.heappush(heap, (nc, nxt))
+        raise SystemExit(f"{self.world['name']}: no route from {start} to {region}")
+
+    def taut(self, points):
+        """The route pulled straight: from each corner, the farthest later point seen along free floor."""
+        out, i = [points[0]], 0
+        while i < len(points) - 1:
+            j = i + 1
+            while j + 1 < len(points) and self.segment_free(points[i], points[j + 1]):
+                j += 1
+            out.append(points[j])
+            i = j
+        return out
+
+
+def route_actions(points, yaw_deg):
+    """Moving actions to drive the polyline from heading yaw_deg: turns of TURN_STEP_DEG towards each
+    leg, forward steps of FORWARD_STEP_M along it. Returns (actions, final heading)."""
+    actions, heading, length = 0, yaw_deg, 0.0
+    for a, b in zip(points, points[1:]):
+        h = math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
+        actions += math.ceil(abs((h - heading + 180) % 360 - 180) / TURN_STEP_DEG - 1e-9)
+        heading, length = h, length + math.hypot(b[0] - a[0], b[1] - a[1])
+    return actions + math.ceil(length / FORWARD_STEP_M - 1e-9), heading
+
+
+def room_of(rooms, p):
+    inside = [name for name, (x0, y0, x1, y1) in rooms.items() if x0 <= p[0] <= x1 and y0 <= p[1] <= y1]
+    assert len(inside) == 1, (p, inside)
+    return inside[0]
+
+
+def the_only(world, landmark):
+    """The one object "the <landmark>" can be: a landmark of these sets is unique in its world."""
+    cands = [o for o in world["objects"] if matches(o, landmark)]
+    assert len(cands) == 1, f"{world['name']}: 'the {landmark}' is not unique: {[o['label'] for o in cands]}"
+    return cands[0]
+
+
+def multi_room_steps(world, floor, start, steps):
+    """Goals of the landmark steps [(landmark,) = go to, (a, b) = in between], each from where the
+    previous one's point goal is. "Go to X" is seen from where the robot first sees X: the start
+    when X is in sight from there, else the first point of the shortest route to X's region from
+    which X is in sight. Returns [(goal, region)] and the moving actions of the shortest route
+    through the regions in turn."""
+    out, pose, actions = [], list(start), 0
+    for names in steps:
+        objs = [the_only(world, n) for n in names]
+        if len(objs) == 1:
+            _, region = near_object_goal(objs[0], pose)
+            path = floor.route(pose[:2], region, objs)
+            seen = next(p for p in path if in_sight(world, p, objs[0]))
+            goal, region = near_object_goal(objs[0], [seen[0], seen[1], 0.0])
+        else:
+            goal, region = between_goal(world, names[0], names[1], pose)
+            path = floor.route(pose[:2], region, objs)
+        assert region_contains(region, goal) and floor.clearance(goal) >= 0, (world["name"], names, goal)
+        n, heading = route_actions(floor.taut(path), pose[2])
+        actions += n
+        out.append((goal, region))
+        pose = [goal[0], goal[1], heading]
+    return out, actions
+
+
+def step_text(names):
+    if len(names) == 1:
+        return f"go to the {names[0]}"
+    return f"go in between the {names[0]} and the {names[1]}"
+
+
+# Per world: its rooms (rectangles between wall centre lines, x0 y0 x1 y1), the starts (free
+# floor, named by their room), and the landmark steps of each group from a start. The worlds'
+# own comments describe the rooms and doorways.
+MULTI_ROOM = {
+    "house_a": {
+        "rooms": {"living room": [0.0, 0.0, 6.5, 3.6], "hallway": [0.0, 3.6, 6.5, 4.8],
+                  "bedroom": [0.0, 4.8, 4.4, 8.0], "bathroom": [4.4, 4.8, 6.5, 8.0],
+                  "kitchen": [6.5, 0.0, 11.0, 4.8], "dining room": [6.5, 4.8, 11.0, 8.0]},
+        "starts": {"living": [4.6, 1.7, 180], "kitchen": [8.6, 2.4, 150]},
+        "in_room": [("living", ("sofa",)), ("living", ("bookshelf",)), ("kitchen", ("refrigerator",))],
+        "out_of_sight": [("living", ("refrigerator",)), ("living", ("wardrobe",)), ("kitchen", ("bed",)),
+                         ("kitchen", ("sink", "toilet"))],
+        "cross_room": [("living", [("refrigerator",), ("bed", "wardrobe")]),
+                       ("kitchen", [("bookshelf",), ("sink", "toilet")])],
+    },
+    "apartment_b": {
+        "rooms": {"hallway": [4.2, 0.0, 5.4, 6.0], "living room": [0.0, 6.0, 10.0, 9.0],
+                  "bedroom": [0.0, 2.8, 4.2, 6.0], "bathroom": [0.0, 0.0, 4.2, 2.8],
+                  "nursery": [5.4, 0.0, 10.0, 3.6], "study": [5.4, 3.6, 10.0, 6.0]},
+        "starts": {"living": [5.2, 7.2, 180], "nursery": [7.0, 1.2, 90], "hall": [4.8, 1.2, 90]},
+        "in_room": [("living", ("piano",)), ("living", ("tv monitor",)), ("nursery", ("crib",))],
+        "out_of_sight": [("living", ("bed",)), ("living", ("bathtub",)), ("living", ("desk", "bookshelf")),
+                         ("nursery", ("refrigerator",))],
+        "cross_room": [("living", [("bathtub",), ("desk", "bookshelf")]),
+                       ("hall", [("crib",), ("piano",)])],
+    },
+    "office_c": {
+        "rooms": {"corridor": [0.0, 3.5, 12.0, 4.9], "office A": [0.0, 0.0, 4.0, 3.5],
+                  "office B": [4.0, 0.0, 8.0, 3.5], "meeting room": [8.0, 0.0, 12.0, 3.5],
+                  "kitchenette": [0.0, 4.9, 4.5, 8.0], "lounge": [4.5, 4.9, 12.0, 8.0]},
+        "starts": {"office": [2.0, 2.3, 0], "lounge": [6.5, 6.3, 0]},
+        "in_room": [("office", ("bookshelf",)), ("office", ("armchair",)), ("lounge", ("sofa",))],
+        "out_of_sight": [("office", ("refrigerator",)), ("office", ("whiteboard",)),
+                         ("office", ("sofa", "vending machine")), ("lounge", ("armchair",))],
+        "cross_room": [("office", [("refrigerator",), ("sofa", "vending machine")]),
+                       ("lounge", [("whiteboard",), ("armchair",)])],
+    },
+}
+
+
+def multi_room():
+    for name, spec in MULTI_ROOM.items():
+        world = load_world(name)
+        floor = Floor(world)
+        rooms, starts = spec["rooms"], spec["starts"]
+        tasks = []
+        for group in ("in_room", "out_of_sight", "cross_room"):
+            for key, steps in spec[group]:
+                start = starts[key]
+                steps = list(steps) if group == "cross_room" else [steps]
+                goals, actions = multi_room_steps(world, floor, start, steps)
+                here = room_of(rooms, start)
+                if group == "in_room":
+                    # the landmark is in the start room, in sight and within the depth range
+                    o = the_only(world, steps[0][0])
+                    assert room_of(rooms, o["centre"]) == here and in_sight(world, start, o), (name, steps)
+                    assert footprint_distance(o, start) <= IN_ROOM_RANGE_M, (name, steps)
+                else:
+                    # every landmark of the (first) step is in another room and out of sight
+                    for landmark in steps[0]:
+                        o = the_only(world, landmark)
+                        assert room_of(rooms, o["centre"]) != here, (name, landmark)
+                        assert not in_sight(world, start, o), f"{name}: the {landmark} is in sight from {start}"
+                # 300 as the other landmark sets; a longer route gets ROUTE_FACTOR times its actions
+                # and a look-around (a full turn) per step
+                look_around = round(360 / TURN_STEP_DEG)
+                max_steps = max(300, 10 * math.ceil((ROUTE_FACTOR * actions + look_around * len(steps)) / 10))
+                text = ". Then ".join(step_text(s) for s in steps)
+                text = text[0].upper() + text[1:] + "."
+                slug = "-then-".join("-".join(n.replace(" ", "-") for n in s) for s in steps)
+                goal, region = goals[-1]
+                checkpoints = [{"after_step": i, "region": r} for i, (_, r) in enumerate(goals[:-1])]
+                tasks.append(task(f"{slug}-{key}", group, text, start, goal, max_steps, region=region,
+                                  checkpoints=checkpoints or None))
+        checked = []
+        for t in tasks:
+            for region in [t["region"]] + [c["region"] for c in t.get("checkpoints", [])]:
+                for s in starts.values():
+                    assert not region_contains(region, s), f"{name}: start {s} is in a goal of {t['id']}"
+                if region in checked:
+                    continue
+                checked.append(region)
+                # no part of a region lies behind a wall (a region is a distance from footprints, so
+                # a landmark must stand far enough from the walls of other rooms)
+                objs = [the_only(world, label) for label in region.get("objects") or [region["object"]]]
+                for i in range(floor.nx):
+                    for j in range(floor.ny):
+                        p = floor.centre((i, j))
+                        if floor.free[i][j] and region_contains(region, p):
+                            assert all(in_sight(world, p, o) for o in objs), f"{name}: {t['id']}: {p} behind a wall"
+        write(f"multi_room_{name}.yaml",
+              f"# Landmarks in the start room and in rooms out of sight of the start, in {name}\n"
+              "# (issue 16). Groups: in_room (in the start room, in sight), out_of_sight (in another\n"
+              "# room, hidden by walls), cross_room (several steps through rooms).\n",
+              name, tasks)
+
+
 if __name__ == "__main__":
     small_objects()
     paper()
@@ -434,3 +812,4 @@ if __name__ == "__main__":
     other_rooms()
     qualifier()
     confusable()
+    multi_room()
