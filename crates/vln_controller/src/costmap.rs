@@ -178,49 +178,15 @@ impl Costmap {
     /// Two-pass 8-neighbour chamfer distance (in cells, x100) to the nearest obstacle, capped.
     fn chamfer(&mut self, cap_cells: f64) {
         let cap = (cap_cells * 100.0).ceil() as u32 + 141;
-        let (w, h) = (self.width, self.height);
-        let d = &mut self.clearance;
-        for (v, class) in d.iter_mut().zip(&self.classes) {
-            *v = if *class == CellClass::Obstacle { 0 } else { cap };
-        }
-        for r in 0..h {
-            for c in 0..w {
-                let k = r * w + c;
-                let mut best = d[k];
-                if c > 0 {
-                    best = best.min(d[k - 1] + 100);
-                }
-                if r > 0 {
-                    best = best.min(d[k - w] + 100);
-                    if c > 0 {
-                        best = best.min(d[k - w - 1] + 141);
-                    }
-                    if c + 1 < w {
-                        best = best.min(d[k - w + 1] + 141);
-                    }
-                }
-                d[k] = best.min(cap);
-            }
-        }
-        for r in (0..h).rev() {
-            for c in (0..w).rev() {
-                let k = r * w + c;
-                let mut best = d[k];
-                if c + 1 < w {
-                    best = best.min(d[k + 1] + 100);
-                }
-                if r + 1 < h {
-                    best = best.min(d[k + w] + 100);
-                    if c + 1 < w {
-                        best = best.min(d[k + w + 1] + 141);
-                    }
-                    if c > 0 {
-                        best = best.min(d[k + w - 1] + 141);
-                    }
-                }
-                d[k] = best.min(cap);
-            }
-        }
+        let classes = &self.classes;
+        self.clearance = vln_core::chamfer_distance(
+            self.width,
+            self.height,
+            |k| classes[k] == CellClass::Obstacle,
+            100,
+            141,
+            cap,
+        );
         self.clearance_cap = cap;
     }
 

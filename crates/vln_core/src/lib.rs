@@ -2,10 +2,12 @@
 //! model and its mount on the LoCoBot, the top-down map frame (5 cm cells, origin top-left, x right,
 //! y down), and injected time. Nothing here knows about ROS, ONNX or threads, so every other crate
 //! (and its tests) can use it as plain data and functions. Also the one rule by which layered
-//! configuration (profile under node or task settings) merges ([`layered`]).
+//! configuration (profile under node or task settings) merges ([`layered`]), and the chamfer
+//! distance transform the costmap and the frontier search share ([`chamfer`]).
 
 pub mod action;
 pub mod camera;
+pub mod chamfer;
 pub mod clock;
 pub mod grid;
 pub mod labels;
@@ -15,6 +17,7 @@ pub mod window;
 
 pub use action::{ActionSteps, DiscreteAction};
 pub use camera::{CameraMount, FeatureGrid, Intrinsics};
+pub use chamfer::chamfer_distance;
 pub use clock::{Clock, ManualClock, Stamp};
 pub use grid::{Cell, MapFrame};
 pub use labels::{MAP_LAYER_LABELS, MATTERPORT_40, MAX_QUERY_LABELS};

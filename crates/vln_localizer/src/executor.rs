@@ -152,6 +152,19 @@ struct Search {
     reached_at: Option<Stamp>,
 }
 
+impl Search {
+    /// A look-around of `max_looks` turns by `turn_deg` from `pose`, the first heading asked.
+    fn from(pose: Pose2, max_looks: u32, turn_deg: f64) -> Self {
+        Self {
+            looks: 0,
+            max_looks,
+            position_in_odom: [pose.x_m, pose.y_m],
+            heading_rad: wrap_angle(pose.yaw_rad + turn_deg.to_radians()),
+            reached_at: None,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Active {
     index: usize,
@@ -198,6 +211,20 @@ impl Active {
         self.phase += 1;
         self.updates = 0;
         self.started_at = now;
+    }
+
+    /// The frontier at `target` counts as visited (arrived at, or filled in as the robot came
+    /// near): it joins the blacklist and the robot looks around there.
+    fn visited_frontier(&mut self, target: [f64; 2], input: &ExecutorInput<'_>, looks: u32, turn_deg: f64) {
+        if let Some(x) = self.explore.as_mut() {
+            x.visited += 1;
+            x.blacklist.push(target);
+            tracing::info!(index = self.index, visited = x.visited, "frontier visited, looking around");
+        }
+        self.next_phase(input.now);
+        if looks > 0 {
+            self.search = Some(Search::from(input.pose, looks, turn_deg));
+        }
     }
 
     fn new(index: usize) -> Self {
@@ -571,26 +598,13 @@ impl PlanExecutor {
                             x.blacklist.push(t);
                             x.target = None;
                         } else if arrived {
-                            x.visited += 1;
-                            x.blacklist.push(t);
                             x.target = None;
-                            tracing::info!(
-                                index = active.index,
-                                visited = x.visited,
-                                "at the frontier, looking around"
+                            active.visited_frontier(
+                                t,
+                                input,
+                                explore_cfg.looks_on_arrival,
+                                cfg.search_turn_deg,
                             );
-                            active.next_phase(input.now);
-                            if explore_cfg.looks_on_arrival > 0 {
-                                active.search = Some(Search {
-                                    looks: 0,
-                                    max_looks: explore_cfg.looks_on_arrival,
-                                    position_in_odom: [input.pose.x_m, input.pose.y_m],
-                                    heading_rad: wrap_angle(
-                                        input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
-                                    ),
-                                    reached_at: None,
-                                });
-                            }
                         } else {
                             // Keep the frontier while it is one (hysteresis); choose again once
                             // the map has filled it in.
@@ -620,25 +634,12 @@ impl PlanExecutor {
                             if d <= explore_cfg.gain_radius_m {
                                 // Filled in as the robot came near: what it was to open is in
                                 // view, so this counts as arriving (look around, then choose).
-                                x.visited += 1;
-                                x.blacklist.push(t);
-                                tracing::info!(
-                                    index = active.index,
-                                    visited = x.visited,
-                                    "frontier seen on the way, looking around"
+                                active.visited_frontier(
+                                    t,
+                                    input,
+                                    explore_cfg.looks_on_arrival,
+                                    cfg.search_turn_deg,
                                 );
-                                active.next_phase(input.now);
-                                if explore_cfg.looks_on_arrival > 0 {
-                                    active.search = Some(Search {
-                                        looks: 0,
-                                        max_looks: explore_cfg.looks_on_arrival,
-                                        position_in_odom: [input.pose.x_m, input.pose.y_m],
-                                        heading_rad: wrap_angle(
-                                            input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
-                                        ),
-                                        reached_at: None,
-                                    });
-                                }
                             } else {
                                 tracing::debug!(index = active.index, target = ?t, "frontier filled in, choosing again");
                             }
@@ -685,15 +686,11 @@ impl PlanExecutor {
                                 "no reachable frontier from here: looking around once more"
                             );
                             active.next_phase(input.now);
-                            active.search = Some(Search {
-                                looks: 0,
-                                max_looks: explore_cfg.looks_on_arrival,
-                                position_in_odom: [input.pose.x_m, input.pose.y_m],
-                                heading_rad: wrap_angle(
-                                    input.pose.yaw_rad + cfg.search_turn_deg.to_radians(),
-                                ),
-                                reached_at: None,
-                            });
+                            active.search = Some(Search::from(
+                                input.pose,
+                                explore_cfg.looks_on_arrival,
+                                cfg.search_turn_deg,
+                            ));
                             let s = active.search.as_ref().map_or(0.0, |s| s.heading_rad);
                             return Ok(StepGoal::Search(SpatialGoal::heading(
                                 [input.pose.x_m, input.pose.y_m],
@@ -726,13 +723,11 @@ impl PlanExecutor {
                             return Ok(StepGoal::Fail(not_found(active, 0, "")));
                         }
                         active.next_phase(input.now);
-                        active.search.insert(Search {
-                            looks: 0,
-                            max_looks: cfg.search_max_turns,
-                            position_in_odom: [input.pose.x_m, input.pose.y_m],
-                            heading_rad: wrap_angle(input.pose.yaw_rad + turn_rad),
-                            reached_at: None,
-                        })
+                        active.search.insert(Search::from(
+                            input.pose,
+                            cfg.search_max_turns,
+                            cfg.search_turn_deg,
+                        ))
                     }
                     Some(s) => s,
                 };

@@ -21,7 +21,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use serde::{Deserialize, Serialize};
-use vln_core::{Cell, Occupancy, OccupancyGrid};
+use vln_core::{chamfer_distance, Cell, Occupancy, OccupancyGrid};
 
 use crate::config::ExploreConfig;
 
@@ -60,53 +60,6 @@ const NEIGHBOURS_8: [(i32, i32, u32); 8] = [
     (-1, -1, DIAGONAL),
 ];
 
-/// Chamfer distance (3-4 weights, in thirds of a cell) from every cell to the nearest obstacle
-/// cell; two passes over the grid instead of stamping a disc around every obstacle.
-fn obstacle_distance_thirds(grid: &OccupancyGrid) -> Vec<u32> {
-    let (w, h) = (grid.width as usize, grid.height as usize);
-    let far = u32::MAX / 2;
-    let mut d: Vec<u32> = grid.data.iter().map(|&o| if o == Occupancy::Obstacle { 0 } else { far }).collect();
-    for r in 0..h {
-        for c in 0..w {
-            let i = r * w + c;
-            let mut best = d[i];
-            if c > 0 {
-                best = best.min(d[i - 1] + 3);
-            }
-            if r > 0 {
-                best = best.min(d[i - w] + 3);
-                if c > 0 {
-                    best = best.min(d[i - w - 1] + 4);
-                }
-                if c + 1 < w {
-                    best = best.min(d[i - w + 1] + 4);
-                }
-            }
-            d[i] = best;
-        }
-    }
-    for r in (0..h).rev() {
-        for c in (0..w).rev() {
-            let i = r * w + c;
-            let mut best = d[i];
-            if c + 1 < w {
-                best = best.min(d[i + 1] + 3);
-            }
-            if r + 1 < h {
-                best = best.min(d[i + w] + 3);
-                if c + 1 < w {
-                    best = best.min(d[i + w + 1] + 4);
-                }
-                if c > 0 {
-                    best = best.min(d[i + w - 1] + 4);
-                }
-            }
-            d[i] = best;
-        }
-    }
-    d
-}
-
 /// The frontiers reachable from `robot_in_odom`, best first. `hints_in_odom` are the cells the
 /// landmark won without making an object; frontiers whose target is within `blacklist_radius_m`
 /// of a point of `blacklist_in_odom` (visited, or given up by the controller) are left out.
@@ -135,7 +88,8 @@ pub fn find_frontiers(
     let clear_thirds = (config.robot_radius_m / res * 3.0).round() as u32;
     let min_thirds = (config.min_clearance_m.min(config.robot_radius_m) / res * 3.0).round() as u32;
     let squeeze = config.squeeze_cost.max(1.0);
-    let obstacle_thirds = obstacle_distance_thirds(grid);
+    // Chamfer distance (3-4 weights: thirds of a cell) to the nearest obstacle cell.
+    let obstacle_thirds = chamfer_distance(w, h, |i| grid.data[i] == Occupancy::Obstacle, 3, 4, u32::MAX / 2);
     let (rc, rr) = to_local(grid.frame.cell_of(robot_in_odom));
     // Twice the clearance: a robot wedged against noisy edges must get out of their band first.
     let escape_cost = (2.0 * config.robot_radius_m / res * f64::from(STRAIGHT)).ceil() as u32;
