@@ -126,7 +126,12 @@ impl LocalController for DoNothing {
 
 #[test]
 fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
-    let mut runner = runner();
+    // The paper's look-around only: a robot that never drives "reaches" every frontier at once and
+    // would look around at each until its step limit (19 minutes over the multi-room files) for the
+    // same verdict: it never leaves its start, and no start lies in a region (checked above).
+    let mut config = runner().config().clone();
+    config.localizer.explore.enabled = false;
+    let mut runner = vln_eval::Runner::new(config).unwrap();
     let mut total = 0;
     for (path, tasks, world) in shipped_task_files() {
         for (i, task) in tasks.tasks.iter().enumerate() {

@@ -25,7 +25,16 @@ objects:
 fn shipped_worlds_load_and_differ() {
     let mut names = Vec::new();
     let mut label_sets = Vec::new();
-    for file in ["lab.yaml", "living_room.yaml", "office.yaml", "den.yaml"] {
+    let files = [
+        "lab.yaml",
+        "living_room.yaml",
+        "office.yaml",
+        "den.yaml",
+        "house_a.yaml",
+        "apartment_b.yaml",
+        "office_c.yaml",
+    ];
+    for file in files {
         let world = World::from_path(&worlds_dir().join(file)).unwrap();
         assert!(world.objects.len() >= 8, "{file}: only {} objects", world.objects.len());
         names.push(world.name.clone());
@@ -34,10 +43,24 @@ fn shipped_worlds_load_and_differ() {
         labels.dedup();
         label_sets.push(labels);
     }
-    assert_eq!(names, ["lab", "living_room", "office", "den"]);
-    assert_ne!(label_sets[0], label_sets[1]);
-    assert_ne!(label_sets[1], label_sets[2]);
-    assert_ne!(label_sets[1], label_sets[3]);
+    assert_eq!(names, ["lab", "living_room", "office", "den", "house_a", "apartment_b", "office_c"]);
+    for i in 0..label_sets.len() {
+        for j in i + 1..label_sets.len() {
+            assert_ne!(label_sets[i], label_sets[j], "{} and {}", files[i], files[j]);
+        }
+    }
+}
+
+#[test]
+fn the_multi_room_worlds_have_rooms_behind_walls() {
+    // 60-120 m^2, several interior walls (the rooms), every object inside.
+    for file in ["house_a.yaml", "apartment_b.yaml", "office_c.yaml"] {
+        let world = World::from_path(&worlds_dir().join(file)).unwrap();
+        let area = world.size_m[0] * world.size_m[1];
+        assert!((60.0..=120.0).contains(&area), "{file}: {area} m^2");
+        assert!(world.walls.len() >= 4, "{file}: {} walls", world.walls.len());
+        assert!(world.objects.len() >= 25, "{file}: {} objects", world.objects.len());
+    }
 }
 
 #[test]
