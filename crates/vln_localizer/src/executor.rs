@@ -585,6 +585,8 @@ impl PlanExecutor {
                         x.travelled_m += (here[0] - last[0]).hypot(here[1] - last[1]);
                     }
                 }
+                // The frontiers are searched at most once per update (a full search of the map).
+                let mut searched_now = false;
                 // Driving to a frontier.
                 if let Some(x) = active.explore.as_mut() {
                     if let Some(target) = x.target.clone() {
@@ -621,6 +623,7 @@ impl PlanExecutor {
                                     )
                                 })
                                 .unwrap_or_default();
+                            searched_now = true;
                             let r2 = explore_cfg.blacklist_radius_m.powi(2);
                             let still = x.frontiers.iter().any(|f| {
                                 (f.target_in_odom[0] - t[0]).powi(2) + (f.target_in_odom[1] - t[1]).powi(2)
@@ -661,14 +664,16 @@ impl PlanExecutor {
                         let Some(occupancy) = input.occupancy else {
                             return Ok(StepGoal::Fail(not_found(active, 0, "no occupancy map to explore")));
                         };
-                        let hints = landmark_hints(&answer, &labels, &missing);
-                        x.frontiers = find_frontiers(
-                            occupancy,
-                            [input.pose.x_m, input.pose.y_m],
-                            &hints,
-                            &x.blacklist,
-                            explore_cfg,
-                        );
+                        if !searched_now {
+                            let hints = landmark_hints(&answer, &labels, &missing);
+                            x.frontiers = find_frontiers(
+                                occupancy,
+                                [input.pose.x_m, input.pose.y_m],
+                                &hints,
+                                &x.blacklist,
+                                explore_cfg,
+                            );
+                        }
                         let Some(best) = x.frontiers.first().cloned() else {
                             if x.looked_here || explore_cfg.looks_on_arrival == 0 {
                                 return Ok(StepGoal::Fail(not_found(
