@@ -371,6 +371,15 @@ impl ControllerNode {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
+        } else if !msg.success
+            && matches!(action, DiscreteAction::TurnLeft | DiscreteAction::TurnRight)
+            && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper)
+        {
+            // A turn in place stopped by a press: the base grazed something beside it (a real
+            // base rolls a little off its turn; habitat's LoCoBot model does too). Nothing is
+            // marked ahead (the press is not there) and the goal is decided again, as one of its
+            // retries: ending the goal here ended whole episodes next to furniture.
+            self.retry(now, format!("action {step} failed: {}", msg.reason))
         } else if bumper_stop && self.bumper_held {
             // The bridge refused to drive into a bumper still held. Turning stays allowed, so
             // with the press marked (once: a press heard outside a forward step is marked here)
@@ -701,10 +710,23 @@ mod tests {
         let next = n.poll(t(2.3)).unwrap();
         // Without the contact the free floor ahead would mean another forward.
         assert!(next.action == 2 || next.action == 3, "turns away from the contact: {next:?}");
-        // A press during a turn is not marked ahead: the turn's failure stops as before.
+        // A press during a turn is not marked ahead; the turn is decided again, as one of the
+        // goal's retries, and once they are used the goal stops with the reason.
         n.on_bumper(kobuki_msgs::BumperEvent::LEFT, kobuki_msgs::BumperEvent::PRESSED).unwrap();
-        let turn_failed = vm::DiscreteAction { step: next.step, action: next.action, ..failed };
-        assert_eq!(n.on_action_done(&turn_failed, t(3.0)).unwrap().action, 0);
+        let mut turn = next;
+        let mut clock = 3.0;
+        let stop = loop {
+            let turn_failed = vm::DiscreteAction { step: turn.step, action: turn.action, ..failed.clone() };
+            if let Some(stop) = n.on_action_done(&turn_failed, t(clock)) {
+                break stop;
+            }
+            n.on_occupancy(t(clock + 0.2), free_grid());
+            turn = n.poll(t(clock + 0.3)).expect("decided again after a grazed turn");
+            assert!(turn.action == 2 || turn.action == 3, "still turning away, not forward: {turn:?}");
+            clock += 1.0;
+            assert!(clock < 10.0, "more grazed turns than retries");
+        };
+        assert!(stop.action == 0 && stop.reason.contains("3 retries used"), "{stop:?}");
     }
 
     #[test]
