@@ -92,6 +92,14 @@ localizer:
     max_frontiers: 12
     max_distance_m: 80.0
     looks_on_arrival: 12
+    # On arrival, look only at headings (of the looks_on_arrival around) whose view (view_fov_deg
+    # wide, to view_range_m, rays stopped by obstacles) shows at least min_look_gain_m2 of
+    # never-observed area, the shorter side first; false: all looks_on_arrival looks (measured
+    # better on the multi-room tasks: README, Table IV).
+    look_toward_unknown: false
+    view_fov_deg: 87.0
+    view_range_m: 3.0
+    min_look_gain_m2: 0.5
 
 topics:
   plan: /vln/plan

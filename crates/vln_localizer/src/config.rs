@@ -157,6 +157,9 @@ pub struct ExecutorConfig {
     pub search_settle_s: f64,
 }
 
+/// The largest `explore.squeeze_cost`.
+pub const MAX_SQUEEZE_COST: f64 = 100.0;
+
 /// Frontier exploration ([`crate::explore`]): when a landmark is still not on the map after the
 /// look-around, drive to the best frontier, look around there, and repeat until the landmark is
 /// grounded or a budget is spent. Off, the robot only looks around in place (the paper's
@@ -174,7 +177,7 @@ pub struct ExploreConfig {
     /// Kobuki's radius, 0.18 m), at `squeeze_cost` times the cost: a 0.9 m doorway whose mapped
     /// edges are a few noisy cells thick leaves no room at `robot_radius_m`.
     pub min_clearance_m: f64,
-    /// Cost factor of a path cell closer to an obstacle than `robot_radius_m` (>= 1).
+    /// Cost factor of a path cell closer to an obstacle than `robot_radius_m` (1 to 100).
     pub squeeze_cost: f64,
     /// Frontier pieces shorter than this are holes in the floor's coverage, not openings, metres.
     pub min_frontier_m: f64,
@@ -195,8 +198,22 @@ pub struct ExploreConfig {
     pub max_frontiers: u32,
     /// Give up after driving this far while exploring in one step, metres.
     pub max_distance_m: f64,
-    /// Looks (of `executor.search_turn_deg`) on arrival at a frontier.
+    /// Looks (of `executor.search_turn_deg`) on arrival at a frontier: the most there are (with
+    /// `look_toward_unknown`) or all of them (without).
     pub looks_on_arrival: u32,
+    /// On arrival, look only at the headings (of the `looks_on_arrival` around) whose view would
+    /// show at least `min_look_gain_m2` of never-observed area (rays over the map, `view_fov_deg`
+    /// wide, to `view_range_m`, stopped by obstacles), turning the shorter side first; `false`: a
+    /// full look-around of `looks_on_arrival`. Off by default: on the multi-room tasks it saved
+    /// turns but saw less, drove farther and found fewer landmarks (README, Table IV).
+    pub look_toward_unknown: bool,
+    /// The depth camera's horizontal field of view, degrees (D435 depth: 87).
+    pub view_fov_deg: f64,
+    /// How far a look counts as seeing, metres (below the mapper's `max_depth_m`, 3.5 m, where
+    /// the D435's depth is still fused).
+    pub view_range_m: f64,
+    /// A heading that would show less never-observed area than this is not looked at, m^2.
+    pub min_look_gain_m2: f64,
 }
 
 impl Default for ExploreConfig {
@@ -216,6 +233,10 @@ impl Default for ExploreConfig {
             max_frontiers: 12,
             max_distance_m: 80.0,
             looks_on_arrival: 12,
+            look_toward_unknown: false,
+            view_fov_deg: 87.0,
+            view_range_m: 3.0,
+            min_look_gain_m2: 0.5,
         }
     }
 }
@@ -362,8 +383,13 @@ impl LocalizerConfig {
         let x = &self.explore;
         non_negative("explore.robot_radius_m", x.robot_radius_m)?;
         non_negative("explore.min_clearance_m", x.min_clearance_m)?;
-        if !(x.squeeze_cost.is_finite() && x.squeeze_cost >= 1.0) {
-            return bad(format!("explore.squeeze_cost must be at least 1, got {}", x.squeeze_cost));
+        // Above 100 a squeezed cell is as good as closed (set min_clearance_m to robot_radius_m
+        // for that); the search's bucket ring grows with it.
+        if !(x.squeeze_cost.is_finite() && (1.0..=MAX_SQUEEZE_COST).contains(&x.squeeze_cost)) {
+            return bad(format!(
+                "explore.squeeze_cost must be in [1, {MAX_SQUEEZE_COST}], got {}",
+                x.squeeze_cost
+            ));
         }
         positive("explore.min_frontier_m", x.min_frontier_m)?;
         non_negative("explore.distance_weight", x.distance_weight)?;
@@ -373,6 +399,11 @@ impl LocalizerConfig {
         non_negative("explore.semantic_radius_m", x.semantic_radius_m)?;
         non_negative("explore.blacklist_radius_m", x.blacklist_radius_m)?;
         positive("explore.max_distance_m", x.max_distance_m)?;
+        if !(x.view_fov_deg.is_finite() && x.view_fov_deg > 0.0 && x.view_fov_deg <= 360.0) {
+            return bad(format!("explore.view_fov_deg must be in (0, 360], got {}", x.view_fov_deg));
+        }
+        positive("explore.view_range_m", x.view_range_m)?;
+        non_negative("explore.min_look_gain_m2", x.min_look_gain_m2)?;
         if e.max_updates_per_step == 0 {
             return bad("executor.max_updates_per_step must be at least 1".into());
         }

@@ -17,7 +17,7 @@ use vln_core::{wrap_angle, OccupancyGrid, PolarGoal, Pose2, Stamp};
 use vln_parser::MacroAction;
 
 use crate::config::LocalizerConfig;
-use crate::explore::{find_frontiers, Frontier};
+use crate::explore::{find_frontiers, sweep_order, view_gains_m2, Frontier};
 use crate::goals::{pure_motion_goal, SpatialGoal};
 use crate::ground::{Grounding, LandmarkFix, Localizer, MapQuery};
 use crate::labels::LabelList;
@@ -150,6 +150,9 @@ struct Search {
     heading_rad: f64,
     /// When the current look's heading was reached (the look counts once it has settled).
     reached_at: Option<Stamp>,
+    /// The headings still to look at after this one, last first (a look toward the unknown);
+    /// `None`: each look turns on by the step from where the last one ended.
+    planned_rad: Option<Vec<f64>>,
 }
 
 impl Search {
@@ -161,6 +164,49 @@ impl Search {
             position_in_odom: [pose.x_m, pose.y_m],
             heading_rad: wrap_angle(pose.yaw_rad + turn_deg.to_radians()),
             reached_at: None,
+            planned_rad: None,
+        }
+    }
+
+    /// Looks at the headings (of `looks` around, `turn_deg` apart) whose view would show
+    /// `min_look_gain_m2` of never-observed area, the shorter side first; `None` when none would.
+    fn toward_unknown(
+        pose: Pose2,
+        grid: &OccupancyGrid,
+        looks: u32,
+        turn_deg: f64,
+        config: &crate::config::ExploreConfig,
+    ) -> Option<Self> {
+        let offsets: Vec<f64> =
+            (1..looks).map(|k| wrap_angle(f64::from(k) * turn_deg.to_radians())).collect();
+        let headings: Vec<f64> = offsets.iter().map(|o| wrap_angle(pose.yaw_rad + o)).collect();
+        let gains = view_gains_m2(grid, [pose.x_m, pose.y_m], &headings, config);
+        let wanted: Vec<f64> = offsets
+            .iter()
+            .zip(&gains)
+            .filter(|(_, &g)| g >= config.min_look_gain_m2)
+            .map(|(&o, _)| o)
+            .collect();
+        let mut planned: Vec<f64> =
+            sweep_order(&wanted).into_iter().map(|o| wrap_angle(pose.yaw_rad + o)).collect();
+        tracing::debug!(looks = planned.len(), of = offsets.len(), ?gains, "looks toward the unknown");
+        planned.reverse();
+        let first = planned.pop()?;
+        Some(Self {
+            looks: 0,
+            max_looks: planned.len() as u32 + 1,
+            position_in_odom: [pose.x_m, pose.y_m],
+            heading_rad: first,
+            reached_at: None,
+            planned_rad: Some(planned),
+        })
+    }
+
+    /// The next look's heading once the current one has settled at `yaw_rad`.
+    fn next_heading(&mut self, yaw_rad: f64, turn_rad: f64) -> f64 {
+        match self.planned_rad.as_mut() {
+            Some(planned) => planned.pop().unwrap_or(yaw_rad),
+            None => wrap_angle(yaw_rad + turn_rad),
         }
     }
 }
@@ -215,16 +261,31 @@ impl Active {
 
     /// The frontier at `target` counts as visited (arrived at, or filled in as the robot came
     /// near): it joins the blacklist and the robot looks around there.
-    fn visited_frontier(&mut self, target: [f64; 2], input: &ExecutorInput<'_>, looks: u32, turn_deg: f64) {
+    fn visited_frontier(
+        &mut self,
+        target: [f64; 2],
+        input: &ExecutorInput<'_>,
+        config: &crate::config::ExploreConfig,
+        turn_deg: f64,
+    ) {
+        let looks = config.looks_on_arrival;
+        self.search = match input.occupancy {
+            Some(grid) if config.look_toward_unknown => {
+                Search::toward_unknown(input.pose, grid, looks, turn_deg, config)
+            }
+            _ => (looks > 0).then(|| Search::from(input.pose, looks, turn_deg)),
+        };
         if let Some(x) = self.explore.as_mut() {
             x.visited += 1;
             x.blacklist.push(target);
-            tracing::info!(index = self.index, visited = x.visited, "frontier visited, looking around");
+            tracing::info!(
+                index = self.index,
+                visited = x.visited,
+                looks = self.search.as_ref().map_or(0, |s| s.max_looks),
+                "frontier visited, looking around"
+            );
         }
         self.next_phase(input.now);
-        if looks > 0 {
-            self.search = Some(Search::from(input.pose, looks, turn_deg));
-        }
     }
 
     fn new(index: usize) -> Self {
@@ -601,12 +662,7 @@ impl PlanExecutor {
                             x.target = None;
                         } else if arrived {
                             x.target = None;
-                            active.visited_frontier(
-                                t,
-                                input,
-                                explore_cfg.looks_on_arrival,
-                                cfg.search_turn_deg,
-                            );
+                            active.visited_frontier(t, input, explore_cfg, cfg.search_turn_deg);
                         } else {
                             // Keep the frontier while it is one (hysteresis); choose again once
                             // the map has filled it in.
@@ -637,12 +693,7 @@ impl PlanExecutor {
                             if d <= explore_cfg.gain_radius_m {
                                 // Filled in as the robot came near: what it was to open is in
                                 // view, so this counts as arriving (look around, then choose).
-                                active.visited_frontier(
-                                    t,
-                                    input,
-                                    explore_cfg.looks_on_arrival,
-                                    cfg.search_turn_deg,
-                                );
+                                active.visited_frontier(t, input, explore_cfg, cfg.search_turn_deg);
                             } else {
                                 tracing::debug!(index = active.index, target = ?t, "frontier filled in, choosing again");
                             }
@@ -743,7 +794,7 @@ impl PlanExecutor {
                 let settled = reached && input.now.secs_since(reached_at) >= cfg.search_settle_s;
                 if settled {
                     search.looks += 1;
-                    search.heading_rad = wrap_angle(input.pose.yaw_rad + turn_rad);
+                    search.heading_rad = search.next_heading(input.pose.yaw_rad, turn_rad);
                     search.reached_at = None;
                 }
                 if search.looks >= search.max_looks {

@@ -17,13 +17,10 @@
 //! `min_clearance_m`, at `squeeze_cost` times the cost (a doorway whose mapped edges are noisy),
 //! as the controller's planner plans through its inflation band when it must.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
 use serde::{Deserialize, Serialize};
 use vln_core::{chamfer_distance, Cell, Occupancy, OccupancyGrid};
 
-use crate::config::ExploreConfig;
+use crate::config::{ExploreConfig, MAX_SQUEEZE_COST};
 
 /// One frontier piece and its score.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -60,6 +57,11 @@ const NEIGHBOURS_8: [(i32, i32, u32); 8] = [
     (-1, -1, DIAGONAL),
 ];
 
+/// The dearest step of the search: a diagonal one through the squeezed band.
+fn step_cost_max(squeeze: f64) -> u32 {
+    (f64::from(DIAGONAL) * squeeze).round() as u32
+}
+
 /// The frontiers reachable from `robot_in_odom`, best first. `hints_in_odom` are the cells the
 /// landmark won without making an object; frontiers whose target is within `blacklist_radius_m`
 /// of a point of `blacklist_in_odom` (visited, or given up by the controller) are left out.
@@ -87,43 +89,88 @@ pub fn find_frontiers(
     // noise or a bumper contact marked).
     let clear_thirds = (config.robot_radius_m / res * 3.0).round() as u32;
     let min_thirds = (config.min_clearance_m.min(config.robot_radius_m) / res * 3.0).round() as u32;
-    let squeeze = config.squeeze_cost.max(1.0);
+    let squeeze =
+        if config.squeeze_cost.is_finite() { config.squeeze_cost.clamp(1.0, MAX_SQUEEZE_COST) } else { 1.0 };
     // Chamfer distance (3-4 weights: thirds of a cell) to the nearest obstacle cell.
     let obstacle_thirds = chamfer_distance(w, h, |i| grid.data[i] == Occupancy::Obstacle, 3, 4, u32::MAX / 2);
     let (rc, rr) = to_local(grid.frame.cell_of(robot_in_odom));
     // Twice the clearance: a robot wedged against noisy edges must get out of their band first.
     let escape_cost = (2.0 * config.robot_radius_m / res * f64::from(STRAIGHT)).ceil() as u32;
-    let passable = |i: usize, cost_so_far: u32| {
-        (grid.data[i] == Occupancy::Free && obstacle_thirds[i] >= min_thirds)
-            || (cost_so_far <= escape_cost && grid.data[i] != Occupancy::Unknown)
-    };
-    let step_cost = |j: usize, step: u32| {
-        if obstacle_thirds[j] >= clear_thirds {
-            step
-        } else {
-            (f64::from(step) * squeeze).round() as u32
+    // Each cell's class, once: the search reads it for every neighbour of every cell it opens.
+    const BLOCKED: u8 = 0; // unknown: never passed
+    const ESCAPE_ONLY: u8 = 1; // observed but too near an obstacle: only near the start
+    const SQUEEZED: u8 = 2; // free, between min_clearance_m and robot_radius_m
+    const CLEAR: u8 = 3;
+    let class: Vec<u8> = grid
+        .data
+        .iter()
+        .zip(&obstacle_thirds)
+        .map(|(&o, &d)| match o {
+            Occupancy::Unknown => BLOCKED,
+            Occupancy::Free if d >= clear_thirds => CLEAR,
+            Occupancy::Free if d >= min_thirds => SQUEEZED,
+            _ => ESCAPE_ONLY,
+        })
+        .collect();
+    let squeezed = |step: u32| (f64::from(step) * squeeze).round() as u32;
+    let (squeezed_straight, squeezed_diagonal) = (squeezed(STRAIGHT), squeezed(DIAGONAL));
+    // The cost of stepping onto cell `j` (`step` on a clear cell), or `None` where it may not be
+    // entered at `cost_so_far`.
+    let enter = |j: usize, step: u32, cost_so_far: u32| -> Option<u32> {
+        let squeezed_step = if step == STRAIGHT { squeezed_straight } else { squeezed_diagonal };
+        match class[j] {
+            CLEAR => Some(step),
+            SQUEEZED => Some(squeezed_step),
+            ESCAPE_ONLY if cost_so_far + squeezed_step <= escape_cost => Some(squeezed_step),
+            _ => None,
         }
     };
+    debug_assert!(step_cost_max(squeeze) == squeezed_diagonal);
 
     let mut cost = vec![u32::MAX; w * h];
     let Some(start) = at(rc, rr) else {
         return Vec::new();
     };
     cost[start] = 0;
-    let mut heap = BinaryHeap::from([Reverse((0u32, start))]);
-    while let Some(Reverse((d, i))) = heap.pop() {
-        if d > cost[i] {
-            continue;
-        }
-        let (c, r) = ((i % w) as i32, (i / w) as i32);
-        for (dc, dr, step) in NEIGHBOURS_8 {
-            let Some(j) = at(c + dc, r + dr) else { continue };
-            let nd = d + step_cost(j, step);
-            if nd < cost[j] && passable(j, nd) {
-                cost[j] = nd;
-                heap.push(Reverse((nd, j)));
+    // Dial's bucket queue: the costs are small integers and every step costs between STRAIGHT and
+    // the squeezed DIAGONAL, so a ring of that many buckets holds every open cost (a binary heap
+    // took most of the decision's time on a 30 m x 30 m map).
+    let ring = step_cost_max(squeeze) as usize + 1;
+    let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); ring];
+    buckets[0].push(start);
+    let mut open = 1usize;
+    let mut d = 0u32;
+    while open > 0 {
+        let slot = d as usize % ring;
+        let mut bucket = std::mem::take(&mut buckets[slot]);
+        open -= bucket.len();
+        for &i in &bucket {
+            if cost[i] != d {
+                continue; // reached more cheaply since it was queued
+            }
+            let (c, r) = ((i % w) as i32, (i / w) as i32);
+            // Away from the window's edge every neighbour exists: no bounds to check.
+            let interior = c > 0 && r > 0 && (c as usize) + 1 < w && (r as usize) + 1 < h;
+            for (dc, dr, step) in NEIGHBOURS_8 {
+                let j = if interior {
+                    (i as isize + dr as isize * w as isize + dc as isize) as usize
+                } else {
+                    let Some(j) = at(c + dc, r + dr) else { continue };
+                    j
+                };
+                let Some(step_cost) = enter(j, step, d) else { continue };
+                let nd = d + step_cost;
+                if nd < cost[j] {
+                    cost[j] = nd;
+                    // Never this bucket: a step costs at least STRAIGHT and less than the ring.
+                    buckets[nd as usize % ring].push(j);
+                    open += 1;
+                }
             }
         }
+        bucket.clear();
+        buckets[slot] = bucket;
+        d += 1;
     }
 
     // Frontier cells: reached, with a never-observed 4-neighbour (outside the window counts).
@@ -220,6 +267,66 @@ pub fn find_frontiers(
         "frontier search"
     );
     frontiers
+}
+
+/// Never-observed area each of `headings_rad` (odometry frame) would bring into view from
+/// `position_in_odom`, square metres: rays `view_fov_deg` wide, one per cell at `view_range_m`,
+/// marched until an obstacle cell or the range (an unknown cell does not block: the camera may see
+/// past it; the window's outside counts as unknown, as the map grows there).
+pub fn view_gains_m2(
+    grid: &OccupancyGrid,
+    position_in_odom: [f64; 2],
+    headings_rad: &[f64],
+    config: &ExploreConfig,
+) -> Vec<f64> {
+    let res = grid.frame.resolution_m;
+    let range_m = config.view_range_m.max(res);
+    let half_fov_rad = config.view_fov_deg.to_radians() / 2.0;
+    // The ray spacing is one cell at the range (the scan matcher's r/d rule).
+    let rays = (2.0 * half_fov_rad / (res / range_m)).ceil().max(1.0) as usize;
+    let steps = (range_m / (res / 2.0)).ceil() as usize;
+    let mut unknown = std::collections::HashSet::new();
+    headings_rad
+        .iter()
+        .map(|&heading| {
+            unknown.clear();
+            for k in 0..=rays {
+                let a = heading - half_fov_rad + 2.0 * half_fov_rad * k as f64 / rays as f64;
+                let (dx, dy) = (a.cos() * res / 2.0, a.sin() * res / 2.0);
+                for s in 1..=steps {
+                    let p = [position_in_odom[0] + dx * s as f64, position_in_odom[1] + dy * s as f64];
+                    let cell = grid.frame.cell_of(p);
+                    match grid.get(cell) {
+                        Some(Occupancy::Obstacle) => break,
+                        Some(Occupancy::Free) => {}
+                        Some(Occupancy::Unknown) | None => {
+                            unknown.insert(cell);
+                        }
+                    }
+                }
+            }
+            unknown.len() as f64 * res * res
+        })
+        .collect()
+}
+
+/// The order to look at `offsets_rad` (turns from the current heading, each in (-pi, pi]) that
+/// turns least: all of one side outward, then back across to the other side outward (the side
+/// whose farthest offset is smaller goes first, so it is turned twice).
+pub fn sweep_order(offsets_rad: &[f64]) -> Vec<f64> {
+    let mut left: Vec<f64> = offsets_rad.iter().copied().filter(|&o| o >= 0.0).collect();
+    let mut right: Vec<f64> = offsets_rad.iter().copied().filter(|&o| o < 0.0).collect();
+    left.sort_by(f64::total_cmp);
+    right.sort_by(|a, b| b.total_cmp(a));
+    let far_left = left.last().copied().unwrap_or(0.0);
+    let far_right = right.last().map_or(0.0, |r| -r);
+    if far_left <= far_right {
+        left.extend(right);
+        left
+    } else {
+        right.extend(left);
+        right
+    }
 }
 
 #[cfg(test)]
@@ -354,5 +461,36 @@ mod tests {
         *grid.get_mut(Cell { col: 35, row: 35 }).unwrap() = Occupancy::Unknown;
         let found = find_frontiers(&grid, centre(&grid, 20, 20), &[], &[], &ExploreConfig::default());
         assert!(found.is_empty(), "{found:?}");
+    }
+
+    #[test]
+    fn a_look_counts_the_unknown_it_would_show_and_walls_hide_what_is_behind_them() {
+        // A room walled west, north and south (cells 1..60 x 1..59), open to unknown east of col 60.
+        let walls = [(1, 1, 60, 2), (1, 58, 60, 59), (1, 1, 2, 59)];
+        let grid = grid_with(&[(2, 2, 60, 58)], &walls);
+        let robot = centre(&grid, 30, 30);
+        let cfg = ExploreConfig::default();
+        // The heading of the opening (towards higher columns), in the odometry frame.
+        let toward = centre(&grid, 40, 30);
+        let east = (toward[1] - robot[1]).atan2(toward[0] - robot[0]);
+        let west = east + std::f64::consts::PI;
+        let gains = view_gains_m2(&grid, robot, &[east, west], &cfg);
+        // East: the 87 deg wedge beyond 1.5 m out to 3 m, a few m^2; west: the wall, nothing.
+        assert!(gains[0] > 2.0, "{gains:?}");
+        assert!(gains[1] < 1e-9, "{gains:?}");
+        // A wall between the robot and the opening hides it.
+        let mut closed_walls = walls.to_vec();
+        closed_walls.push((45, 2, 46, 58));
+        let closed = grid_with(&[(2, 2, 60, 58)], &closed_walls);
+        assert!(view_gains_m2(&closed, robot, &[east], &cfg)[0] < 1e-9);
+    }
+
+    #[test]
+    fn looks_sweep_the_shorter_side_first_then_the_other() {
+        let d = f64::to_radians;
+        assert_eq!(sweep_order(&[d(30.0), d(60.0), d(-30.0)]), vec![d(-30.0), d(30.0), d(60.0)]);
+        assert_eq!(sweep_order(&[d(-120.0), d(90.0), d(-30.0)]), vec![d(90.0), d(-30.0), d(-120.0)]);
+        assert_eq!(sweep_order(&[d(60.0), d(30.0)]), vec![d(30.0), d(60.0)]);
+        assert!(sweep_order(&[]).is_empty());
     }
 }

@@ -576,3 +576,38 @@ fn exploring_gives_up_with_the_reason_when_no_frontier_is_left_or_the_budget_is_
     assert!(reason.contains("budget of 1 frontiers"), "{reason}");
     assert!(updates.iter().filter(|u| u.goal.as_ref().is_some_and(|g| g.exploring)).count() > 0);
 }
+
+#[test]
+fn on_arrival_the_robot_looks_only_toward_the_unknown_unless_told_to_look_all_round() {
+    // One frontier's visit (the budget), then the looks there, counted in updates that turn.
+    let looks_after_arrival = |toward_unknown: bool| {
+        let mut cfg = LocalizerConfig::default();
+        cfg.explore.max_frontiers = 1;
+        cfg.explore.look_toward_unknown = toward_unknown;
+        let mut exec = PlanExecutor::new(cfg).unwrap();
+        exec.start(vec![MacroAction::MoveTo { landmark: "unicorn".into(), near: None }]).unwrap();
+        let mut sim = Sim::new(Pose2::default());
+        let mut q = Recorder::new(label_grid(&[]));
+        let open = two_rooms(true);
+        let updates = run(&mut exec, &mut sim, &mut q, Some(&open), 900);
+        let reason = &updates.last().unwrap().status.reason;
+        assert!(reason.contains("budget of 1 frontiers"), "{reason}");
+        let first_explore =
+            updates.iter().position(|u| u.goal.as_ref().is_some_and(|g| g.exploring)).unwrap();
+        let headings: Vec<f64> = updates[first_explore..]
+            .iter()
+            .filter_map(|u| u.goal.as_ref().filter(|g| g.searching).and_then(|g| g.heading_rad))
+            .collect();
+        let mut distinct: Vec<f64> = Vec::new();
+        for h in headings {
+            if distinct.last().is_none_or(|&d| (d - h).abs() > 1e-6) {
+                distinct.push(h);
+            }
+        }
+        distinct.len()
+    };
+    let all_round = looks_after_arrival(false);
+    let toward = looks_after_arrival(true);
+    assert_eq!(all_round, 12, "a full look-around of looks_on_arrival");
+    assert!(toward > 0 && toward < all_round, "toward the unknown {toward}, all round {all_round}");
+}
