@@ -131,52 +131,63 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
     // same verdict: it never leaves its start, and no start lies in a region (checked above).
     let mut config = runner().config().clone();
     config.localizer.explore.enabled = false;
-    let mut runner = vln_eval::Runner::new(config).unwrap();
-    let mut total = 0;
-    for (path, tasks, world) in shipped_task_files() {
-        for (i, task) in tasks.tasks.iter().enumerate() {
-            let (result, record) = runner
-                .run_task_with(
-                    &world,
-                    &tasks.sim_config(None).unwrap(),
-                    task,
-                    tasks.seed_of(i),
-                    tasks.max_steps_of(i),
-                    tasks.success_radius_of(i),
-                    Box::new(DoNothing),
-                )
-                .unwrap();
-            let start = record.trajectory_in_world[0];
-            let end = record.trajectory_in_world.last().copied().unwrap_or(start);
-            assert!((end.x_m - start.x_m).hypot(end.y_m - start.y_m) < 1e-9, "{}: it moved", task.id);
-            if matches!(task.region, Some(vln_eval::GoalRegion::Absent { .. })) {
-                // A landmark that is not there: refusing after the look-around is the right answer,
-                // and a robot that only turns in place gives it too. These tasks are reported in
-                // their own group ("absent") for the wrong-object rate, never in a headline SR.
-                assert_eq!(task.group(), "absent", "{}: {}", path.display(), task.id);
-                assert!(!result.wrong_object);
-                assert_eq!((result.shortest_path_m, result.spl), (None, None), "no SPL without a place");
-                continue;
+    // The files split over two threads, one runner each (the machines have two cores; the
+    // multi-room files' long step limits make this the slowest test of the suite).
+    let (first, second): (Vec<_>, Vec<_>) =
+        shipped_task_files().into_iter().enumerate().partition(|(i, _)| i % 2 == 0);
+    let run_files = |files: &[(usize, (PathBuf, TaskFile, World))]| {
+        let mut runner = vln_eval::Runner::new(config.clone()).unwrap();
+        let mut total = 0;
+        for (_, (path, tasks, world)) in files {
+            for (i, task) in tasks.tasks.iter().enumerate() {
+                let (result, record) = runner
+                    .run_task_with(
+                        &world,
+                        &tasks.sim_config(None).unwrap(),
+                        task,
+                        tasks.seed_of(i),
+                        tasks.max_steps_of(i),
+                        tasks.success_radius_of(i),
+                        Box::new(DoNothing),
+                    )
+                    .unwrap();
+                let start = record.trajectory_in_world[0];
+                let end = record.trajectory_in_world.last().copied().unwrap_or(start);
+                assert!((end.x_m - start.x_m).hypot(end.y_m - start.y_m) < 1e-9, "{}: it moved", task.id);
+                if matches!(task.region, Some(vln_eval::GoalRegion::Absent { .. })) {
+                    // A landmark that is not there: refusing after the look-around is the right answer,
+                    // and a robot that only turns in place gives it too. These tasks are reported in
+                    // their own group ("absent") for the wrong-object rate, never in a headline SR.
+                    assert_eq!(task.group(), "absent", "{}: {}", path.display(), task.id);
+                    assert!(!result.wrong_object);
+                    assert_eq!((result.shortest_path_m, result.spl), (None, None), "no SPL without a place");
+                    continue;
+                }
+                assert!(
+                    !result.success,
+                    "{}: {} succeeded by doing nothing: {result:?}",
+                    path.display(),
+                    task.id
+                );
+                assert!(!result.success_0_5m || result.dist_to_goal_m <= 0.5);
+                // SPL 0, and every goal can be reached in the world's true free space
+                assert!(result.path_length_m.is_some_and(|p| p < 1e-9), "{}: {result:?}", task.id);
+                assert!(
+                    result.shortest_path_m.is_some_and(|l| l > 0.0),
+                    "{}: {} no path",
+                    path.display(),
+                    task.id
+                );
+                assert_eq!(result.spl, Some(0.0), "{}: {}", path.display(), task.id);
+                total += 1;
             }
-            assert!(
-                !result.success,
-                "{}: {} succeeded by doing nothing: {result:?}",
-                path.display(),
-                task.id
-            );
-            assert!(!result.success_0_5m || result.dist_to_goal_m <= 0.5);
-            // SPL 0, and every goal can be reached in the world's true free space
-            assert!(result.path_length_m.is_some_and(|p| p < 1e-9), "{}: {result:?}", task.id);
-            assert!(
-                result.shortest_path_m.is_some_and(|l| l > 0.0),
-                "{}: {} no path",
-                path.display(),
-                task.id
-            );
-            assert_eq!(result.spl, Some(0.0), "{}: {}", path.display(), task.id);
-            total += 1;
         }
-    }
+        total
+    };
+    let total = std::thread::scope(|scope| {
+        let other = scope.spawn(|| run_files(&second));
+        run_files(&first) + other.join().unwrap()
+    });
     assert!(total >= 50, "{total} tasks");
 }
 
