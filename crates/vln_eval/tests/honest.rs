@@ -142,7 +142,7 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
             for (i, task) in tasks.tasks.iter().enumerate() {
                 let (result, record) = runner
                     .run_task_with(
-                        &world,
+                        world,
                         &tasks.sim_config(None).unwrap(),
                         task,
                         tasks.seed_of(i),
