@@ -57,11 +57,6 @@ const NEIGHBOURS_8: [(i32, i32, u32); 8] = [
     (-1, -1, DIAGONAL),
 ];
 
-/// The dearest step of the search: a diagonal one through the squeezed band.
-fn step_cost_max(squeeze: f64) -> u32 {
-    (f64::from(DIAGONAL) * squeeze).round() as u32
-}
-
 /// The frontiers reachable from `robot_in_odom`, best first. `hints_in_odom` are the cells the
 /// landmark won without making an object; frontiers whose target is within `blacklist_radius_m`
 /// of a point of `blacklist_in_odom` (visited, or given up by the controller) are left out.
@@ -125,7 +120,6 @@ pub fn find_frontiers(
             _ => None,
         }
     };
-    debug_assert!(step_cost_max(squeeze) == squeezed_diagonal);
 
     let mut cost = vec![u32::MAX; w * h];
     let Some(start) = at(rc, rr) else {
@@ -133,9 +127,9 @@ pub fn find_frontiers(
     };
     cost[start] = 0;
     // Dial's bucket queue: the costs are small integers and every step costs between STRAIGHT and
-    // the squeezed DIAGONAL, so a ring of that many buckets holds every open cost (a binary heap
-    // took most of the decision's time on a 30 m x 30 m map).
-    let ring = step_cost_max(squeeze) as usize + 1;
+    // the squeezed DIAGONAL (the dearest step), so a ring of that many buckets holds every open
+    // cost (a binary heap took most of the decision's time on a 30 m x 30 m map).
+    let ring = squeezed_diagonal as usize + 1;
     let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); ring];
     buckets[0].push(start);
     let mut open = 1usize;

@@ -349,9 +349,9 @@ impl ControllerNode {
         if msg.step != step {
             return None;
         }
-        let bumper_stop = !msg.success
-            && action == DiscreteAction::MoveForward
-            && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper);
+        let bumper_failure =
+            !msg.success && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper);
+        let bumper_stop = bumper_failure && action == DiscreteAction::MoveForward;
         let contact = contact || (bumper_stop && !self.bumper_held && self.mark_contact_here());
         if !msg.success && contact {
             tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
@@ -371,10 +371,7 @@ impl ControllerNode {
             self.phase = Phase::Settling { done_at: now };
             self.waited_warned = false;
             None
-        } else if !msg.success
-            && matches!(action, DiscreteAction::TurnLeft | DiscreteAction::TurnRight)
-            && vln_bridge::Hazard::from_reason(&msg.reason) == Some(vln_bridge::Hazard::Bumper)
-        {
+        } else if bumper_failure && matches!(action, DiscreteAction::TurnLeft | DiscreteAction::TurnRight) {
             // A turn in place stopped by a press: the base grazed something beside it (a real
             // base rolls a little off its turn; habitat's LoCoBot model does too). Nothing is
             // marked ahead (the press is not there) and the goal is decided again, as one of its
