@@ -849,20 +849,28 @@ fn depth_in_metres(depth: &DepthImage<'_>, scale: f64, out: &mut Vec<f32>) {
 fn drop_depth_edges(src: &[f32], w: usize, h: usize, jump: f32, out: &mut Vec<f32>) {
     out.clear();
     out.extend_from_slice(src);
-    let at_edge = |z: f32, zn: f32| zn.is_finite() && zn > 0.0 && (zn - z).abs() > jump * z;
+    // Bitwise `&` and `|`, no early exit, so that the row loop vectorises.
+    let at_edge = |z: f32, zn: f32| zn.is_finite() & (zn > 0.0) & ((zn - z).abs() > jump * z);
+    // A neighbour off the image is no edge: the same test against NaN.
+    let off = vec![f32::NAN; w + 2];
+    let mut padded = vec![f32::NAN; w + 2];
     for row in 0..h {
-        for col in 0..w {
-            let i = row * w + col;
-            let z = src[i];
-            if !(z.is_finite() && z > 0.0) {
-                continue;
-            }
-            let edge = (col > 0 && at_edge(z, src[i - 1]))
-                || (col + 1 < w && at_edge(z, src[i + 1]))
-                || (row > 0 && at_edge(z, src[i - w]))
-                || (row + 1 < h && at_edge(z, src[i + w]));
-            if edge {
-                out[i] = f32::NAN;
+        let line = &src[row * w..(row + 1) * w];
+        let above = if row > 0 { &src[(row - 1) * w..row * w] } else { &off[..w] };
+        let below = if row + 1 < h { &src[(row + 1) * w..(row + 2) * w] } else { &off[..w] };
+        // The row with a NaN either side: its left and right neighbours as two shifted slices.
+        padded[1..=w].copy_from_slice(line);
+        let (left, right) = (&padded[..w], &padded[2..]);
+        let dst = &mut out[row * w..(row + 1) * w];
+        for (col, d) in dst.iter_mut().enumerate() {
+            let z = line[col];
+            let edge = at_edge(z, left[col])
+                | at_edge(z, right[col])
+                | at_edge(z, above[col])
+                | at_edge(z, below[col]);
+            // An invalid pixel's own test is discarded.
+            if edge & z.is_finite() & (z > 0.0) {
+                *d = f32::NAN;
             }
         }
     }
@@ -872,33 +880,66 @@ fn drop_depth_edges(src: &[f32], w: usize, h: usize, jump: f32, out: &mut Vec<f3
 /// mean of the valid pixels within `radius` whose depth is within `jump` (a fraction) of its own.
 /// The window is shrunk symmetrically at the image border so a sloped surface (the floor) keeps
 /// its mean unbiased. Invalid pixels stay NaN.
+///
+/// Both passes walk the image row by row and sum each pixel's window in the same order (nearest
+/// index first), so they vectorise over a row and give the same bits as a pixel-by-pixel loop.
 fn smooth_depth(src: &[f32], w: usize, h: usize, radius: usize, jump: f32, rows: bool, out: &mut Vec<f32>) {
     reset(out, w * h, f32::NAN);
-    let (len, lines) = if rows { (w, h) } else { (h, w) };
-    let (step, line_step) = if rows { (1, w) } else { (w, 1) };
-    for line in 0..lines {
-        let base = line * line_step;
-        for k in 0..len {
-            let i = base + k * step;
-            let z = src[i];
-            // Invalid depth (0, negative or NaN) stays invalid.
-            if z.is_nan() || z <= 0.0 {
-                continue;
-            }
-            let r = radius.min(k).min(len - 1 - k);
-            let tol = jump * z;
-            let (mut sum, mut n) = (0.0f32, 0u32);
-            for j in k - r..=k + r {
-                let zn = src[base + j * step];
-                // NaN fails the comparison, so invalid neighbours are skipped too.
-                if (zn - z).abs() <= tol {
-                    sum += zn;
-                    n += 1;
+    let (mut sum, mut n) = (vec![0.0f32; w], vec![0u32; w]);
+    for y in 0..h {
+        let line = &src[y * w..(y + 1) * w];
+        sum.fill(0.0);
+        n.fill(0);
+        if rows {
+            // Border pixels, whose window shrinks: one at a time.
+            for k in (0..w).filter(|&k| k < radius || k + radius >= w) {
+                let r = radius.min(k).min(w - 1 - k);
+                let z = line[k];
+                for &zn in &line[k - r..=k + r] {
+                    add_if_near(z, zn, jump, &mut sum[k], &mut n[k]);
                 }
             }
-            out[i] = sum / n as f32;
+            // Interior pixels: the window's o-th pixel for all of them at once.
+            if w > 2 * radius {
+                let (lo, hi) = (radius, w - radius);
+                for o in 0..=2 * radius {
+                    let shifted = &line[o..o + hi - lo];
+                    for ((&z, &zn), (s, c)) in
+                        line[lo..hi].iter().zip(shifted).zip(sum[lo..hi].iter_mut().zip(&mut n[lo..hi]))
+                    {
+                        add_if_near(z, zn, jump, s, c);
+                    }
+                }
+            }
+        } else {
+            let r = radius.min(y).min(h - 1 - y);
+            for j in y - r..=y + r {
+                let other = &src[j * w..(j + 1) * w];
+                for ((&z, &zn), (s, c)) in line.iter().zip(other).zip(sum.iter_mut().zip(n.iter_mut())) {
+                    add_if_near(z, zn, jump, s, c);
+                }
+            }
+        }
+        for (k, o) in out[y * w..(y + 1) * w].iter_mut().enumerate() {
+            // Invalid depth (0, negative or NaN) stays invalid.
+            let z = line[k];
+            if !(z.is_nan() || z <= 0.0) {
+                *o = sum[k] / n[k] as f32;
+            }
         }
     }
+}
+
+/// Adds neighbour depth `zn` to a pixel's window sum when it lies within `jump * z` of the pixel's
+/// own depth `z` (NaN fails the comparison, so invalid neighbours are skipped). Adding 0.0 to a
+/// sum of positive depths leaves it bit for bit as skipping would, which keeps this branch-free:
+/// a bit mask, not a branch, picks `zn` or 0.0, and the count (at most 129) wraps instead of
+/// checking overflow, so the loops vectorise in debug builds too.
+#[inline(always)]
+fn add_if_near(z: f32, zn: f32, jump: f32, sum: &mut f32, n: &mut u32) {
+    let near = u32::from((zn - z).abs() <= jump * z);
+    *sum += f32::from_bits(zn.to_bits() & 0u32.wrapping_sub(near));
+    *n = n.wrapping_add(near);
 }
 
 /// `x.floor() as i32` without the libm call (x86-64's baseline has no SSE4.1 rounding): truncate,
@@ -1110,6 +1151,101 @@ mod tests {
         fn floor_i32_matches_on_any_value(x in proptest::num::f64::ANY, y in -1e6f64..1e6) {
             proptest::prop_assert_eq!(floor_i32(x), x.floor() as i32);
             proptest::prop_assert_eq!(floor_i32(y), y.floor() as i32);
+        }
+    }
+
+    // The pixel-by-pixel forms the row-wise passes replaced: the same answers, bit for bit.
+    fn drop_depth_edges_reference(src: &[f32], w: usize, h: usize, jump: f32, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(src);
+        let at_edge = |z: f32, zn: f32| zn.is_finite() && zn > 0.0 && (zn - z).abs() > jump * z;
+        for row in 0..h {
+            for col in 0..w {
+                let i = row * w + col;
+                let z = src[i];
+                if !(z.is_finite() && z > 0.0) {
+                    continue;
+                }
+                let edge = (col > 0 && at_edge(z, src[i - 1]))
+                    || (col + 1 < w && at_edge(z, src[i + 1]))
+                    || (row > 0 && at_edge(z, src[i - w]))
+                    || (row + 1 < h && at_edge(z, src[i + w]));
+                if edge {
+                    out[i] = f32::NAN;
+                }
+            }
+        }
+    }
+
+    fn smooth_depth_reference(
+        src: &[f32],
+        w: usize,
+        h: usize,
+        radius: usize,
+        jump: f32,
+        rows: bool,
+        out: &mut Vec<f32>,
+    ) {
+        reset(out, w * h, f32::NAN);
+        let (len, lines) = if rows { (w, h) } else { (h, w) };
+        let (step, line_step) = if rows { (1, w) } else { (w, 1) };
+        for line in 0..lines {
+            let base = line * line_step;
+            for k in 0..len {
+                let i = base + k * step;
+                let z = src[i];
+                // Invalid depth (0, negative or NaN) stays invalid.
+                if z.is_nan() || z <= 0.0 {
+                    continue;
+                }
+                let r = radius.min(k).min(len - 1 - k);
+                let tol = jump * z;
+                let (mut sum, mut n) = (0.0f32, 0u32);
+                for j in k - r..=k + r {
+                    let zn = src[base + j * step];
+                    // NaN fails the comparison, so invalid neighbours are skipped too.
+                    if (zn - z).abs() <= tol {
+                        sum += zn;
+                        n += 1;
+                    }
+                }
+                out[i] = sum / n as f32;
+            }
+        }
+    }
+
+    /// A depth image of flat patches, steps, noise and invalid pixels (0 and NaN).
+    fn depth_image(w: usize, h: usize) -> impl Strategy<Value = Vec<f32>> {
+        let pixel = prop_oneof![
+            6 => 0.3f32..8.0,
+            1 => Just(0.0f32),
+            1 => Just(f32::NAN),
+            2 => Just(2.0f32),
+            2 => Just(2.05f32),
+        ];
+        proptest::collection::vec(pixel, w * h)
+    }
+
+    use proptest::prelude::*;
+
+    proptest::proptest! {
+        #[test]
+        fn row_wise_filters_match_the_pixel_by_pixel_ones(
+            image in (1usize..24, 1usize..18).prop_flat_map(|(w, h)| depth_image(w, h).prop_map(move |src| (w, h, src))),
+            radius in 0usize..6,
+            jump in 0.01f32..0.3,
+        ) {
+            let (w, h, src) = image;
+            let same = |a: &[f32], b: &[f32]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+            let (mut fast, mut slow) = (Vec::new(), Vec::new());
+            drop_depth_edges(&src, w, h, jump, &mut fast);
+            drop_depth_edges_reference(&src, w, h, jump, &mut slow);
+            proptest::prop_assert!(same(&fast, &slow), "edges {:?} vs {:?}", fast, slow);
+            for rows in [true, false] {
+                smooth_depth(&src, w, h, radius, jump, rows, &mut fast);
+                smooth_depth_reference(&src, w, h, radius, jump, rows, &mut slow);
+                proptest::prop_assert!(same(&fast, &slow), "rows {}: {:?} vs {:?}", rows, fast, slow);
+            }
         }
     }
 
