@@ -219,7 +219,11 @@ fn the_chair_next_to_the_table_over_ros() {
 /// (2 m / 1.25 = 1.6 m, less the goal radius). The graph's timing differs from run to run: six
 /// runs travelled 2.008, 1.979, within 0.05 of 2, 1.824, 1.883 and 2.060 m, so the 0.05 m
 /// is not asserted (it holds in 3 of 6), nor the 0.25 m goal radius (sideways drift); the
-/// episode's own success and 1.75-2.25 m are.
+/// episode's own success and 1.75-2.25 m are. Under load (CI, three graphs on two cores) it once
+/// travelled 1.68 m: the controller decided on a grid and a `map -> odom` from a frame taken
+/// during the motion, so the robot read itself ahead of where it was; it now waits for a frame
+/// taken after the stop and the correction made on it (docs/navigation_nodes.md), and four graphs
+/// at once travelled 1.82 m and passed.
 #[test]
 fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
     let dir = tempfile::tempdir().unwrap();

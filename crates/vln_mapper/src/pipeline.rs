@@ -305,6 +305,9 @@ pub struct FramePipeline {
     labels: BTreeMap<Stamp, LabelInput>,
     ready: BTreeMap<Stamp, Assembled>,
     newest_image: Option<Stamp>,
+    /// The stamp of the newest frame whose geometry went into the map: the time the map's
+    /// layers (and, with correction, `map -> odom`) are as of.
+    newest_integrated: Option<Stamp>,
     jobs: VecDeque<EncodeJob>,
     stats: PipelineStats,
     logged: BTreeSet<SkipReason>,
@@ -346,6 +349,7 @@ impl FramePipeline {
             labels: BTreeMap::new(),
             ready: BTreeMap::new(),
             newest_image: None,
+            newest_integrated: None,
             jobs: VecDeque::new(),
             stats: PipelineStats::default(),
             logged: BTreeSet::new(),
@@ -536,7 +540,10 @@ impl FramePipeline {
             }
             let Some(frame) = self.ready.remove(&stamp) else { break };
             out.push(match self.integrate(frame) {
-                Ok((stats, map_from_base)) => FrameOutcome::Integrated { stamp, stats, map_from_base },
+                Ok((stats, map_from_base)) => {
+                    self.newest_integrated = self.newest_integrated.max(Some(stamp));
+                    FrameOutcome::Integrated { stamp, stats, map_from_base }
+                }
                 Err((reason, detail)) => {
                     self.skip(reason, Some(stamp), &detail);
                     FrameOutcome::Skipped { stamp, reason }
@@ -630,6 +637,13 @@ impl FramePipeline {
     /// Whether ground-truth label images are wanted and at least one has arrived.
     pub fn has_labels(&self) -> bool {
         self.want_labels && self.labels_seen
+    }
+
+    /// The stamp of the newest frame integrated so far: what the map (its layers, and with
+    /// correction `map -> odom`) is as of. A consumer that must see the robot where it stopped
+    /// waits for this to pass the stop, not for a message sent after it.
+    pub fn newest_integrated(&self) -> Option<Stamp> {
+        self.newest_integrated
     }
 
     /// Encoder jobs waiting.

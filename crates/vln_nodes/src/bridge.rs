@@ -387,12 +387,12 @@ mod tests {
     }
 
     fn map_to_odom(x: f64) -> vln_msgs::tf2_msgs::TFMessage {
-        let mut t = vln_msgs::geometry_msgs::TransformStamped::default();
-        t.header.frame_id = "map".into();
-        t.child_frame_id = "odom".into();
-        t.transform.translation.x = x;
-        t.transform.rotation.w = 1.0;
-        vln_msgs::tf2_msgs::TFMessage { transforms: vec![t] }
+        crate::mapper_node::map_to_odom_msg(
+            "map",
+            "odom",
+            Stamp::default(),
+            vln_core::Pose2::new(x, 0.0, 0.0),
+        )
     }
 
     /// A forward step closed on the corrected pose: odometry says 0.25 m, but the mapper has

@@ -184,6 +184,10 @@ pub struct ControllerNode {
     retries: u32,
     /// Since when a retry waits for odometry to come back (cleared by the next message).
     awaiting_odometry_since: Option<Stamp>,
+    /// Whether a `map -> odom` came after the newest occupancy grid: the mapper corrects the pose
+    /// on the frame that grid is stamped with, so a decision in `map` waits for the transform
+    /// sent after it, not one from before that frame.
+    map_to_odom_since_grid: bool,
 }
 
 impl std::fmt::Debug for ControllerNode {
@@ -216,6 +220,7 @@ impl ControllerNode {
             held_press_marked: false,
             retries: 0,
             awaiting_odometry_since: None,
+            map_to_odom_since_grid: false,
         })
     }
 
@@ -242,7 +247,10 @@ impl ControllerNode {
 
     /// A `/tf` message: the mapper's `map -> odom`, when it holds one.
     pub fn on_tf(&mut self, msg: &vln_msgs::tf2_msgs::TFMessage) -> Result<(), String> {
-        self.pose.on_tf(msg).map(|_| ())
+        if self.pose.on_tf(msg)? {
+            self.map_to_odom_since_grid = true;
+        }
+        Ok(())
     }
 
     /// Numbers this node's actions from `first` on: a node that restarts numbers them apart from
@@ -254,6 +262,7 @@ impl ControllerNode {
     /// The newest occupancy grid and its stamp.
     pub fn on_occupancy(&mut self, stamp: Stamp, grid: OccupancyGrid) {
         self.occupancy = Some((stamp, grid));
+        self.map_to_odom_since_grid = false;
     }
 
     /// The newest depth frame.
@@ -357,7 +366,11 @@ impl ControllerNode {
             tracing::info!(step, reason = %msg.reason, "forward step ended at a marked contact: re-planning");
         }
         if msg.success || contact {
-            self.phase = Phase::Settling { done_at: now };
+            // Settled from when the motion ended (the bridge's stamp), not from when this node
+            // heard of it: a frame taken in between already shows the robot where it stopped.
+            let ended = vln_ros::convert::stamp_from_time(msg.header.stamp);
+            let done_at = if ended > Stamp::default() && ended <= now { ended } else { now };
+            self.phase = Phase::Settling { done_at };
             self.waited_warned = false;
             None
         } else if vln_bridge::is_stale_odometry(&msg.reason) {
@@ -458,7 +471,9 @@ impl ControllerNode {
                 } else {
                     self.occupancy.as_ref().map(|o| o.0)
                 };
-                if newest.is_none_or(|s| s <= done_at) {
+                // In `map`, the planner also waits for the correction made on the grid's frame.
+                let pose_behind = !self.uses_policy && self.pose.in_map() && !self.map_to_odom_since_grid;
+                if newest.is_none_or(|s| s <= done_at) || pose_behind {
                     if now.secs_since(done_at) <= self.config.frame_wait_timeout_s {
                         return None;
                     }
@@ -600,6 +615,39 @@ mod tests {
         // A new step of the plan starts again.
         n.on_goal(&goal(0.0, 2.0, 1)).unwrap();
         assert_eq!(n.poll(t(4.0)).unwrap().action, 2, "goal to the left: turn left");
+    }
+
+    /// With pose correction the mapper corrects `map -> odom` on the frame its grid is stamped
+    /// with: a grid taken after the motion ended (even before this node heard of the end) is the
+    /// one to wait for, and the decision waits for the transform sent after it too, or it would
+    /// read the robot where an older correction put it (under wheel slip, ahead of where it is).
+    #[test]
+    fn in_map_a_decision_waits_for_a_frame_after_the_stop_and_the_correction_after_that() {
+        let mut n = node();
+        let t = |s: f64| Stamp::from_secs_f64(s);
+        let map_to_odom = |x: f64| {
+            crate::mapper_node::map_to_odom_msg("map", "odom", Stamp::default(), Pose2::new(x, 0.0, 0.0))
+        };
+        n.on_tf(&map_to_odom(0.0)).unwrap();
+        n.on_odometry(Pose2::default());
+        n.on_goal(&goal(2.0, 0.0, 0)).unwrap();
+        n.on_occupancy(t(1.0), free_grid());
+        assert_eq!(n.poll(t(1.2)).unwrap().step, 1, "a new goal is decided at once");
+        // The motion ended at 2.0 (the bridge's stamp); this node hears of it at 2.5.
+        let mut done = vm::DiscreteAction { step: 1, action: 1, success: true, ..Default::default() };
+        done.header.stamp = vln_ros::convert::time_from_stamp(t(2.0));
+        n.on_odometry(Pose2::new(0.3, 0.0, 0.0));
+        assert!(n.on_action_done(&done, t(2.5)).is_none());
+        n.on_occupancy(t(1.9), free_grid());
+        n.on_tf(&map_to_odom(0.0)).unwrap();
+        assert!(n.poll(t(2.6)).is_none(), "a grid from during the motion is not the one");
+        n.on_occupancy(t(2.1), free_grid());
+        assert!(n.poll(t(2.7)).is_none(), "taken after the stop, but its correction is not in");
+        // The correction says odometry over-reported: the robot is 0.25 m behind it.
+        n.on_tf(&map_to_odom(-0.05)).unwrap();
+        let second = n.poll(t(2.8)).expect("decides on the corrected pose");
+        assert_eq!((second.step, second.action), (2, 1));
+        assert_eq!(n.pose.pose(), Some(Pose2::new(0.25, 0.0, 0.0)));
     }
 
     #[test]

@@ -68,9 +68,14 @@ impl MapPose {
         self.map_from_odom.unwrap_or_default()
     }
 
+    /// Whether a `map -> odom` has arrived (poses are in `map`).
+    pub fn in_map(&self) -> bool {
+        self.map_from_odom.is_some()
+    }
+
     /// The frame poses are given in: `map` once `map -> odom` is known, `odom` before.
     pub fn frame(&self) -> &str {
-        if self.map_from_odom.is_some() {
+        if self.in_map() {
             &self.map_frame
         } else {
             &self.odom_frame

@@ -9,6 +9,7 @@ use std::sync::{Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use tracing::{trace, warn};
+use vln_core::Stamp;
 use vln_mapper::FrameOutcome;
 
 use crate::mapper_node::{fuse_encoded, label_names_from_json, Encoders, FrameTiming, FrameWork, MapperCore};
@@ -20,8 +21,8 @@ pub struct MapperState {
     /// Processing time per frame, logged every `timing_log_period_s`.
     pub timing: FrameTiming,
     label_names: Option<String>,
-    /// `frames_used` when a finished motion asked for fresh layers.
-    publish_request: Option<u64>,
+    /// A finished motion's request for fresh layers.
+    publish_request: Option<PublishRequest>,
     stopping: bool,
 }
 
@@ -30,10 +31,29 @@ impl MapperState {
         self.core.pipeline.stats().frames_used
     }
 
-    /// A frame was integrated after the request: the layers it asked for can be built.
+    /// The layers a request asked for can be built: a frame taken at or after the motion's end
+    /// is in the map (one taken during the motion, still in the camera's or the lock's queue,
+    /// would give the controller a map, and with correction a `map -> odom`, of where the robot
+    /// was, not of where it stopped). Without the completion's stamp: any frame integrated since
+    /// the request.
     fn request_met(&self) -> bool {
-        self.publish_request.is_some_and(|at| self.frames_used() > at)
+        match self.publish_request {
+            Some(PublishRequest { done_at: Some(done_at), .. }) => {
+                self.core.pipeline.newest_integrated().is_some_and(|s| s >= done_at)
+            }
+            Some(PublishRequest { frames_used, done_at: None }) => self.frames_used() > frames_used,
+            None => false,
+        }
     }
+}
+
+/// A finished motion's request for the layers right after it.
+#[derive(Debug, Clone, Copy)]
+struct PublishRequest {
+    /// `frames_used` when the request came.
+    frames_used: u64,
+    /// When the motion ended (the completion's stamp), when it says.
+    done_at: Option<Stamp>,
 }
 
 /// The mapper's state shared by the node's threads.
@@ -101,11 +121,16 @@ impl SharedMapper {
         }
     }
 
-    /// A motion finished: publish the layers right after the next integrated frame.
-    pub fn request_publish(&self) {
+    /// A motion finished at `done_at` (its completion's stamp; `None` when it has none): publish
+    /// the layers as soon as a frame taken at or after it is integrated (without a stamp, right
+    /// after the next integrated frame).
+    pub fn request_publish(&self, done_at: Option<Stamp>) {
         if let Some(mut state) = self.lock() {
-            let used = state.frames_used();
-            state.publish_request = Some(used);
+            let frames_used = state.frames_used();
+            state.publish_request = Some(PublishRequest { frames_used, done_at });
+            if state.request_met() {
+                self.publisher_wake.notify_one();
+            }
         }
     }
 

@@ -201,24 +201,30 @@ fn a_slow_encoder_never_holds_geometry_back_and_features_keep_their_frames_pose(
     assert!(published.len() + 1 >= expected && published.len() <= expected + 4, "{} builds", published.len());
 }
 
-#[test]
-fn a_finished_motion_gets_its_layers_right_after_the_next_frame() {
+/// A geometry-only mapper and its publisher thread, recording what `build` makes of each build.
+/// The period is long: only a request can explain a second build.
+#[allow(clippy::type_complexity)]
+fn geometry_only_with_publisher<T: Send + 'static>(
+    build: fn(&MapperCore) -> T,
+) -> (MapperNodeConfig, Arc<SharedMapper>, Arc<Mutex<Vec<T>>>, std::thread::JoinHandle<()>) {
     let mut config = config();
     config.encoder = EncoderKind::None;
     let core = MapperCore::new(&config, 512, 0).unwrap();
     let shared = Arc::new(SharedMapper::new(core, 0.0, Instant::now()));
-    let published: Arc<Mutex<Vec<(Instant, u64)>>> = Arc::default();
-    // A long period: only the request can explain a second build.
+    let published: Arc<Mutex<Vec<T>>> = Arc::default();
     let publisher = {
         let (s, p) = (Arc::clone(&shared), Arc::clone(&published));
         std::thread::spawn(move || {
-            s.run_publisher(
-                Duration::from_secs(60),
-                |k| k.pipeline.stats().frames_used,
-                |used| p.lock().unwrap().push((Instant::now(), used)),
-            )
+            s.run_publisher(Duration::from_secs(60), build, |built| p.lock().unwrap().push(built))
         })
     };
+    (config, shared, published, publisher)
+}
+
+#[test]
+fn a_finished_motion_gets_its_layers_right_after_the_next_frame() {
+    let (config, shared, published, publisher) =
+        geometry_only_with_publisher(|k| (Instant::now(), k.pipeline.stats().frames_used));
     let mut none = Encoders::load(&config).unwrap();
     let records = records();
     let colour = config.topics.color.clone();
@@ -230,7 +236,7 @@ fn a_finished_motion_gets_its_layers_right_after_the_next_frame() {
     vln_testkit::wait_for(Duration::from_secs(5), || (published.lock().unwrap().len() == 1).then_some(()))
         .expect("the first build comes at once");
     let used_at_request = shared.lock().unwrap().core.pipeline.stats().frames_used;
-    shared.request_publish();
+    shared.request_publish(None);
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(published.lock().unwrap().len(), 1, "no build before a new frame");
     let mut fed_frame_at = None;
@@ -251,6 +257,47 @@ fn a_finished_motion_gets_its_layers_right_after_the_next_frame() {
         "{:?}",
         at.duration_since(fed_frame_at)
     );
+    shared.stop();
+    publisher.join().unwrap();
+}
+
+/// A completion that says when the motion ended is answered by a frame taken after it, not by a
+/// frame from the motion that was still queued: the controller decides on where the robot
+/// stopped (with correction, on the `map -> odom` that frame gave), and the layers carry that
+/// frame's stamp.
+#[test]
+fn a_stamped_completion_waits_for_a_frame_taken_after_it() {
+    let (config, shared, published, publisher) =
+        geometry_only_with_publisher(|k| k.pipeline.newest_integrated());
+    let mut none = Encoders::load(&config).unwrap();
+    let records = records();
+    let half = records.len() / 2;
+    for (_, topic, data) in &records[..half] {
+        shared.feed(|k| k.on_recorded(&mut none, &config, topic, data));
+    }
+    vln_testkit::wait_for(Duration::from_secs(5), || (published.lock().unwrap().len() == 1).then_some(()))
+        .expect("the first build comes at once");
+    let newest_at_request = shared.lock().unwrap().core.pipeline.newest_integrated().expect("frames in");
+    // The motion ended 0.5 s of frames after the newest one in: the frames before that are
+    // the motion's, still in the queues.
+    let done_at = newest_at_request.plus_secs(0.5);
+    shared.request_publish(Some(done_at));
+    let mut frames_before = 0;
+    for (_, topic, data) in &records[half..] {
+        shared.feed(|k| k.on_recorded(&mut none, &config, topic, data));
+        let newest = shared.lock().unwrap().core.pipeline.newest_integrated().unwrap();
+        if newest >= done_at {
+            break;
+        }
+        if newest > newest_at_request {
+            frames_before += 1;
+        }
+        assert_eq!(published.lock().unwrap().len(), 1, "built on a frame from before the motion ended");
+    }
+    assert!(frames_before > 0, "no frame came between the request and the motion's end");
+    let built = vln_testkit::wait_for(Duration::from_secs(5), || published.lock().unwrap().get(1).copied());
+    let newest = built.expect("a build after the frame taken after the motion").unwrap();
+    assert!(newest >= done_at, "built on {newest:?}, the motion ended at {done_at:?}");
     shared.stop();
     publisher.join().unwrap();
 }

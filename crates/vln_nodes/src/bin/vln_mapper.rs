@@ -95,11 +95,15 @@ fn main() -> Result<()> {
     let _done = if t.action_done.is_empty() {
         None
     } else {
-        // A finished motion asks for the layers right after the next frame (the controller plans on them).
+        // A finished motion asks for the layers as soon as a frame taken after it is in (the
+        // controller plans on them, and on the `map -> odom` that frame corrected).
         let c = Arc::clone(&core);
         Some(
-            ros.subscribe(&t.action_done, 10, move |_: vm::DiscreteAction| c.request_publish())
-                .map_err(ros_err)?,
+            ros.subscribe(&t.action_done, 10, move |m: vm::DiscreteAction| {
+                let done_at = stamp_from_time(m.header.stamp);
+                c.request_publish((done_at > vln_core::Stamp::default()).then_some(done_at))
+            })
+            .map_err(ros_err)?,
         )
     };
     let (_labels, _names) = if config.encoder == EncoderKind::GroundTruth {
@@ -140,7 +144,10 @@ fn main() -> Result<()> {
                 let map = k.pipeline.map();
                 let sem = (k_labels > 0 && labels.len() == k_labels * map.feature_dim())
                     .then(|| map.semantic(&labels, k_labels));
-                (stamp_from_time(r.now()), map.occupancy_grid(), sem)
+                // Stamped with the newest frame in the map (the data's time, as a sensor message
+                // is), so "newer than my stop" means taken after it.
+                let stamp = k.pipeline.newest_integrated().unwrap_or_else(|| stamp_from_time(r.now()));
+                (stamp, map.occupancy_grid(), sem)
             };
             let send = |(stamp, grid, sem): (vln_core::Stamp, vln_core::OccupancyGrid, Option<_>)| {
                 if let Err(e) = occ_pub.send(occupancy_msg(&grid, &frame_id, stamp)) {
