@@ -341,6 +341,15 @@ impl MapController {
             return Ok(Decision::stop(Reason::NearestFreeReached { distance_m }));
         }
         let heading_error_rad = pose.polar_to(path.steer_in_odom).phi_rad;
+        tracing::trace!(
+            x_m = pose.x_m,
+            y_m = pose.y_m,
+            yaw_deg = pose.yaw_rad.to_degrees(),
+            steer_x_m = path.steer_in_odom[0],
+            steer_y_m = path.steer_in_odom[1],
+            path_points = path.points_in_odom.len(),
+            "steering"
+        );
         let tolerance_rad = cfg.planner.heading_tolerance_deg.to_radians();
         let turn =
             if heading_error_rad >= 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
