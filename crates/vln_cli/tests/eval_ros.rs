@@ -222,22 +222,28 @@ fn the_chair_next_to_the_table_over_ros() {
 /// about 2.0, 1.824, 1.883, 2.060, 1.817, 1.754, 1.690, 1.680 and 2.065 m. The issue's target
 /// (within 0.05 m of 2 m) holds in about one run in three and 1.75-2.25 m in about two in three,
 /// the graph's timing deciding which frames the matcher accepts: issue 14 is not done. This test
-/// asserts what held in every run, on the true pose where the step was declared done (1.56 m
-/// without correction; 1.74-2.0 m with it): the correction takes the robot at least 0.1 m
+/// asserts what held in every run, on the true pose where the step was declared done
+/// (1.50-1.59 m without correction; 1.74-2.0 m with it): the correction takes the robot at least 0.1 m
 /// farther along than odometry alone. The controller once read a stale correction (a frame from
 /// during the motion); it now waits for a frame taken after the stop and the correction made on
 /// it (docs/navigation_nodes.md).
 #[test]
 fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
+    // The start, facing +x: progress along the motion is the true x past it.
+    const START: [f64; 2] = [1.5, 3.0];
     let dir = tempfile::tempdir().unwrap();
     let world = repo().join("config/worlds/lab.yaml");
     let tasks = dir.path().join("slip.yaml");
     std::fs::write(
         &tasks,
         format!(
-            "world: {}\nseed: 41\ntasks:\n  - {{id: slip-2m, instruction: Move forward 2 meters, start: [1.5, 3.0, 0], \
-             goal: [3.5, 3.0], distance_m: 2.0, success_radius_m: 0.25, max_steps: 60}}\n",
-            world.display()
+            "world: {}\nseed: 41\ntasks:\n  - {{id: slip-2m, instruction: Move forward 2 meters, start: [{}, {}, 0], \
+             goal: [{}, {}], distance_m: 2.0, success_radius_m: 0.25, max_steps: 60}}\n",
+            world.display(),
+            START[0],
+            START[1],
+            START[0] + 2.0,
+            START[1]
         ),
     )
     .unwrap();
@@ -269,7 +275,7 @@ fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
         // Where the true pose was when the step was declared done (the final pose adds whatever
         // motion was still under way when the graph was stopped).
         let arrival = &run["arrivals"][0][1];
-        let along_m = arrival[0].as_f64().unwrap() - 1.5;
+        let along_m = arrival[0].as_f64().unwrap() - START[0];
         (along_m, run, log)
     };
     let (odometry_m, _, _) = run(false);

@@ -368,8 +368,8 @@ impl ControllerNode {
         if msg.success || contact {
             // Settled from when the motion ended (the bridge's stamp), not from when this node
             // heard of it: a frame taken in between already shows the robot where it stopped.
-            let ended = vln_ros::convert::stamp_from_time(msg.header.stamp);
-            let done_at = if ended > Stamp::default() && ended <= now { ended } else { now };
+            let done_at =
+                vln_ros::convert::stamp_if_set(msg.header.stamp).filter(|ended| *ended <= now).unwrap_or(now);
             self.phase = Phase::Settling { done_at };
             self.waited_warned = false;
             None

@@ -436,9 +436,9 @@ impl<Q: MapQuery> LocalizerNode<Q> {
         if active && moving && executed && self.failure.is_none() {
             self.moving_steps += 1;
         }
-        let stamp = stamp_from_time(msg.header.stamp);
-        let before_this_goal = matches!(self.goal_phase, Some((_, _, since))
-            if stamp > Stamp::default() && stamp < since);
+        let stamp = vln_ros::convert::stamp_if_set(msg.header.stamp);
+        let before_this_goal = matches!((self.goal_phase, stamp), (Some((_, _, since)), Some(stamp))
+            if stamp < since);
         if msg.action == vm::DiscreteAction::STOP
             && active
             && msg.action_index as usize == status.action_index

@@ -10,6 +10,11 @@ pub fn stamp_from_time(time: rosrust::Time) -> Stamp {
     Stamp::from_sec_nsec(i64::from(time.sec), i64::from(time.nsec))
 }
 
+/// A header's stamp, when it was set: a publisher that fills none leaves it at zero.
+pub fn stamp_if_set(time: rosrust::Time) -> Option<Stamp> {
+    Some(stamp_from_time(time)).filter(|s| *s > Stamp::default())
+}
+
 /// A core stamp as a ROS time (clamped at zero: ROS 1 times are unsigned).
 pub fn time_from_stamp(stamp: Stamp) -> rosrust::Time {
     rosrust::Time::from_nanos(stamp.nanos.max(0))

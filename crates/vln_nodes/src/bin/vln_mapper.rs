@@ -100,8 +100,7 @@ fn main() -> Result<()> {
         let c = Arc::clone(&core);
         Some(
             ros.subscribe(&t.action_done, 10, move |m: vm::DiscreteAction| {
-                let done_at = stamp_from_time(m.header.stamp);
-                c.request_publish((done_at > vln_core::Stamp::default()).then_some(done_at))
+                c.request_publish(vln_ros::convert::stamp_if_set(m.header.stamp))
             })
             .map_err(ros_err)?,
         )
