@@ -56,8 +56,8 @@ room). Interior walls are full height; objects hide nothing.
 
 Usage: python3 tests/tasks/make_tasks.py   (rewrites paper.yaml, smoke.yaml, agreement.yaml,
 office.yaml, living_room.yaml, qualifier.yaml, confusable.yaml, confusable_home.yaml,
-confusable_den.yaml, small_objects_den.yaml, small_objects_office.yaml and
-multi_room_{house_a,apartment_b,office_c}.yaml next to this script; needs PyYAML).
+confusable_den.yaml, small_objects_den.yaml, small_objects_office.yaml,
+multi_room_{house_a,apartment_b,office_c}.yaml and two_rooms.yaml next to this script; needs PyYAML).
 """
 
 import heapq
@@ -744,6 +744,16 @@ MULTI_ROOM = {
         "cross_room": [("office", [("refrigerator",), ("sofa", "vending machine")]),
                        ("lounge", [("whiteboard",), ("armchair",)])],
     },
+    # The smallest home with a landmark out of sight, for the over-ROS exploration test
+    # (crates/vln_cli/tests/eval_ros.rs); not one of the benchmark's multi-room worlds.
+    "two_rooms": {
+        "file": "two_rooms.yaml",
+        "rooms": {"living room": [0.0, 0.0, 4.0, 4.0], "kitchen": [4.0, 0.0, 8.0, 4.0]},
+        "starts": {"living": [2.4, 1.9, 90]},
+        "in_room": [],
+        "out_of_sight": [("living", ("refrigerator",))],
+        "cross_room": [],
+    },
 }
 
 
@@ -797,7 +807,7 @@ def multi_room():
                         p = floor.centre((i, j))
                         if floor.free[i][j] and region_contains(region, p):
                             assert all(in_sight(world, p, o) for o in objs), f"{name}: {t['id']}: {p} behind a wall"
-        write(f"multi_room_{name}.yaml",
+        write(spec.get("file", f"multi_room_{name}.yaml"),
               f"# Landmarks in the start room and in rooms out of sight of the start, in {name}\n"
               "# (issue 16). Groups: in_room (in the start room, in sight), out_of_sight (in another\n"
               "# room, hidden by walls), cross_room (several steps through rooms).\n",

@@ -324,7 +324,7 @@ impl MapController {
         if self.steps >= cfg.max_steps {
             return Ok(Decision::stop(Reason::StepLimit { steps: self.steps }));
         }
-        let path = match plan(occupancy, position, goal_in_odom, &cfg.planner)? {
+        let mut path = match plan(occupancy, position, goal_in_odom, &cfg.planner)? {
             Ok(path) => path,
             Err(PlanFailure::GoalBlocked) => {
                 self.last_path = None;
@@ -340,6 +340,7 @@ impl MapController {
             self.last_path = Some(path);
             return Ok(Decision::stop(Reason::NearestFreeReached { distance_m }));
         }
+        path.steer_at_least(position, cfg.steps.forward_m);
         let heading_error_rad = pose.polar_to(path.steer_in_odom).phi_rad;
         tracing::trace!(
             x_m = pose.x_m,

@@ -31,6 +31,22 @@ pub struct Path {
     pub steer_in_odom: [f64; 2],
 }
 
+impl Path {
+    /// Moves the steering point to the first path point at least `min_m` from `position` when
+    /// it is nearer (and the path goes that far). The controller passes its forward step: a
+    /// point nearer than one step is passed by the step itself, and the heading to it swings
+    /// with every few centimetres of drift (beside a doorway's corner, where the farthest point
+    /// in sight is often 0.15-0.2 m away, the robot turned 40-80 deg back and forth at each step).
+    pub fn steer_at_least(&mut self, position: [f64; 2], min_m: f64) {
+        let dist = |p: &[f64; 2]| (p[0] - position[0]).hypot(p[1] - position[1]);
+        if dist(&self.steer_in_odom) < min_m {
+            if let Some(p) = self.points_in_odom.iter().find(|p| dist(p) >= min_m) {
+                self.steer_in_odom = *p;
+            }
+        }
+    }
+}
+
 /// Why no path was found.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlanFailure {
@@ -435,6 +451,27 @@ mod tests {
         assert_eq!(steer_point(&pts, [0.0, 0.0], 0.5, &hidden), [0.2, 0.0]);
         // At least the next point, even when it is beyond the look-ahead.
         assert_eq!(steer_point(&[[0.0, 0.0], [2.0, 0.0]], [0.0, 0.0], 0.5, &all), [2.0, 0.0]);
+    }
+
+    #[test]
+    fn the_steering_point_is_at_least_a_step_away_when_the_path_is() {
+        let points = vec![[0.0, 0.0], [0.1, 0.0], [0.2, 0.1], [0.3, 0.2], [0.5, 0.2]];
+        let mut path = Path {
+            points_in_odom: points.clone(),
+            length_m: 0.6,
+            unknown_cells: 0,
+            goal_in_odom: [0.5, 0.2],
+            goal_shift_m: 0.0,
+            steer_in_odom: [0.1, 0.0],
+        };
+        path.steer_at_least([0.0, 0.0], 0.25);
+        assert_eq!(path.steer_in_odom, [0.3, 0.2]);
+        // Already far enough: unchanged; a path shorter than the step: unchanged.
+        path.steer_at_least([0.0, 0.0], 0.25);
+        assert_eq!(path.steer_in_odom, [0.3, 0.2]);
+        path.steer_in_odom = [0.1, 0.0];
+        path.steer_at_least([0.0, 0.0], 2.0);
+        assert_eq!(path.steer_in_odom, [0.1, 0.0]);
     }
 
     #[test]

@@ -33,6 +33,7 @@ fn shipped_worlds_load_and_differ() {
         "house_a.yaml",
         "apartment_b.yaml",
         "office_c.yaml",
+        "two_rooms.yaml",
     ];
     for file in files {
         let world = World::from_path(&worlds_dir().join(file)).unwrap();
@@ -43,7 +44,10 @@ fn shipped_worlds_load_and_differ() {
         labels.dedup();
         label_sets.push(labels);
     }
-    assert_eq!(names, ["lab", "living_room", "office", "den", "house_a", "apartment_b", "office_c"]);
+    assert_eq!(
+        names,
+        ["lab", "living_room", "office", "den", "house_a", "apartment_b", "office_c", "two_rooms"]
+    );
     for i in 0..label_sets.len() {
         for j in i + 1..label_sets.len() {
             assert_ne!(label_sets[i], label_sets[j], "{} and {}", files[i], files[j]);
