@@ -27,6 +27,27 @@ fn result_lines(stdout: &[u8]) -> Vec<serde_json::Value> {
     text.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect()
 }
 
+/// `vln eval --ros` of a task file of the repository under `paper_locobot`, on a private
+/// roscore, its outputs in `out`.
+fn paper_locobot_over_ros(tasks: &str, out: &Path, timeout_s: u64) -> std::process::Output {
+    let master = RosMaster::start().unwrap();
+    let tasks = repo().join(tasks);
+    let model = text_model();
+    let args = [
+        "eval",
+        "--profile",
+        "paper_locobot",
+        "--text-model",
+        &model,
+        "--tasks",
+        tasks.to_str().unwrap(),
+        "--ros",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    master.run_tool(VLN, &args, Duration::from_secs(timeout_s)).unwrap()
+}
+
 /// Seeds per task of the in-process sample the ROS run is compared against.
 const SEEDS: u64 = 12;
 
@@ -182,23 +203,8 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
 /// not the one in view at the start, as it does in process (`eval_qualifier.rs`).
 #[test]
 fn the_chair_next_to_the_table_over_ros() {
-    let tasks = repo().join("tests/tasks/qualifier.yaml");
-    let master = RosMaster::start().unwrap();
     let out = tempfile::tempdir().unwrap();
-    let model = text_model();
-    let args = [
-        "eval",
-        "--profile",
-        "paper_locobot",
-        "--text-model",
-        &model,
-        "--tasks",
-        tasks.to_str().unwrap(),
-        "--ros",
-        "--out",
-        out.path().to_str().unwrap(),
-    ];
-    let over_ros = master.run_tool(VLN, &args, Duration::from_secs(600)).unwrap();
+    let over_ros = paper_locobot_over_ros("tests/tasks/qualifier.yaml", out.path(), 600);
     let log = std::fs::read_to_string(out.path().join("study-chair-next-to-table-1/roslaunch.log"))
         .unwrap_or_default();
     let stdout = String::from_utf8_lossy(&over_ros.stdout);
@@ -300,23 +306,8 @@ fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
 /// task succeeds under 12 of 12 seeds in 88-203 steps.
 #[test]
 fn a_landmark_in_the_other_room_is_found_by_exploring_over_ros() {
-    let tasks = repo().join("tests/tasks/two_rooms.yaml");
-    let master = RosMaster::start().unwrap();
     let out = tempfile::tempdir().unwrap();
-    let model = text_model();
-    let args = [
-        "eval",
-        "--profile",
-        "paper_locobot",
-        "--text-model",
-        &model,
-        "--tasks",
-        tasks.to_str().unwrap(),
-        "--ros",
-        "--out",
-        out.path().to_str().unwrap(),
-    ];
-    let over_ros = master.run_tool(VLN, &args, Duration::from_secs(1500)).unwrap();
+    let over_ros = paper_locobot_over_ros("tests/tasks/two_rooms.yaml", out.path(), 1500);
     let log =
         std::fs::read_to_string(out.path().join("refrigerator-living/roslaunch.log")).unwrap_or_default();
     assert_eq!(
