@@ -302,7 +302,7 @@ fn two_metres_under_wheel_slip_over_ros_with_pose_correction() {
 /// A landmark in another room on the real nodes (issue 16): "Go to the refrigerator." from the
 /// living room of `config/worlds/two_rooms.yaml`, the refrigerator behind the partition in the
 /// kitchen (`tests/tasks/two_rooms.yaml`). The localizer looks around, finds nothing, explores
-/// (its status and log say so) through the doorway and ends near the refrigerator; in process the
+/// (its log says so) through the doorway and ends near the refrigerator; in process the
 /// task succeeds under 12 of 12 seeds in 88-203 steps.
 #[test]
 fn a_landmark_in_the_other_room_is_found_by_exploring_over_ros() {

@@ -27,7 +27,8 @@ pub struct Path {
     /// How far the planned goal is from the requested one, metres (0 unless it was blocked).
     pub goal_shift_m: f64,
     /// The point to steer at: the farthest path point within the look-ahead distance that the
-    /// robot sees in a straight line.
+    /// robot sees in a straight line (the controller moves it a step out when it is nearer:
+    /// [`Path::steer_at_least`]).
     pub steer_in_odom: [f64; 2],
 }
 
