@@ -43,6 +43,9 @@ executor:
   still_distance_m: 0.003
   still_angle_deg: 0.5
   settle_timeout_s: 3.0
+  # After a bumper press stops a motion the base backs off this far (odometry) before the failure
+  # is reported, so that the next motion starts clear of what it touched (0: report at once).
+  bumper_back_off_m: 0.05
 
 topics:
   action: /vln/action

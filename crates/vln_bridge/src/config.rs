@@ -48,7 +48,18 @@ pub struct BridgeConfig {
     /// A base still moving this long after its motion ended is reported done anyway (with a
     /// warning), seconds.
     pub settle_timeout_s: f64,
+    /// After a bumper press stops a motion, the base backs off this far (odometry, straight back
+    /// at the gentle end of the speed profile) before the failure is reported, metres, as
+    /// kobuki_safety_controller does: a base left touching furniture fails every later motion,
+    /// turns included (a real base rolls a little off its turn in place; habitat's LoCoBot model
+    /// does too). The back-off ends early after `settle_timeout_s`, on stale odometry and on any
+    /// other hazard. 0 reports at once and stands still.
+    pub bumper_back_off_m: f64,
 }
+
+/// The longest back-off after a bumper press: the Kobuki has no bumper at the back, so a long
+/// blind reverse would trade one contact for another.
+const MAX_BACK_OFF_M: f64 = 0.3;
 
 impl Default for BridgeConfig {
     fn default() -> Self {
@@ -70,6 +81,7 @@ impl Default for BridgeConfig {
             still_distance_m: 0.003,
             still_angle_deg: 0.5,
             settle_timeout_s: 3.0,
+            bumper_back_off_m: 0.05,
         }
     }
 }
@@ -107,6 +119,12 @@ impl BridgeConfig {
             if !(value.is_finite() && value >= 0.0 && value <= max) {
                 return Err(BridgeError::InvalidConfig(format!("{name} must be in [0, {max}], got {value}")));
             }
+        }
+        if !(self.bumper_back_off_m.is_finite() && (0.0..=MAX_BACK_OFF_M).contains(&self.bumper_back_off_m)) {
+            return Err(BridgeError::InvalidConfig(format!(
+                "bumper_back_off_m must be in [0, {MAX_BACK_OFF_M}], got {}",
+                self.bumper_back_off_m
+            )));
         }
         if !(self.still_window_s.is_finite() && self.still_window_s >= 0.0) {
             return Err(BridgeError::InvalidConfig(format!(

@@ -190,6 +190,21 @@ struct Run {
     forward_m: f64,
     /// Set once the target is reached: the base is commanded still and settling.
     settle: Option<Settle>,
+    /// Set when a bumper press stopped the motion: the base is backing off before the failure
+    /// is reported (`bumper_back_off_m`).
+    back_off: Option<BackOff>,
+}
+
+/// The base backing off from a bumper press before the motion's failure is reported.
+#[derive(Debug, Clone, Copy)]
+struct BackOff {
+    /// When the press came.
+    since: Stamp,
+    /// The odometry pose at the press (None while no odometry has come): the back-off is
+    /// measured from it, along its heading.
+    from: Option<Pose2>,
+    /// How far the base has backed off so far, metres (odometry).
+    backed_m: f64,
 }
 
 /// The base coming to rest after its motion's target was reached.
@@ -311,6 +326,7 @@ impl ActionExecutor {
             turned_rad: 0.0,
             forward_m: 0.0,
             settle: None,
+            back_off: None,
         };
         tracing::debug!(?action, ?motion, "motion started");
         if motion == Motion::Stop {
@@ -363,6 +379,15 @@ impl ActionExecutor {
                         (p.x_m - start.x_m) * start.yaw_rad.cos() + (p.y_m - start.y_m) * start.yaw_rad.sin();
                 }
             }
+            if let Some(back) = &mut run.back_off {
+                match back.from {
+                    None => back.from = Some(p),
+                    Some(from) => {
+                        back.backed_m = -((p.x_m - from.x_m) * from.yaw_rad.cos()
+                            + (p.y_m - from.y_m) * from.yaw_rad.sin());
+                    }
+                }
+            }
             if let Some(settle) = &mut run.settle {
                 let moved = (p.x_m - settle.anchor.x_m).hypot(p.y_m - settle.anchor.y_m)
                     > self.config.still_distance_m
@@ -384,6 +409,21 @@ impl ActionExecutor {
         }
         tracing::warn!(hazard = ?event.hazard, "safety event");
         match self.state {
+            // A press during a back-off is the same contact (the Kobuki's bumpers face forward).
+            State::Running(Run { back_off: Some(_), .. }) if event.hazard == Hazard::Bumper => {
+                self.hold_still(now)
+            }
+            State::Running(run @ Run { back_off: None, .. })
+                if event.hazard == Hazard::Bumper && self.config.bumper_back_off_m > 0.0 =>
+            {
+                let from = self.last_odom.map(|o| o.pose);
+                tracing::info!(back_off_m = self.config.bumper_back_off_m, motion = ?run.motion, "bumper pressed: backing off");
+                self.state = State::Running(Run {
+                    back_off: Some(BackOff { since: now, from, backed_m: 0.0 }),
+                    ..run
+                });
+                self.hold_still(now)
+            }
             State::Running(run) => self.fail(run, now, FailureReason::Hazard { hazard: event.hazard }),
             // Idle: make sure the base stands still.
             _ => Output { twist: Twist::ZERO, publish: true, completion: None },
@@ -413,6 +453,9 @@ impl ActionExecutor {
         let State::Running(run) = self.state else {
             return Output::idle();
         };
+        if let Some(back) = run.back_off {
+            return self.backing_off(run, back, now);
+        }
         let elapsed_s = now.secs_since(run.started);
         if elapsed_s > self.config.action_timeout_s {
             return self.fail(run, now, FailureReason::Timeout { elapsed_s });
@@ -495,6 +538,35 @@ impl ActionExecutor {
             return Output::finished(completion);
         }
         self.hold_still(now)
+    }
+
+    /// After a bumper press: reverse until `bumper_back_off_m` is backed off, then report the
+    /// motion failed for the press. Ends early (with a warning) after `settle_timeout_s` or when
+    /// odometry goes stale, so a pinned base still reports.
+    fn backing_off(&mut self, run: Run, back: BackOff, now: Stamp) -> Output {
+        let cfg = &self.config;
+        let remaining = cfg.bumper_back_off_m - back.backed_m;
+        let waited_s = now.secs_since(back.since);
+        let age_s = self.last_odom.map_or(f64::INFINITY, |o| now.secs_since(o.stamp));
+        let stale = age_s > cfg.odom_timeout_s;
+        if remaining <= cfg.distance_tolerance_m || waited_s >= cfg.settle_timeout_s || stale {
+            if remaining > cfg.distance_tolerance_m {
+                tracing::warn!(backed_m = back.backed_m, waited_s, odom_age_s = age_s, "back-off cut short");
+            }
+            return self.fail(run, now, FailureReason::Hazard { hazard: Hazard::Bumper });
+        }
+        // Reversed like a forward step: ramped up, braking before the end.
+        let target = -profile_speed(remaining, cfg.max_linear_mps, cfg.linear_accel_mps2, cfg.min_linear_mps);
+        let dt = self.last_tick.map_or(0.0, |t| now.secs_since(t)).clamp(0.0, cfg.max_tick_s);
+        let twist = Twist {
+            linear_mps: ramp(self.last_twist.linear_mps, target, cfg.linear_accel_mps2 * dt)
+                .clamp(-cfg.max_linear_mps, cfg.max_linear_mps),
+            angular_rps: 0.0,
+        };
+        self.last_twist = twist;
+        self.last_tick = Some(now);
+        tracing::trace!(linear_mps = twist.linear_mps, remaining, "backing off");
+        Output { twist, publish: true, completion: None }
     }
 
     fn hold_still(&mut self, now: Stamp) -> Output {

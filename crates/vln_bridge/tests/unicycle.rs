@@ -223,7 +223,8 @@ fn odometry_stopping_mid_action_stops_with_a_reason() {
 
 #[test]
 fn bumper_stops_at_once_and_blocks_forward_but_not_turns() {
-    let mut exec = ActionExecutor::new(BridgeConfig::default()).unwrap();
+    let cfg = BridgeConfig { bumper_back_off_m: 0.0, ..BridgeConfig::default() };
+    let mut exec = ActionExecutor::new(cfg).unwrap();
     let mut base = Base::new(Pose2::default());
     let trace = execute(&mut exec, &mut base, DiscreteAction::MoveForward, 2000, |i, b, e| {
         (i == 30).then(|| e.on_safety_event(SafetyEvent { hazard: Hazard::Bumper, active: true }, b.now))
@@ -250,6 +251,75 @@ fn bumper_stops_at_once_and_blocks_forward_but_not_turns() {
     exec.on_safety_event(SafetyEvent { hazard: Hazard::Cliff, active: true }, base.now);
     let cliff = exec.start_action(DiscreteAction::TurnLeft, base.now).unwrap();
     assert!(matches!(cliff.completion.map(|c| c.outcome), Some(Outcome::Failed { .. })));
+}
+
+#[test]
+fn a_bumper_press_backs_the_base_off_before_the_failure_is_reported() {
+    let cfg = BridgeConfig::default();
+    assert_eq!(cfg.bumper_back_off_m, 0.05, "the documented default");
+    let mut exec = ActionExecutor::new(cfg.clone()).unwrap();
+    let mut base = Base::new(Pose2::new(1.0, 1.0, std::f64::consts::FRAC_PI_2));
+    let press = SafetyEvent { hazard: Hazard::Bumper, active: true };
+    let mut at_press = None;
+    let trace = execute(&mut exec, &mut base, DiscreteAction::MoveForward, 2000, |i, b, e| {
+        match i {
+            30 => {
+                at_press = Some((b.pose.y_m, e.is_busy()));
+                Some(e.on_safety_event(press, b.now))
+            }
+            // The same contact pressed again while backing off changes nothing.
+            40 => Some(e.on_safety_event(press, b.now)),
+            _ => None,
+        }
+    });
+    assert_eq!(
+        trace.completion.outcome,
+        Outcome::Failed { reason: FailureReason::Hazard { hazard: Hazard::Bumper } }
+    );
+    let (y_at_press, busy) = at_press.unwrap();
+    assert!(busy);
+    settle(&mut base);
+    let backed_m = y_at_press - base.pose.y_m;
+    assert!((backed_m - cfg.bumper_back_off_m).abs() < 0.015, "backed off {backed_m} m");
+    assert!((base.pose.x_m - 1.0).abs() < 1e-9, "straight back along the heading");
+    // commands[0] is the start's output, commands[i + 1] the output at hook call i.
+    let after_press = &trace.commands[31..];
+    assert_eq!(after_press[0], Twist::ZERO, "the press's output stops the base");
+    assert!(after_press.iter().all(|t| t.linear_mps <= 0.0 && t.angular_rps == 0.0));
+    assert!(after_press.iter().any(|t| t.linear_mps < -0.02), "drove backwards");
+    assert_eq!(*trace.commands.last().unwrap(), Twist::ZERO);
+    assert!(!exec.is_busy());
+
+    // A cliff during a back-off stops the base at once and is what the failure reports.
+    exec.on_safety_event(SafetyEvent { hazard: Hazard::Bumper, active: false }, base.now);
+    let trace = execute(&mut exec, &mut base, DiscreteAction::TurnLeft, 2000, |i, b, e| match i {
+        10 => Some(e.on_safety_event(press, b.now)),
+        14 => Some(e.on_safety_event(SafetyEvent { hazard: Hazard::Cliff, active: true }, b.now)),
+        _ => None,
+    });
+    assert_eq!(
+        trace.completion.outcome,
+        Outcome::Failed { reason: FailureReason::Hazard { hazard: Hazard::Cliff } }
+    );
+    assert_eq!(*trace.commands.last().unwrap(), Twist::ZERO);
+
+    // A pinned base (wheels stalled) still reports, after settle_timeout_s.
+    exec.on_safety_event(SafetyEvent { hazard: Hazard::Cliff, active: false }, base.now);
+    exec.on_safety_event(SafetyEvent { hazard: Hazard::Bumper, active: false }, base.now);
+    let mut pressed_at = None;
+    let trace = execute(&mut exec, &mut base, DiscreteAction::MoveForward, 2000, |i, b, e| {
+        (i == 20).then(|| {
+            b.wheels_free = false;
+            pressed_at = Some(b.now);
+            e.on_safety_event(press, b.now)
+        })
+    });
+    assert_eq!(
+        trace.completion.outcome,
+        Outcome::Failed { reason: FailureReason::Hazard { hazard: Hazard::Bumper } }
+    );
+    let waited_s = base.now.secs_since(pressed_at.unwrap());
+    assert!((cfg.settle_timeout_s..cfg.settle_timeout_s + 3.0 * DT_S).contains(&waited_s), "{waited_s}");
 }
 
 #[test]
