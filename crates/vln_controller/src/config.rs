@@ -20,6 +20,14 @@ pub struct ControllerConfig {
     /// landmarks in `vln eval`, but then the robot circles a goal snapped to the nearest free cell
     /// (tests/closed_loop.rs): not adopted until that stop is fixed.
     pub goal_radius_m: f64,
+    /// Inside `goal_radius_m`, the map controller stops only once this close to the goal; before
+    /// that, a goal ahead (at most this far off the heading line) is reached with a shortened
+    /// forward step of its distance along the heading, at most [`MAX_FINAL_STEPS`] per goal
+    /// (`vln_bridge` and the simulator drive any distance asked), metres. With fixed 0.25 m
+    /// steps the robot otherwise stops anywhere up to `goal_radius_m` short of or past a point
+    /// ("Move forward 1 meter" ended 0.05-0.12 m off its point under `paper_locobot`). 0: the
+    /// paper's fixed steps, stopping anywhere inside `goal_radius_m`.
+    pub final_step_radius_m: f64,
     /// Heading-only goals (turns, `face`, look-around) are reached within this, degrees (at least
     /// half the turn step, the tightest tolerance a discrete turn can always meet). It must not
     /// exceed the localizer's `executor.heading_tolerance_deg`, which judges the step done.
@@ -29,6 +37,15 @@ pub struct ControllerConfig {
     pub new_goal_distance_m: f64,
 }
 
+/// Shortened final steps per goal at most (`final_step_radius_m`): a step's own noise can leave
+/// the robot outside the radius again, and a second step nearly always lands it; more would
+/// dither on noise.
+pub const MAX_FINAL_STEPS: u32 = 2;
+
+/// A shortened final step shorter than this is not taken: the base's dead band and the bridge's
+/// 1 cm distance tolerance make it mostly noise, metres.
+pub const MIN_FINAL_STEP_M: f64 = 0.02;
+
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
@@ -36,6 +53,7 @@ impl Default for ControllerConfig {
             planner: PlannerConfig::default(),
             max_steps: 500,
             goal_radius_m: 0.2,
+            final_step_radius_m: 0.05,
             heading_tolerance_deg: 8.0,
             new_goal_distance_m: 0.5,
         }
@@ -127,6 +145,15 @@ impl ControllerConfig {
     pub fn validate(&self) -> Result<(), ControllerError> {
         self.steps.validate().map_err(|e| ControllerError::InvalidConfig(e.to_string()))?;
         positive("goal_radius_m", self.goal_radius_m)?;
+        if !(self.final_step_radius_m.is_finite()
+            && self.final_step_radius_m >= 0.0
+            && self.final_step_radius_m < self.goal_radius_m)
+        {
+            return Err(ControllerError::InvalidConfig(format!(
+                "final_step_radius_m must be in [0, goal_radius_m = {}), got {}",
+                self.goal_radius_m, self.final_step_radius_m
+            )));
+        }
         positive("new_goal_distance_m", self.new_goal_distance_m)?;
         let half = self.steps.turn_deg / 2.0;
         if !(self.heading_tolerance_deg.is_finite()

@@ -9,7 +9,7 @@ use crate::contact::{BumperSide, ContactLayer};
 use crate::costmap::forward_sweep_hit;
 use crate::planner::{plan, Path, PlanFailure};
 use crate::policy::DepthView;
-use crate::{ControllerConfig, ControllerError, DiscreteAction};
+use crate::{ControllerConfig, ControllerError, DiscreteAction, MAX_FINAL_STEPS, MIN_FINAL_STEP_M};
 
 /// Why the controller chose its action. Terminal reasons come with `Stop`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,6 +38,13 @@ pub enum Reason {
     TurnToPath {
         /// Bearing of the look-ahead point, radians, positive to the left.
         heading_error_rad: f64,
+    },
+    /// Inside the goal radius, a shortened forward step onto the goal (`final_step_radius_m`).
+    FinalStep {
+        /// The distance to drive, metres (the goal's distance along the heading).
+        forward_m: f64,
+        /// Distance to the goal before the step, metres.
+        distance_m: f64,
     },
     /// Driving along the path.
     FollowPath {
@@ -121,6 +128,9 @@ impl std::fmt::Display for Reason {
             Reason::TurnToPath { heading_error_rad } => {
                 write!(f, "turning to the path ({:.1} deg)", heading_error_rad.to_degrees())
             }
+            Reason::FinalStep { forward_m, distance_m } => {
+                write!(f, "final step of {forward_m:.2} m onto the goal ({distance_m:.2} m away)")
+            }
             Reason::FollowPath { path_length_m } => {
                 write!(f, "following the path ({path_length_m:.2} m left)")
             }
@@ -152,6 +162,17 @@ pub struct Decision {
 impl Decision {
     fn stop(reason: Reason) -> Self {
         Self { action: DiscreteAction::Stop, reason }
+    }
+
+    /// The distance a `move_forward` is to drive when it is not the configured step (a shortened
+    /// final step); None: the configured step.
+    pub fn forward_m(&self) -> Option<f64> {
+        match self.reason {
+            Reason::FinalStep { forward_m, .. } if self.action == DiscreteAction::MoveForward => {
+                Some(forward_m)
+            }
+            _ => None,
+        }
     }
 }
 
@@ -235,6 +256,10 @@ pub struct MapController {
     /// towards the path into the same obstacle (which alternated left / right forever where the
     /// path hugs a corner the forward sweep cannot pass).
     escape: Option<(DiscreteAction, u32)>,
+    /// Shortened final steps taken for this goal (`final_step_radius_m`) and the target they
+    /// were taken towards.
+    final_steps: u32,
+    final_target: Option<[f64; 2]>,
 }
 
 impl MapController {
@@ -242,7 +267,16 @@ impl MapController {
     pub fn new(config: ControllerConfig) -> Result<Self, ControllerError> {
         config.validate()?;
         let contacts = ContactLayer::new(config.planner.contact.clone(), config.planner.robot_radius_m)?;
-        Ok(Self { config, steps: 0, last_path: None, contacts, last_resolution_m: None, escape: None })
+        Ok(Self {
+            config,
+            steps: 0,
+            last_path: None,
+            contacts,
+            last_resolution_m: None,
+            escape: None,
+            final_steps: 0,
+            final_target: None,
+        })
     }
 
     /// Remembers a bumper contact with the robot at `pose` (odometry frame): the next plans treat
@@ -308,6 +342,29 @@ impl MapController {
         Ok(decision)
     }
 
+    /// The shortened forward step onto a goal inside the goal radius, if one is due: farther than
+    /// `final_step_radius_m`, ahead and at most that far off the heading line, the step between
+    /// [`MIN_FINAL_STEP_M`] and a full step, its sweep clear of obstacles and contacts, steps left
+    /// for the goal.
+    fn final_step(&self, pose: Pose2, goal_in_odom: [f64; 2], mapped: &OccupancyGrid) -> Option<f64> {
+        let cfg = &self.config;
+        let polar = pose.polar_to(goal_in_odom);
+        let along_m = polar.rho_m * polar.phi_rad.cos();
+        let across_m = polar.rho_m * polar.phi_rad.sin().abs();
+        let due = cfg.final_step_radius_m > 0.0
+            && polar.rho_m > cfg.final_step_radius_m
+            && self.final_steps < MAX_FINAL_STEPS
+            && self.steps < cfg.max_steps
+            && across_m <= cfg.final_step_radius_m
+            && (MIN_FINAL_STEP_M..=cfg.steps.forward_m).contains(&along_m);
+        let radius_m = cfg.planner.robot_radius_m;
+        let clear = || {
+            forward_sweep_hit(mapped, pose, along_m, radius_m).is_none()
+                && !self.contacts.blocks_forward(pose, along_m, radius_m)
+        };
+        (due && clear()).then_some(along_m)
+    }
+
     fn decide_inner(
         &mut self,
         pose: Pose2,
@@ -318,7 +375,27 @@ impl MapController {
         let cfg = &self.config;
         let position = [pose.x_m, pose.y_m];
         let distance_m = (goal_in_odom[0] - position[0]).hypot(goal_in_odom[1] - position[1]);
-        if distance_m <= cfg.goal_radius_m {
+        // A target re-grounded since the final steps (moved more than the final radius) is
+        // approached afresh.
+        if self
+            .final_target
+            .is_some_and(|t| (t[0] - goal_in_odom[0]).hypot(t[1] - goal_in_odom[1]) > cfg.final_step_radius_m)
+        {
+            self.final_steps = 0;
+            self.final_target = None;
+        }
+        // After a final step the goal is not planned for again, wherever the step's noise put
+        // the robot: re-planning from just outside the goal radius cost 5-19 more steps for a
+        // few centimetres in tests/tasks/paper.yaml under `paper_locobot`.
+        if distance_m <= cfg.goal_radius_m || self.final_steps > 0 {
+            if let Some(forward_m) = self.final_step(pose, goal_in_odom, mapped) {
+                self.final_steps += 1;
+                self.final_target = Some(goal_in_odom);
+                return Ok(Decision {
+                    action: DiscreteAction::MoveForward,
+                    reason: Reason::FinalStep { forward_m, distance_m },
+                });
+            }
             return Ok(Decision::stop(Reason::GoalReached { distance_m }));
         }
         if self.steps >= cfg.max_steps {
@@ -392,6 +469,8 @@ impl LocalController for MapController {
         self.steps = 0;
         self.last_path = None;
         self.escape = None;
+        self.final_steps = 0;
+        self.final_target = None;
     }
 
     fn decide(&mut self, observation: &Observation<'_>) -> Result<Decision, ControllerError> {

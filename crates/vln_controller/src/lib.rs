@@ -37,7 +37,7 @@ pub mod planner;
 pub mod policy;
 
 pub use action::{ActionSteps, DiscreteAction};
-pub use config::{ControllerConfig, PlannerConfig};
+pub use config::{ControllerConfig, PlannerConfig, MAX_FINAL_STEPS, MIN_FINAL_STEP_M};
 pub use contact::{BumperSide, ContactConfig, ContactLayer};
 pub use controller::{turn_to_heading, Decision, LocalController, MapController, Observation, Reason};
 pub use costmap::{forward_sweep_hit, CellClass, Costmap};

@@ -95,7 +95,7 @@ fn run(config: ControllerConfig, limit: usize) -> Outcome {
                 final_in_world: sim.true_pose(),
             };
         }
-        let outcome = sim.step(decision.action);
+        let outcome = sim.step_with(decision.action, decision.forward_m());
         if outcome.collision.is_some() {
             collisions += 1;
             controller.on_contact(outcome.odom_pose, BumperSide::Centre).unwrap();

@@ -67,9 +67,11 @@ fn sweep_clearance(grid: &OccupancyGrid, pose: Pose2, distance_m: f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// The ideal executor: applies the nominal motion of `action`.
-fn apply(pose: Pose2, action: DiscreteAction, config: &ControllerConfig) -> Pose2 {
-    let (forward_m, turn_rad) = action.nominal_motion(&config.steps);
+/// The ideal executor: applies the nominal motion of the decision's action (a shortened final
+/// step drives its own distance).
+fn apply(pose: Pose2, decision: &Decision, config: &ControllerConfig) -> Pose2 {
+    let (nominal_m, turn_rad) = decision.action.nominal_motion(&config.steps);
+    let forward_m = decision.forward_m().unwrap_or(nominal_m);
     Pose2::new(
         pose.x_m + forward_m * pose.yaw_rad.cos(),
         pose.y_m + forward_m * pose.yaw_rad.sin(),
@@ -106,7 +108,7 @@ fn run(
         if decision.action == DiscreteAction::MoveForward {
             min_clearance_m = min_clearance_m.min(sweep_clearance(grid, pose, config.steps.forward_m));
         }
-        pose = apply(pose, decision.action, &config);
+        pose = apply(pose, &decision, &config);
     }
     panic!("no stop within {limit} steps, at {pose:?}");
 }
@@ -116,6 +118,62 @@ fn assert_reached(ep: &Episode, goal: [f64; 2]) {
     assert!(matches!(ep.last.reason, Reason::GoalReached { .. }), "{:?}", ep.last);
     assert!(d <= 0.25, "stopped {d:.3} m from the goal");
     assert!(ep.min_clearance_m >= ROBOT_RADIUS_M, "collision: clearance {:.3} m", ep.min_clearance_m);
+}
+
+/// Inside the goal radius a goal ahead is reached with a shortened step (`final_step_radius_m`):
+/// "Move forward 1.1 m" ends on its point, not 0.1 m short; the paper's fixed steps
+/// (`final_step_radius_m: 0`) stop 0.1 m short. A goal off the heading line, one already within
+/// the final radius, one behind an obstacle, and a shortened step that lands short twice each
+/// stop as before.
+#[test]
+fn a_shortened_final_step_lands_on_a_goal_ahead() {
+    let grid = walled_room(-1.0, 4.0, -2.0, 2.0);
+    let start = Pose2::new(0.0, 0.0, 0.0);
+    let ep = run(&grid, start, [1.1, 0.0], ControllerConfig::default(), 100);
+    assert_reached(&ep, [1.1, 0.0]);
+    assert!((ep.final_pose.x_m - 1.1).abs() < 1e-9, "ended at {:?}", ep.final_pose);
+    assert_eq!(ep.steps, 5, "four steps and a 0.1 m one");
+    let paper = ControllerConfig { final_step_radius_m: 0.0, ..ControllerConfig::default() };
+    let ep = run(&grid, start, [1.1, 0.0], paper, 100);
+    assert!((ep.final_pose.x_m - 1.0).abs() < 1e-9 && ep.steps == 4, "{:?} {}", ep.final_pose, ep.steps);
+
+    let decide = |pose: Pose2, goal: [f64; 2], grid: &OccupancyGrid, c: &mut MapController| {
+        let obs = Observation { pose, goal_in_odom: goal, occupancy: Some(grid), depth: None };
+        LocalController::decide(c, &obs).unwrap()
+    };
+    let mut c = MapController::new(ControllerConfig::default()).unwrap();
+    let d = decide(start, [0.15, 0.02], &grid, &mut c);
+    assert_eq!(d.action, DiscreteAction::MoveForward);
+    let forward_m = d.forward_m().unwrap();
+    assert!((forward_m - 0.15).abs() < 1e-9, "{d:?}");
+    assert!(d.reason.to_string().contains("final step of 0.15 m"), "{}", d.reason);
+    // The step landed short (noise): one more, then it stops wherever it is.
+    assert!(decide(start, [0.15, 0.02], &grid, &mut c).forward_m().is_some());
+    let d = decide(start, [0.15, 0.02], &grid, &mut c);
+    assert!(d.action == DiscreteAction::Stop && matches!(d.reason, Reason::GoalReached { .. }), "{d:?}");
+    // A new goal has its own two.
+    c.reset();
+    assert!(decide(start, [0.15, 0.02], &grid, &mut c).forward_m().is_some());
+    // The step's noise put the robot 0.3 m off to the side, outside the goal radius: it stops
+    // there rather than planning for the goal again.
+    let d = decide(Pose2::new(0.1, -0.3, 0.0), [0.15, 0.02], &grid, &mut c);
+    assert!(d.action == DiscreteAction::Stop && matches!(d.reason, Reason::GoalReached { .. }), "{d:?}");
+    // A target re-grounded farther than the final radius away is approached afresh.
+    let d = decide(start, [1.0, 0.0], &grid, &mut c);
+    assert_eq!(d.action, DiscreteAction::MoveForward);
+    assert!(d.forward_m().is_none(), "a full step along the path: {d:?}");
+    // Off the heading line (0.1 m across), within the final radius, or behind the robot: stop.
+    for goal in [[0.12, 0.1], [0.04, 0.0], [-0.15, 0.0]] {
+        let mut c = MapController::new(ControllerConfig::default()).unwrap();
+        let d = decide(start, goal, &grid, &mut c);
+        assert!(d.action == DiscreteAction::Stop && d.forward_m().is_none(), "{goal:?}: {d:?}");
+    }
+    // An obstacle in the sweep: stop.
+    let mut blocked = grid.clone();
+    fill(&mut blocked, [0.3, -0.3], [0.5, 0.3], Occupancy::Obstacle);
+    let mut c = MapController::new(ControllerConfig::default()).unwrap();
+    let d = decide(start, [0.15, 0.0], &blocked, &mut c);
+    assert_eq!(d.action, DiscreteAction::Stop, "{d:?}");
 }
 
 #[test]
@@ -285,7 +343,7 @@ proptest! {
                 last = Some((step, decision));
                 break;
             }
-            let nominal = apply(pose, decision.action, &cfg);
+            let nominal = apply(pose, &decision, &cfg);
             pose = Pose2::new(nominal.x_m + ex, nominal.y_m + ey, nominal.yaw_rad + eyaw.to_radians());
         }
         let (steps, decision) = last.unwrap_or_else(|| panic!("no stop within 200 steps, at {pose:?}"));
@@ -334,7 +392,7 @@ fn round_a_box_with_its_goal_inside_every_start_stops() {
                         stopped = Some((step, d));
                         break;
                     }
-                    pose = apply(pose, d.action, &cfg);
+                    pose = apply(pose, &d, &cfg);
                 }
                 let (steps, d) =
                     stopped.unwrap_or_else(|| panic!("no stop from ({x:.2}, {y:.2}, {yaw:.2}), at {pose:?}"));

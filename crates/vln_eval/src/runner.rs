@@ -646,7 +646,7 @@ impl Episode<'_> {
             };
             tracing::debug!(step = self.result.steps, action = %decision.action, reason = %decision.reason,
                 index, "decision");
-            let outcome = self.sim.step(decision.action);
+            let outcome = self.sim.step_with(decision.action, decision.forward_m());
             if outcome.collision.is_some() {
                 self.result.collisions += 1;
             }

@@ -515,7 +515,9 @@ impl ControllerNode {
             Outcome::Stopped { success, reason } => return Some(self.stop(now, success, reason)),
             Outcome::Act(d) => d,
         };
-        let (forward_m, turn_rad) = decision.action.nominal_motion(&steps);
+        let (nominal_forward_m, turn_rad) = decision.action.nominal_motion(&steps);
+        // A shortened final step asks the bridge for its own distance.
+        let forward_m = decision.forward_m().unwrap_or(nominal_forward_m);
         self.step += 1;
         self.last_reason = decision.reason.to_string();
         self.phase = Phase::Waiting { step: self.step, sent: now, action: decision.action, contact: false };

@@ -305,21 +305,33 @@ impl Simulator {
     /// Executes one discrete action with the configured step sizes and actuation noise; time
     /// advances by the time the base needs at the configured speeds.
     pub fn step(&mut self, action: DiscreteAction) -> MotionOutcome {
+        self.step_with(action, None)
+    }
+
+    /// Executes one discrete action; a `move_forward` drives `forward_m` instead of the configured
+    /// step when given (a shortened last step: the bridge drives any distance asked). Its noise is
+    /// that of the fraction of a step it is (habitat's per-step errors add over steps: mean and
+    /// variance scale by the fraction; the Gaussian model's variance does).
+    pub fn step_with(&mut self, action: DiscreteAction, forward_m: Option<f64>) -> MotionOutcome {
         let a = self.config.actuation;
         let start = self.world_from_base;
         self.record_pose();
         let habitat = a.noise_model == ActuationNoiseModel::HabitatLocobot;
+        // A finite, non-negative distance of at most one step (the callers' contract).
+        let forward_m =
+            forward_m.filter(|d| d.is_finite()).map_or(a.forward_step_m, |d| d.clamp(0.0, a.forward_step_m));
+        let fraction = forward_m / a.forward_step_m;
         let (travelled_m, turned_rad, collision, duration_s) = match action {
             DiscreteAction::Stop => (0.0, 0.0, None, 0.0),
             DiscreteAction::MoveForward | DiscreteAction::TurnLeft | DiscreteAction::TurnRight if habitat => {
-                self.habitat_step(action)
+                self.habitat_step(action, forward_m, fraction)
             }
             DiscreteAction::MoveForward => {
                 let noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
                 let yaw_noise: f64 = StandardNormal.sample(&mut self.actuation_rng);
-                let asked = a.forward_step_m * a.forward_scale + noise * a.forward_noise_std_m;
+                let asked = forward_m * a.forward_scale + noise * a.forward_noise_std_m * fraction.sqrt();
                 let (travelled, collision) = self.translate(asked.max(0.0));
-                let dyaw = yaw_noise * a.forward_yaw_noise_std_deg.to_radians();
+                let dyaw = yaw_noise * a.forward_yaw_noise_std_deg.to_radians() * fraction.sqrt();
                 self.world_from_base = Pose2::new(
                     self.world_from_base.x_m,
                     self.world_from_base.y_m,
@@ -490,13 +502,18 @@ impl Simulator {
     }
 
     /// One step with habitat-sim's LoCoBot noise (see [`crate::habitat_noise`]): translation
-    /// first, then rotation, as habitat-sim applies them. Returns (travelled, turned, collision,
-    /// duration).
-    fn habitat_step(&mut self, action: DiscreteAction) -> (f64, f64, Option<Obstacle>, f64) {
+    /// first, then rotation, as habitat-sim applies them; a forward step of `forward_m`, worth
+    /// `fraction` of a configured step. Returns (travelled, turned, collision, duration).
+    fn habitat_step(
+        &mut self,
+        action: DiscreteAction,
+        forward_m: f64,
+        fraction: f64,
+    ) -> (f64, f64, Option<Obstacle>, f64) {
         let a = self.config.actuation;
         if action == DiscreteAction::MoveForward {
-            let asked_m = a.forward_step_m * a.forward_scale;
-            let err = self.habitat_error(true, asked_m, 1.0);
+            let asked_m = forward_m * a.forward_scale;
+            let err = self.habitat_error(true, asked_m, fraction);
             let (moved, collision) = self.translate_in_base(asked_m + err.forward_m, err.left_m);
             self.world_from_base.yaw_rad = wrap_angle(self.world_from_base.yaw_rad + err.rotation_rad);
             (moved, err.rotation_rad, collision, moved / a.linear_speed_mps)

@@ -32,6 +32,24 @@ fn sim_at(world: World, config: SimConfig, pose: Pose2) -> Simulator {
     Simulator::new(world, config, pose, Stamp::from_secs_f64(100.0)).unwrap()
 }
 
+/// A shortened forward step (a controller's final step) drives the distance asked, at most one
+/// configured step, in proportional time; no distance, or one that is not finite, is the step.
+#[test]
+fn a_forward_step_may_be_shortened() {
+    let mut sim = sim_at(room(), SimConfig::noise_free(), Pose2::new(2.0, 2.0, 0.0));
+    let out = sim.step_with(DiscreteAction::MoveForward, Some(0.1));
+    assert!((out.true_pose.x_m - 2.1).abs() < 1e-12, "{:?}", out.true_pose);
+    assert!((out.duration_s - 0.1 / 0.2).abs() < 1e-9);
+    for (asked, moved) in [(None, 0.25), (Some(0.6), 0.25), (Some(f64::NAN), 0.25), (Some(-0.1), 0.0)] {
+        let before = sim.true_pose().x_m;
+        let out = sim.step_with(DiscreteAction::MoveForward, asked);
+        assert!((out.true_pose.x_m - before - moved).abs() < 1e-12, "{asked:?}: {:?}", out.true_pose);
+    }
+    // A distance means nothing to a turn.
+    let out = sim.step_with(DiscreteAction::TurnLeft, Some(0.1));
+    assert!((out.true_pose.yaw_rad - 15f64.to_radians()).abs() < 1e-12);
+}
+
 #[test]
 fn forward_and_turns_move_as_configured() {
     let mut sim = sim_at(room(), SimConfig::noise_free(), Pose2::new(2.0, 2.0, 0.0));

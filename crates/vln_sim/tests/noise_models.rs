@@ -356,6 +356,33 @@ fn habitat_samples(config: SimConfig, action: DiscreteAction, n: usize) -> [Vec<
     out
 }
 
+/// A shortened forward step meets habitat's error of the fraction of a step it is: 0.1 m of a
+/// 0.25 m step has 0.4 x its mean error and 0.4 x its variance (errors of independent steps add).
+#[test]
+fn habitat_shortened_steps_meet_the_error_of_their_fraction() {
+    let start = Pose2::new(5.0, 5.0, 0.0);
+    let mut sim = Simulator::new(
+        empty_room(10.0),
+        habitat_config(HabitatController::Proportional, 1.0),
+        start,
+        Stamp::default(),
+    )
+    .unwrap();
+    let mut fwd = Vec::new();
+    for _ in 0..2000 {
+        sim.reset(start).unwrap();
+        fwd.push(sim.step_with(DiscreteAction::MoveForward, Some(0.1)).true_pose.x_m - start.x_m);
+    }
+    let (m, s) = mean_std(&fwd);
+    // The commanded part is floored at -0.95 x 0.1 m, 1.8 standard deviations down: that lifts
+    // the mean by about 0.004 m and narrows the spread by a few percent.
+    let (mean, std) = (0.1 + 0.4 * 0.017, (0.4f64 * 0.007).sqrt());
+    assert!((m - mean).abs() < 0.008, "mean {m} vs {mean}");
+    assert!((0.85..1.0).contains(&(s / std)), "std {s} vs {std}");
+    // A whole step's spread is wider by about 1 / sqrt(0.4).
+    assert!(s < 0.75 * 0.007f64.sqrt(), "{s}");
+}
+
 /// Standard deviation of a normal truncated at +-3 sigma, relative to the untruncated one.
 const TRUNC3_STD: f64 = 0.98658;
 
