@@ -29,9 +29,9 @@ controller:
   max_steps: 500
   # Stop with "goal reached" within this distance, metres.
   goal_radius_m: 0.2
-  # Inside goal_radius_m, stop only this close: a goal ahead (at most this far off the heading
-  # line) is reached with a shortened forward step, at most 2 per goal; 0: the paper's fixed
-  # steps (stop anywhere inside goal_radius_m), metres.
+  # Inside goal_radius_m, stop only this close: a goal ahead is approached with a shortened
+  # forward step when that brings it at least this much closer, at most 2 per goal; 0: the
+  # paper's fixed steps (stop anywhere inside goal_radius_m), metres.
   final_step_radius_m: 0.05
   # Heading-only goals (turns, face, look-around) are reached within this, degrees
   # (>= steps.turn_deg / 2, and at most the localizer's executor.heading_tolerance_deg).

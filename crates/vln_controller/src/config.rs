@@ -21,8 +21,8 @@ pub struct ControllerConfig {
     /// (tests/closed_loop.rs): not adopted until that stop is fixed.
     pub goal_radius_m: f64,
     /// Inside `goal_radius_m`, the map controller stops only once this close to the goal; before
-    /// that, a goal ahead (at most this far off the heading line) is reached with a shortened
-    /// forward step of its distance along the heading, at most [`MAX_FINAL_STEPS`] per goal
+    /// that, a goal ahead is approached with a shortened forward step of its distance along the
+    /// heading when that brings it at least this much closer, at most [`MAX_FINAL_STEPS`] per goal
     /// (`vln_bridge` and the simulator drive any distance asked), metres. With fixed 0.25 m
     /// steps the robot otherwise stops anywhere up to `goal_radius_m` short of or past a point
     /// ("Move forward 1 meter" ended 0.05-0.12 m off its point under `paper_locobot`). 0: the

@@ -343,9 +343,9 @@ impl MapController {
     }
 
     /// The shortened forward step onto a goal inside the goal radius, if one is due: farther than
-    /// `final_step_radius_m`, ahead and at most that far off the heading line, the step between
-    /// [`MIN_FINAL_STEP_M`] and a full step, its sweep clear of obstacles and contacts, steps left
-    /// for the goal.
+    /// `final_step_radius_m`, ahead, the step bringing it at least that much closer, between
+    /// [`MIN_FINAL_STEP_M`] and a full step, its sweep clear of obstacles and contacts by the
+    /// robot's radius and the inflation margin, steps left for the goal.
     fn final_step(&self, pose: Pose2, goal_in_odom: [f64; 2], mapped: &OccupancyGrid) -> Option<f64> {
         let cfg = &self.config;
         let polar = pose.polar_to(goal_in_odom);
@@ -355,9 +355,14 @@ impl MapController {
             && polar.rho_m > cfg.final_step_radius_m
             && self.final_steps < MAX_FINAL_STEPS
             && self.steps < cfg.max_steps
-            && across_m <= cfg.final_step_radius_m
+            // As asked, the step ends `across_m` from the goal: worth it if that is at least the
+            // final radius closer.
+            && polar.rho_m - across_m >= cfg.final_step_radius_m
             && (MIN_FINAL_STEP_M..=cfg.steps.forward_m).contains(&along_m);
-        let radius_m = cfg.planner.robot_radius_m;
+        // Clear of the inflation band too, all the way: ending a step nearer to the furniture
+        // beside a landmark than the planner would go cost the next step of an instruction 35-56
+        // more steps in the complex instruction of tests/tasks/paper.yaml.
+        let radius_m = cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m;
         let clear = || {
             forward_sweep_hit(mapped, pose, along_m, radius_m).is_none()
                 && !self.contacts.blocks_forward(pose, along_m, radius_m)

@@ -147,6 +147,10 @@ fn a_shortened_final_step_lands_on_a_goal_ahead() {
     let forward_m = d.forward_m().unwrap();
     assert!((forward_m - 0.15).abs() < 1e-9, "{d:?}");
     assert!(d.reason.to_string().contains("final step of 0.15 m"), "{}", d.reason);
+    // 0.1 m off the line, 0.19 m away: a step along the heading ends 0.1 m from it.
+    let mut off = MapController::new(ControllerConfig::default()).unwrap();
+    let d = decide(start, [0.16, 0.1], &grid, &mut off);
+    assert!((d.forward_m().unwrap() - 0.16).abs() < 1e-9, "{d:?}");
     // The step landed short (noise): one more, then it stops wherever it is.
     assert!(decide(start, [0.15, 0.02], &grid, &mut c).forward_m().is_some());
     let d = decide(start, [0.15, 0.02], &grid, &mut c);
@@ -162,8 +166,9 @@ fn a_shortened_final_step_lands_on_a_goal_ahead() {
     let d = decide(start, [1.0, 0.0], &grid, &mut c);
     assert_eq!(d.action, DiscreteAction::MoveForward);
     assert!(d.forward_m().is_none(), "a full step along the path: {d:?}");
-    // Off the heading line (0.1 m across), within the final radius, or behind the robot: stop.
-    for goal in [[0.12, 0.1], [0.04, 0.0], [-0.15, 0.0]] {
+    // Off the heading line (the step would bring a goal 0.156 m away only to 0.12 m), within the
+    // final radius, or behind the robot: stop.
+    for goal in [[0.1, 0.12], [0.04, 0.0], [-0.15, 0.0]] {
         let mut c = MapController::new(ControllerConfig::default()).unwrap();
         let d = decide(start, goal, &grid, &mut c);
         assert!(d.action == DiscreteAction::Stop && d.forward_m().is_none(), "{goal:?}: {d:?}");
