@@ -349,7 +349,15 @@ proptest! {
                 break;
             }
             let nominal = apply(pose, &decision, &cfg);
-            pose = Pose2::new(nominal.x_m + ex, nominal.y_m + ey, nominal.yaw_rad + eyaw.to_radians());
+            let moved = Pose2::new(nominal.x_m + ex, nominal.y_m + ey, nominal.yaw_rad + eyaw.to_radians());
+            // The base stops at contact, as the simulator's does: without this, errors of one
+            // sign carried a robot turning beside the wall 0.3 m into it, where "unreachable"
+            // is the right answer (a case proptest found in CI).
+            pose = if clearance(&grid, [moved.x_m, moved.y_m]) >= ROBOT_RADIUS_M {
+                moved
+            } else {
+                Pose2::new(pose.x_m, pose.y_m, moved.yaw_rad)
+            };
         }
         let (steps, decision) = last.unwrap_or_else(|| panic!("no stop within 200 steps, at {pose:?}"));
         prop_assert!(matches!(decision.reason, Reason::NearestFreeReached { .. }), "{decision:?}");

@@ -448,6 +448,19 @@ mod tests {
         assert!(b.on_bumper(&kobuki_msgs::BumperEvent { bumper: 7, state: 1 }, t2).is_err());
         assert!(b.on_bumper(&kobuki_msgs::BumperEvent { bumper: 1, state: 9 }, t2).is_err());
         assert!(b.on_cliff(&kobuki_msgs::CliffEvent { sensor: 0, state: 4, bottom: 0 }, t2).is_err());
+        // A press stops the base at once; with the default back-off the failure comes once the
+        // base has backed off (vln_bridge's unicycle tests drive that), so nothing is done yet.
+        let out = b.on_bumper(&kobuki_msgs::BumperEvent { bumper: 1, state: 1 }, t2).unwrap();
+        assert!(out.done.is_empty(), "{:?}", out.done);
+        assert_eq!(out.twist.unwrap().linear.x, 0.0);
+        let reversing = b.tick(Stamp::from_secs_f64(1.12)).twist.map(|t| t.linear.x);
+        assert!(reversing.is_some_and(|x| x < 0.0), "backing off: {reversing:?}");
+        // Without the back-off the press ends the motion at once.
+        let mut config = BridgeNodeConfig::default();
+        config.executor.bumper_back_off_m = 0.0;
+        let mut b = BridgeNode::new(config).unwrap();
+        b.on_odometry(&odom(0.0, 0.0, 1.0)).unwrap();
+        assert!(b.on_action(&fwd, t).done.is_empty());
         let out = b.on_bumper(&kobuki_msgs::BumperEvent { bumper: 1, state: 1 }, t2).unwrap();
         let done = &out.done[0];
         assert!(!done.success && done.reason.contains("Bumper"), "{done:?}");
