@@ -47,6 +47,11 @@ controller:
     unknown_cost: 3.0
     lookahead_m: 0.5
     heading_tolerance_deg: 10.0
+    # ...but in open floor (the forward sweep clear of obstacles by robot_radius_m +
+    # inflation_margin_m) drive forward up to this heading error, degrees (>= heading_tolerance_deg;
+    # equal: one tolerance everywhere, as before): one step of habitat's LoCoBot noise swings the
+    # heading to the look-ahead point by about 20 deg.
+    open_heading_tolerance_deg: 30.0
     # Never drive forward with an obstacle cell this close ahead of the footprint, metres.
     forward_clearance_m: 0.25
     goal_snap_radius_m: 1.0

@@ -84,6 +84,13 @@ pub struct PlannerConfig {
     /// Turn while the heading error to the look-ahead point exceeds this, degrees; must be at least
     /// half the turn step or the robot would turn back and forth.
     pub heading_tolerance_deg: f64,
+    /// In open floor (the forward sweep clear of obstacle cells and bumper contacts by the
+    /// inflated radius, `robot_radius_m + inflation_margin_m`), drive forward at heading errors
+    /// up to this, degrees; at least `heading_tolerance_deg` (equal: one tolerance everywhere, as
+    /// before). Under habitat's LoCoBot noise one forward step swings the heading to the look-ahead
+    /// point by about 20 deg (0.15 m lateral at 0.5 m, 9 deg of yaw), so a turn to within 10 deg
+    /// in open floor is mostly undone by the next step.
+    pub open_heading_tolerance_deg: f64,
     /// Never drive forward when an obstacle cell is within this distance ahead of the footprint,
     /// metres (the forward step is used when it is longer).
     pub forward_clearance_m: f64,
@@ -114,6 +121,7 @@ impl Default for PlannerConfig {
             unknown_cost: 3.0,
             lookahead_m: 0.5,
             heading_tolerance_deg: 10.0,
+            open_heading_tolerance_deg: 30.0,
             forward_clearance_m: 0.25,
             goal_snap_radius_m: 1.0,
             border_m: 1.0,
@@ -206,6 +214,15 @@ impl ControllerConfig {
             return Err(ControllerError::InvalidConfig(format!(
                 "planner.heading_tolerance_deg must be in [turn_deg / 2 = {half_turn}, 90), got {}",
                 p.heading_tolerance_deg
+            )));
+        }
+        if !(p.open_heading_tolerance_deg.is_finite()
+            && p.open_heading_tolerance_deg >= p.heading_tolerance_deg
+            && p.open_heading_tolerance_deg < 90.0)
+        {
+            return Err(ControllerError::InvalidConfig(format!(
+                "planner.open_heading_tolerance_deg must be in [heading_tolerance_deg = {}, 90), got {}",
+                p.heading_tolerance_deg, p.open_heading_tolerance_deg
             )));
         }
         if p.max_plan_cells == 0 {

@@ -433,12 +433,22 @@ impl MapController {
             path_points = path.points_in_odom.len(),
             "steering"
         );
-        let tolerance_rad = cfg.planner.heading_tolerance_deg.to_radians();
         let turn =
             if heading_error_rad >= 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
-        let blocked = forward_sweep_hit(mapped, pose, cfg.forward_check_m(), cfg.planner.robot_radius_m)
-            .is_some()
-            || self.contacts.blocks_forward(pose, cfg.forward_check_m(), cfg.planner.robot_radius_m);
+        let sweep_hits = |radius_m: f64| {
+            forward_sweep_hit(mapped, pose, cfg.forward_check_m(), radius_m).is_some()
+                || self.contacts.blocks_forward(pose, cfg.forward_check_m(), radius_m)
+        };
+        let blocked = sweep_hits(cfg.planner.robot_radius_m);
+        // Near obstacles the path is followed closely; in open floor a coarser heading does (the
+        // next step's noise undoes a fine one).
+        let open_tolerance = cfg.planner.open_heading_tolerance_deg > cfg.planner.heading_tolerance_deg
+            && !sweep_hits(cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m);
+        let tolerance_rad = if open_tolerance {
+            cfg.planner.open_heading_tolerance_deg.to_radians()
+        } else {
+            cfg.planner.heading_tolerance_deg.to_radians()
+        };
         // One full circle of turns; more finds no clear heading.
         let circle = (std::f64::consts::TAU / cfg.steps.turn_deg.to_radians()).ceil() as u32;
         let decision = if let Some((kept, turns)) = self.escape {

@@ -283,6 +283,35 @@ fn facing_a_wall_it_turns_instead_of_driving_into_it() {
 }
 
 #[test]
+fn in_open_floor_a_coarse_heading_drives_on_and_near_a_wall_the_fine_one_applies() {
+    let grid = walled_room(-3.0, 3.0, -3.0, 3.0);
+    let cfg = ControllerConfig::default();
+    let (fine, open) = (cfg.planner.heading_tolerance_deg, cfg.planner.open_heading_tolerance_deg);
+    assert!(open > fine + 10.0, "{fine} {open}");
+    // The goal 2 m east along a row (a straight path); the robot heads 20 deg to the right of it,
+    // between the two tolerances.
+    let yaw = -((fine + open) / 2.0).to_radians();
+    let decide = |cfg: &ControllerConfig, pose: Pose2, goal: [f64; 2]| {
+        MapController::new(cfg.clone()).unwrap().decide(pose, goal, &grid).unwrap()
+    };
+    let d = decide(&cfg, Pose2::new(0.0, 0.0, yaw), [2.0, 0.0]);
+    assert_eq!(d.action, DiscreteAction::MoveForward, "{d:?}");
+    // One tolerance everywhere (the controller before open floor was told apart): it turns.
+    let mut single = cfg.clone();
+    single.planner.open_heading_tolerance_deg = fine;
+    let d = decide(&single, Pose2::new(0.0, 0.0, yaw), [2.0, 0.0]);
+    assert_eq!(d.action, DiscreteAction::TurnLeft, "{d:?}");
+    // Beside the north wall (the inflated sweep touches it, the robot's own does not), the goal
+    // along the wall and the heading 20 deg off it towards the wall: the fine tolerance, a turn.
+    let inflated = cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m;
+    let wall_y = 2.0 + clearance(&grid, [0.0, 2.0]);
+    let y = wall_y - (cfg.planner.robot_radius_m + inflated) / 2.0;
+    assert!(clearance(&grid, [0.0, y]) > cfg.planner.robot_radius_m && clearance(&grid, [0.0, y]) < inflated);
+    let d = decide(&cfg, Pose2::new(0.0, y, -yaw), [2.0, y]);
+    assert_eq!(d.action, DiscreteAction::TurnRight, "{d:?}");
+}
+
+#[test]
 fn bad_input_is_an_error_not_a_panic() {
     let grid = walled_room(-1.0, 1.0, -1.0, 1.0);
     let mut c = MapController::new(ControllerConfig::default()).unwrap();
