@@ -48,7 +48,8 @@ controller:
     lookahead_m: 0.5
     heading_tolerance_deg: 10.0
     # ...but in open floor (the forward sweep clear of obstacles by robot_radius_m +
-    # inflation_margin_m) drive forward up to this heading error, degrees (>= heading_tolerance_deg;
+    # inflation_margin_m), farther than lookahead_m + a forward step from the goal along the
+    # path, drive forward up to this heading error, degrees (>= heading_tolerance_deg;
     # equal: one tolerance everywhere, as before): one step of habitat's LoCoBot noise swings the
     # heading to the look-ahead point by about 20 deg.
     open_heading_tolerance_deg: 30.0

@@ -85,8 +85,9 @@ pub struct PlannerConfig {
     /// half the turn step or the robot would turn back and forth.
     pub heading_tolerance_deg: f64,
     /// In open floor (the forward sweep clear of obstacle cells and bumper contacts by the
-    /// inflated radius, `robot_radius_m + inflation_margin_m`), drive forward at heading errors
-    /// up to this, degrees; at least `heading_tolerance_deg` (equal: one tolerance everywhere, as
+    /// inflated radius, `robot_radius_m + inflation_margin_m`) and farther from the goal than
+    /// `lookahead_m` plus a forward step along the path, drive forward at heading errors up to
+    /// this, degrees; at least `heading_tolerance_deg` (equal: one tolerance everywhere, as
     /// before). Under habitat's LoCoBot noise one forward step swings the heading to the look-ahead
     /// point by about 20 deg (0.15 m lateral at 0.5 m, 9 deg of yaw), so a turn to within 10 deg
     /// in open floor is mostly undone by the next step.

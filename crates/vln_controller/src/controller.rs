@@ -441,8 +441,11 @@ impl MapController {
         };
         let blocked = sweep_hits(cfg.planner.robot_radius_m);
         // Near obstacles the path is followed closely; in open floor a coarser heading does (the
-        // next step's noise undoes a fine one).
+        // next step's noise undoes a fine one), but not on the last look-ahead and step before the
+        // goal, where the heading decides where the robot ends (under `slippery` 2 m ended 0.29 m
+        // beside the goal with the coarse heading to the end).
         let open_tolerance = cfg.planner.open_heading_tolerance_deg > cfg.planner.heading_tolerance_deg
+            && path.length_m > cfg.planner.lookahead_m + cfg.steps.forward_m
             && !sweep_hits(cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m);
         let tolerance_rad = if open_tolerance {
             cfg.planner.open_heading_tolerance_deg.to_radians()
