@@ -342,6 +342,13 @@ impl MapController {
         Ok(decision)
     }
 
+    /// Whether a disc of `radius_m` swept `distance_m` along the heading meets an obstacle cell or
+    /// a bumper contact.
+    fn sweep_hits(&self, mapped: &OccupancyGrid, pose: Pose2, distance_m: f64, radius_m: f64) -> bool {
+        forward_sweep_hit(mapped, pose, distance_m, radius_m).is_some()
+            || self.contacts.blocks_forward(pose, distance_m, radius_m)
+    }
+
     /// The shortened forward step onto a goal inside the goal radius, if one is due: farther than
     /// `final_step_radius_m`, ahead, the step bringing it at least that much closer, between
     /// [`MIN_FINAL_STEP_M`] and a full step, its sweep clear of obstacles and contacts by the
@@ -363,11 +370,7 @@ impl MapController {
         // beside a landmark than the planner would go cost the next step of an instruction 35-56
         // more steps in the complex instruction of tests/tasks/paper.yaml.
         let radius_m = cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m;
-        let clear = || {
-            forward_sweep_hit(mapped, pose, along_m, radius_m).is_none()
-                && !self.contacts.blocks_forward(pose, along_m, radius_m)
-        };
-        (due && clear()).then_some(along_m)
+        (due && !self.sweep_hits(mapped, pose, along_m, radius_m)).then_some(along_m)
     }
 
     fn decide_inner(
@@ -435,23 +438,22 @@ impl MapController {
         );
         let turn =
             if heading_error_rad >= 0.0 { DiscreteAction::TurnLeft } else { DiscreteAction::TurnRight };
-        let sweep_hits = |radius_m: f64| {
-            forward_sweep_hit(mapped, pose, cfg.forward_check_m(), radius_m).is_some()
-                || self.contacts.blocks_forward(pose, cfg.forward_check_m(), radius_m)
-        };
-        let blocked = sweep_hits(cfg.planner.robot_radius_m);
+        let blocked = self.sweep_hits(mapped, pose, cfg.forward_check_m(), cfg.planner.robot_radius_m);
         // Near obstacles the path is followed closely; in open floor a coarser heading does (the
         // next step's noise undoes a fine one), but not on the last look-ahead and step before the
         // goal, where the heading decides where the robot ends (under `slippery` 2 m ended 0.29 m
-        // beside the goal with the coarse heading to the end).
-        let open_tolerance = cfg.planner.open_heading_tolerance_deg > cfg.planner.heading_tolerance_deg
-            && path.length_m > cfg.planner.lookahead_m + cfg.steps.forward_m
-            && !sweep_hits(cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m);
-        let tolerance_rad = if open_tolerance {
-            cfg.planner.open_heading_tolerance_deg.to_radians()
-        } else {
-            cfg.planner.heading_tolerance_deg.to_radians()
-        };
+        // beside the goal with the coarse heading to the end). The open-floor sweep is only run
+        // for an error between the two tolerances.
+        let error_deg = heading_error_rad.abs().to_degrees();
+        let off_heading = error_deg > cfg.planner.heading_tolerance_deg
+            && (error_deg > cfg.planner.open_heading_tolerance_deg
+                || path.length_m <= cfg.planner.lookahead_m + cfg.steps.forward_m
+                || self.sweep_hits(
+                    mapped,
+                    pose,
+                    cfg.forward_check_m(),
+                    cfg.planner.robot_radius_m + cfg.planner.inflation_margin_m,
+                ));
         // One full circle of turns; more finds no clear heading.
         let circle = (std::f64::consts::TAU / cfg.steps.turn_deg.to_radians()).ceil() as u32;
         let decision = if let Some((kept, turns)) = self.escape {
@@ -466,7 +468,7 @@ impl MapController {
                 self.escape = Some((kept, turns + 1));
                 Decision { action: kept, reason: Reason::EscapeTurn { turns: turns + 1 } }
             }
-        } else if heading_error_rad.abs() > tolerance_rad {
+        } else if off_heading {
             Decision { action: turn, reason: Reason::TurnToPath { heading_error_rad } }
         } else if blocked {
             self.escape = Some((turn, 1));
