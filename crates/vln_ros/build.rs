@@ -6,9 +6,16 @@ use std::process::Command;
 fn main() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let git = repo.join(".git");
-    // A new commit or checkout changes these.
-    for watched in ["HEAD", "refs/heads", "packed-refs"] {
-        println!("cargo:rerun-if-changed={}", git.join(watched).display());
+    // A new commit or checkout changes these. Only paths that exist: cargo reruns a build script
+    // whose watched path is missing at every build (a tree without packed-refs rebuilt this crate
+    // and every crate above it at each cargo command). Outside git, the script itself.
+    let watched: Vec<_> =
+        ["HEAD", "refs/heads", "packed-refs"].iter().map(|w| git.join(w)).filter(|p| p.exists()).collect();
+    if watched.is_empty() {
+        println!("cargo:rerun-if-changed=build.rs");
+    }
+    for path in watched {
+        println!("cargo:rerun-if-changed={}", path.display());
     }
     let commit = Command::new("git")
         .arg("-C")

@@ -131,6 +131,14 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
     // same verdict: it never leaves its start, and no start lies in a region (checked above).
     let mut config = runner().config().clone();
     config.localizer.explore.enabled = false;
+    // A robot that never moves cannot end in a region whatever its camera sees (no start lies in
+    // one, checked above), so the frames are rendered at a quarter of the D435's 640 x 480: the
+    // renderer and the depth filters were 2/3 of this test's time, and the verdicts are the same.
+    let small_camera = |tasks: &TaskFile| {
+        let mut sim = tasks.sim_config(None).unwrap();
+        sim.camera.intrinsics = sim.camera.intrinsics.scaled_to(160, 120);
+        sim
+    };
     // The files split over two threads, one runner each (the machines have two cores; the
     // multi-room files' long step limits make this the slowest test of the suite).
     let (first, second): (Vec<_>, Vec<_>) =
@@ -143,7 +151,7 @@ fn a_robot_that_does_nothing_scores_zero_on_every_shipped_task_file() {
                 let (result, record) = runner
                     .run_task_with(
                         world,
-                        &tasks.sim_config(None).unwrap(),
+                        &small_camera(tasks),
                         task,
                         tasks.seed_of(i),
                         tasks.max_steps_of(i),
