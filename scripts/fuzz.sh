@@ -6,9 +6,16 @@
 # Logs and final statistics: target/fuzz/TARGET.log. VLN_FUZZ_SANITIZER=none builds without
 # AddressSanitizer (faster to build and run; CI's bounded runs use it).
 # Usage: scripts/fuzz.sh [SECONDS] [TARGET...]
+#        scripts/fuzz.sh --build-only   (builds every target, runs none: .ci/run builds them at idle
+#                                        CPU priority while the tests run)
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
+build_only=0
+if [[ "${1:-}" == "--build-only" ]]; then
+  build_only=1
+  shift
+fi
 seconds="${1:-60}"
 shift || true
 if [[ $# -gt 0 ]]; then
@@ -19,6 +26,11 @@ fi
 if ! command -v cargo-fuzz >/dev/null; then
   echo "[fuzz] installing cargo-fuzz"
   cargo install cargo-fuzz --version 0.13.2 --locked
+fi
+if ((build_only)); then
+  cd fuzz
+  RUSTC_BOOTSTRAP=1 cargo fuzz build --sanitizer "${VLN_FUZZ_SANITIZER:-address}"
+  exit 0
 fi
 # The seeds are committed; regenerating them checks they still build.
 cargo run -q -p vln_fuzz --example seed_corpus
