@@ -7,11 +7,11 @@ cd "$REPO"
 scripts/setup.sh
 # shellcheck source=env.sh
 source scripts/env.sh
-echo "[test] cargo fmt --check"
+echo "[test] set-up done at $(date +%T); cargo fmt --check"
 cargo fmt --all -- --check
-echo "[test] cargo clippy"
+echo "[test] cargo clippy (from $(date +%T))"
 cargo clippy --workspace --all-targets --locked -- -D warnings
-echo "[test] cargo test"
+echo "[test] cargo test (from $(date +%T))"
 cargo test --workspace --locked --no-fail-fast "$@" 2>&1 | tee target/test-output.txt
 # One closing line over all test binaries.
 awk '/^test result:/ { p += $4; f += $6; i += $8 } END { printf "%d passed, %d failed, %d skipped\n", p, f, i }' \
