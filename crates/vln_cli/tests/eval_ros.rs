@@ -142,16 +142,21 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
             r["reason"].as_str().unwrap_or(""),
         ));
         // The step range of the runs with this outcome, when there are enough of them to be a
-        // range; an outcome reached once or twice in process (a rare failure) is compared with
-        // every run of the task: steps to a failure come from the same closed loop.
-        let range = if steps.len() >= 3 || steps.is_empty() {
+        // range; an outcome reached fewer than three times in process (a rare failure, or the
+        // bumper stop below) is compared with every run of the task: steps to a failure come
+        // from the same closed loop.
+        let range = if steps.len() >= 3 {
             steps.clone()
         } else {
             let mut all: Vec<f64> = runs.iter().map(|l| l["steps"].as_f64().unwrap()).collect();
             all.sort_by(f64::total_cmp);
             all
         };
-        checks.push((id.to_owned(), outcome, ros_steps, steps, range));
+        // The bridge's bumper safety stop exists only over ROS: the in-process runner has no
+        // bumper and lets a motion end against an obstacle (README "Over ROS": turns beside a
+        // chair under habitat's turn noise; in CI right of the chair failed so once in 33 steps).
+        let bumper_stop = r["reason"].as_str().is_some_and(|r| r.contains("safety stop: Bumper"));
+        checks.push((id.to_owned(), outcome, ros_steps, steps, range, bumper_stop));
     }
     println!("task / in process with the same seed / over ROS / in process under {SEEDS} seeds\n{table}");
     let succeeded = |o: &str| o == "succeeded";
@@ -165,9 +170,13 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
     );
     let (mut ros_total, mut median_total) = (0.0, 0.0);
     let mut ranks = Vec::new();
-    for (id, outcome, ros_steps, steps, range) in &checks {
-        // Each outcome over ROS is one the in-process runs reach too.
-        assert!(!steps.is_empty(), "{id}: {outcome} over ROS, never in process\n{table}");
+    for (id, outcome, ros_steps, steps, range, bumper_stop) in &checks {
+        // Each outcome over ROS is one the in-process runs reach too, but for a failure on the
+        // bumper stop, which counts in the success rate above.
+        assert!(
+            !steps.is_empty() || (*bumper_stop && !succeeded(outcome)),
+            "{id}: {outcome} over ROS, never in process\n{table}"
+        );
         // A failure in fewer steps than any in process would be the graph giving up early
         // (widened by 30%: over ROS each command reaches the base a few wall milliseconds late).
         if !succeeded(outcome) {
