@@ -153,7 +153,7 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
             all
         };
         // The bridge's bumper safety stop exists only over ROS: the in-process runner has no
-        // bumper and lets a motion end against an obstacle (README "Over ROS": turns beside a
+        // bumper and lets a motion end against an obstacle (README "Results": turns beside a
         // chair under habitat's turn noise; in CI right of the chair failed so once in 33 steps).
         let bumper_stop = r["reason"].as_str().is_some_and(|r| r.contains("safety stop: Bumper"));
         checks.push((id.to_owned(), outcome, ros_steps, steps, range, bumper_stop));
@@ -201,7 +201,7 @@ fn the_real_nodes_and_the_in_process_cores_agree_on_five_kinds_of_task() {
     // were one distribution). Over ROS the runs take more steps than in process: ranks 1.00,
     // 0.88, 0.92, 0.50, 0.71 (mean 0.80) in one run here, 1.00, 0.88, 0.75, 0.50, 0.00 (0.63)
     // in another (why is not established: the graph's odometry draws, frames and timing are its
-    // own; README "Over ROS"). Asserted: a mean of at most 0.95, i.e. not the slowest of
+    // own; README "Results"). Asserted: a mean of at most 0.95, i.e. not the slowest of
     // all in-process runs on nearly every task. Not a range per task: the in-process counts have
     // a long tail (agree-forward-1 under 200 seeds: 3-31 steps, median 8, 20% at 13 or more), so
     // the largest of 12 runs widened by 30% was exceeded by sound ROS runs (15 steps against
